@@ -1,0 +1,48 @@
+"""A piecewise-linear torque profile, then the motor's own characteristic.
+
+Used for optimal profiles and for breakpoint tables exported to PLC ramp
+blocks. The profile is what the drive is asked for; the hydraulic motor can
+never give more than its characteristic at the current speed, so the torque
+applied is ``min(profile(t), M(beta_dot))``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import CASADI, DriveLaw
+
+
+class TorqueProfile(DriveLaw):
+    """Torque [N*m] linear between (times_s, torques_Nm); characteristic after."""
+
+    name = "profile"
+    n_u = 4  # [use characteristic (0/1), torque at segment start, rate, start time]
+
+    def __init__(self, times_s, torques_Nm):
+        self.times = np.asarray(times_s, dtype=float)
+        self.torques = np.asarray(torques_Nm, dtype=float)
+        if self.times.ndim != 1 or self.times.shape != self.torques.shape or self.times.size < 2:
+            raise ValueError("a torque profile needs matching 1-D times and torques, at least two")
+        if np.any(np.diff(self.times) <= 0):
+            raise ValueError("profile times must increase strictly")
+
+    @property
+    def T(self) -> float:
+        """End of the profile [s]; the motor characteristic takes over after it."""
+        return float(self.times[-1] - self.times[0])
+
+    def torque(self, p, t, q, u, ops=CASADI):
+        ramp = u[1] + u[2] * (t - u[3])
+        char = p.motor_drum_torque(q[3])
+        return ops.if_else(u[0] > 0.5, char, ops.fmin(ramp, char))
+
+    def segments(self):
+        rates = np.diff(self.torques) / np.diff(self.times)
+        segs = [(float(t0), [0.0, float(M0), float(k), float(t0)])
+                for t0, M0, k in zip(self.times[:-1], self.torques[:-1], rates)]
+        segs.append((float(self.times[-1]), [1.0, 0.0, 0.0, float(self.times[-1])]))
+        return segs
+
+    def describe(self) -> str:
+        return f"torque profile of {self.times.size} points over {self.T:g} s, then motor characteristic"

@@ -1,0 +1,169 @@
+"""Physical parameters of the crane-winch system, in SI units.
+
+Names follow the paper's nomenclature (Loveikin et al.). This module is the one
+place where paper symbols, Python attribute names and problem-file keys are
+mapped to each other (``SYMBOLS``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+# attribute -> (paper symbol, problem-file key, unit, meaning)
+SYMBOLS: dict[str, tuple[str, str, str, str]] = {
+    "m": ("m", "log.m_kg", "kg", "log mass"),
+    "f0": ("f_0", "log.f0", "1", "log motion resistance coefficient"),
+    "g": ("g", "site.g_m_s2", "m/s^2", "gravitational acceleration"),
+    "lam": ("lambda", "site.lambda_rad", "rad", "terrain inclination angle"),
+    "alpha": ("alpha", "rope.alpha_rad", "rad",
+              "rope inclination to the log's direction of motion (printed as beta = 0.109 rad)"),
+    "c": ("c", "rope.c_N_per_m", "N/m", "rope stiffness (or E_k*pi*d^2/(4*L_k))"),
+    "b": ("b", "rope.b_N_s_per_m", "N*s/m", "rope damping coefficient"),
+    "theta": ("theta", "boom.theta_rad", "rad", "angle of the rope force to the boom's deflection direction"),
+    "m_n": ("m_n", "boom.m_n_kg", "kg", "boom mass reduced to the guide pulley (or m_c/(2 sin^2(pi a/L)))"),
+    "c_n": ("c_n", "boom.c_n_N_per_m", "N/m",
+            "boom stiffness reduced to the guide pulley (or pi^4 EI/(2 L^3 sin^2(pi a/L)))"),
+    "b_n": ("b_n", "boom.b_n_N_s_per_m", "N*s/m", "boom damping coefficient"),
+    "J": ("J", "drive.J_kg_m2", "kg*m^2", "drive inertia reduced to the drum axis"),
+    "r": ("r", "drive.r_m", "m", "drum radius"),
+    "i_w": ("i_w", "drive.i_w", "1", "winch transmission ratio (printed as u in eq. 20)"),
+    "eta": ("eta", "drive.eta", "1", "winch drive efficiency"),
+    "omega_0": ("omega_0", "drive.omega_0_rad_s", "rad/s", "motor synchronous (no-load) speed"),
+    "omega_n": ("omega_n", "drive.omega_n_rad_s", "rad/s", "motor nominal speed"),
+    "M_n": ("M_n", "drive.M_n_Nm", "N*m", "motor nominal torque"),
+    "M_p": ("M_p", "drive.M_p_Nm", "N*m", "motor starting torque"),
+    "S_k0": ("S_k0", "initial.S_k0_N", "N", "initial rope tension ('holding' = S_st)"),
+}
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """Reduced parameter set of the 3-DOF model (SI units, see ``SYMBOLS``)."""
+
+    m: float
+    f0: float
+    g: float
+    lam: float
+    alpha: float
+    c: float
+    b: float
+    theta: float
+    m_n: float
+    c_n: float
+    b_n: float
+    J: float
+    r: float
+    i_w: float
+    eta: float
+    omega_0: float
+    omega_n: float
+    M_n: float
+    M_p: float
+    S_k0: float | None = None  # None: the holding tension S_st
+    motor_displacement_m3_rev: float | None = None
+
+    # --- derived quantities -------------------------------------------------
+    @property
+    def K(self) -> float:
+        """Coefficient of the motor characteristic, eq. (15) [N*m*s^2/rad^2]."""
+        return (self.M_n - self.M_p * (1 - self.omega_n / self.omega_0)) / (
+            self.omega_n * (self.omega_0 - self.omega_n))
+
+    @property
+    def F0(self) -> float:
+        """Resistance to log motion, eq. (13) [N]."""
+        fl, sl, cl = self.f0, math.sin(self.lam), math.cos(self.lam)
+        return self.f0 * self.m * self.g * (cl - (fl * cl + sl) / (fl * sl + cl) * math.sin(self.alpha))
+
+    @property
+    def F_res(self) -> float:
+        """Total constant resistance along the ground, F0 + m*g*sin(lambda) [N]."""
+        return self.F0 + self.m * self.g * math.sin(self.lam)
+
+    @property
+    def S_st(self) -> float:
+        """Static holding (and steady) rope tension, cos(alpha)*F_res [N]."""
+        return math.cos(self.alpha) * self.F_res
+
+    @property
+    def S_initial(self) -> float:
+        """Initial rope tension S_k0 actually used [N]."""
+        return self.S_st if self.S_k0 is None else self.S_k0
+
+    @property
+    def initial_tension_label(self) -> str:
+        return "holding tension S_st" if self.S_k0 is None else "set in the problem file"
+
+    def motor_drum_torque(self, beta_dot):
+        """Motor characteristic reduced to the drum, eqs. (14)-(15) [N*m].
+
+        Works on floats, numpy arrays and CasADi symbols; ``beta_dot`` in rad/s.
+        """
+        w = self.i_w * beta_dot
+        return (self.M_p + (self.K * self.omega_0 - self.M_p / self.omega_0) * w
+                - self.K * w * w) * self.i_w * self.eta
+
+    @property
+    def motor_peak(self) -> tuple[float, float]:
+        """(drum speed [rad/s], drum torque [N*m]) at the characteristic's maximum."""
+        K = self.K
+        if K <= 0:
+            return 0.0, self.motor_drum_torque(0.0)
+        w = (K * self.omega_0 - self.M_p / self.omega_0) / (2 * K)
+        w = min(max(w, 0.0), self.omega_0)
+        return w / self.i_w, self.motor_drum_torque(w / self.i_w)
+
+    @property
+    def steady(self) -> dict[str, float]:
+        """Exact steady state under the motor characteristic, keyed like the outputs."""
+        target = self.r * self.S_st / (self.i_w * self.eta)  # motor torque at steady state
+        # -K w^2 + (K w0 - Mp/w0) w + Mp - target = 0 ; highest root in (0, w0)
+        a, bq, cq = -self.K, self.K * self.omega_0 - self.M_p / self.omega_0, self.M_p - target
+        if abs(a) < 1e-15:
+            roots = [-cq / bq]
+        else:
+            disc = bq * bq - 4 * a * cq
+            sq = math.sqrt(max(disc, 0.0))
+            roots = [(-bq + sq) / (2 * a), (-bq - sq) / (2 * a)]
+        roots = [w for w in roots if 0 < w < self.omega_0]
+        if not roots:
+            raise ValueError("the motor characteristic has no steady state holding the log")
+        beta_dot = max(roots) / self.i_w
+        S = self.S_st
+        return {
+            "drive_torque_Nm": self.r * S,
+            "rope_tension_N": S,
+            "boom_force_N": S * math.cos(self.theta),
+            "drum_speed_rad_s": beta_dot,
+            "log_speed_m_s": self.r * beta_dot * math.cos(self.alpha),
+            "boom_deflection_m": S * math.cos(self.theta) / self.c_n,
+            "boom_speed_m_s": 0.0,
+            "rope_stretch_m": S / self.c,
+            "rope_stretch_rate_m_s": 0.0,
+        }
+
+    def initial_state(self) -> list[float]:
+        """[beta, u, x, beta_dot, u_dot, x_dot] at t = 0 (eq. 21, corrected)."""
+        S0 = self.S_initial
+        # The paper prints u(0) = S_k0*cos(theta); dividing by c_n makes it a length [m].
+        return [S0 / (self.c * self.r), S0 * math.cos(self.theta) / self.c_n, 0.0, 0.0, 0.0, 0.0]
+
+    def as_dict(self) -> dict[str, float | None]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def boom_from_geometry(L: float, a: float, m_c: float, EI: float) -> tuple[float, float]:
+    """Rayleigh reduction of a simply supported boom to the pulley at ``a`` [m].
+
+    Returns (m_n [kg], c_n [N/m]). The paper's eqs. (9) and (11) disagree with
+    its own (8) and (7); the consistent forms are used:
+    m_n = m_c/(2 sin^2(pi a/L)), c_n = pi^4 EI/(2 L^3 sin^2(pi a/L)).
+    """
+    s2 = math.sin(math.pi * a / L) ** 2
+    return m_c / (2 * s2), math.pi ** 4 * EI / (2 * L ** 3 * s2)
+
+
+def rope_stiffness(E_k: float, d: float, L_k: float) -> float:
+    """Rope stiffness c = E_k*pi*d^2/(4*L_k) [N/m], eq. (12)."""
+    return E_k * math.pi * d * d / (4 * L_k)

@@ -1,0 +1,67 @@
+"""Figures in the manner of the paper's Figs. 5-12, and before/after overlays."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+# output name -> (paper figure, title, axis label, display scale)
+TIME_HISTORIES = {
+    "drum_speed_rad_s": (5, "Drive drum speed", "drum speed [rad/s]", 1.0),
+    "boom_speed_m_s": (6, "Boom (equivalent mass) speed", "boom speed [m/s]", 1.0),
+    "log_speed_m_s": (7, "Log speed", "log speed [m/s]", 1.0),
+    "drive_torque_Nm": (10, "Drive torque at the drum", "drive torque [kN*m]", 1e-3),
+    "rope_tension_N": (11, "Rope tension", "rope tension [kN]", 1e-3),
+    "boom_force_N": (12, "Boom elastic force c_n*u", "boom force [kN]", 1e-3),
+}
+PHASE_PORTRAITS = {
+    8: ("boom_deflection_m", "boom_speed_m_s", "Phase portrait of the boom",
+        "boom deflection u [m]", "boom speed [m/s]"),
+    9: ("rope_stretch_m", "rope_stretch_rate_m_s", "Phase portrait of the log on the rope",
+        "rope stretch [m]", "rope stretch rate [m/s]"),
+}
+DPI = 110
+
+
+def _mark_steady(ax, value, scale):
+    ax.axhline(value * scale, color="k", ls="--", lw=0.9, label=f"exact steady {value * scale:.4g}")
+
+
+def _save(fig, path: Path):
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI, metadata={"Software": None})
+    plt.close(fig)
+
+
+def paper_figures(tr, out: Path, caption: str = "abrupt start") -> list[str]:
+    """Write fig05...fig12 PNGs for one trajectory; return their file names."""
+    names = []
+    for name, (num, title, ylabel, scale) in TIME_HISTORIES.items():
+        fig, ax = plt.subplots(figsize=(7, 3.6))
+        ax.plot(tr.t, tr[name] * scale, lw=0.9, label=caption)
+        ss = tr.steady[name]
+        _mark_steady(ax, ss, scale)
+        tp, vp = tr.peak(name)
+        ax.plot([tp], [vp * scale], "o", color="C3", ms=5, label=f"peak {vp * scale:.4g} at {tp:.3f} s")
+        ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title} (cf. paper Fig. {num})")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+        fname = f"fig{num:02d}_{name}.png"
+        _save(fig, out / fname)
+        names.append(fname)
+    for num, (xn, yn, title, xl, yl) in PHASE_PORTRAITS.items():
+        fig, ax = plt.subplots(figsize=(5.2, 4.4))
+        ax.plot(tr[xn], tr[yn], lw=0.6)
+        ax.plot([tr.steady[xn]], [tr.steady[yn]], "k+", ms=12, mew=2, label="exact steady state")
+        ax.plot([tr[xn][0]], [tr[yn][0]], "o", color="C2", ms=5, label="t = 0")
+        ax.set(xlabel=xl, ylabel=yl, title=f"{title} (cf. paper Fig. {num})")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+        fname = f"fig{num:02d}_phase_{xn}.png"
+        _save(fig, out / fname)
+        names.append(fname)
+    return names

@@ -1,0 +1,324 @@
+"""Problem files: YAML in, a validated ``Problem`` out.
+
+Every key carries its SI unit in its name (``m_kg``, ``c_N_per_m``...). Any
+fault is raised as ``ProblemError`` whose one-line message names the file, the
+key path and what was expected.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from .parameters import Parameters, boom_from_geometry, rope_stiffness
+from .simulation import LOADS, SimulationSettings
+
+REQUIRED = object()
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe YAML loader that reads ``4.082e5`` and ``1e6`` as numbers (as YAML 1.2 does)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^[-+]?(?:[0-9][0-9_]*\.[0-9_]*|\.[0-9_]+|[0-9][0-9_]*)[eE][-+]?[0-9]+$""", re.X),
+    list("-+0123456789."))
+
+
+class ProblemError(ValueError):
+    """A problem file that cannot be used; ``str()`` is the one-line message."""
+
+    def __init__(self, file, key: str, expected: str, got=REQUIRED):
+        msg = f"{file}: {key}: expected {expected}"
+        if got is not REQUIRED:
+            shown = repr(got)
+            msg += f", got {shown if len(shown) <= 60 else shown[:57] + '...'}"
+        super().__init__(msg)
+
+
+@dataclass(frozen=True)
+class Check:
+    """A value rule: ``ok(value)`` and the words for what is expected."""
+
+    ok: object
+    words: str
+
+
+def _interval(lo, hi, lo_open=True, hi_open=True, unit=""):
+    left, right = ("(" if lo_open else "["), (")" if hi_open else "]")
+    return Check(lambda v: (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi),
+                 f"a number in {left}{lo:g}, {hi:g}{right}{unit}")
+
+
+POS = Check(lambda v: v > 0, "a positive number")
+NONNEG = Check(lambda v: v >= 0, "a number >= 0")
+ANY = Check(lambda v: True, "a finite number")
+HALF_PI = math.pi / 2
+TERRAIN = _interval(-HALF_PI, HALF_PI, unit=" rad")
+ANGLE = _interval(0.0, HALF_PI, lo_open=False, unit=" rad")
+UNIT_OPEN = _interval(0.0, 1.0, hi_open=False)
+CAP = Check(lambda v: v >= 1, "an overload factor >= 1")
+
+
+@dataclass(frozen=True)
+class Field:
+    kind: str = "number"          # number | int | str | choice | tension | loads
+    check: Check = ANY
+    default: object = REQUIRED
+    choices: tuple = ()
+
+
+SCHEMA: dict[str, dict[str, Field] | Field] = {
+    "name": Field("str", default=None),
+    "description": Field("str", default=""),
+    "log": {"m_kg": Field(check=POS), "f0": Field(check=NONNEG)},
+    "site": {"g_m_s2": Field(check=POS, default=9.81), "lambda_rad": Field(check=TERRAIN)},
+    "rope": {"alpha_rad": Field(check=ANGLE), "b_N_s_per_m": Field(check=NONNEG),
+             "c_N_per_m": Field(check=POS, default=None), "E_k_Pa": Field(check=POS, default=None),
+             "d_m": Field(check=POS, default=None), "L_k_m": Field(check=POS, default=None)},
+    "boom": {"theta_rad": Field(check=ANGLE), "b_n_N_s_per_m": Field(check=NONNEG),
+             "m_n_kg": Field(check=POS, default=None), "c_n_N_per_m": Field(check=POS, default=None),
+             "L_m": Field(check=POS, default=None), "a_m": Field(check=POS, default=None),
+             "m_c_kg": Field(check=POS, default=None), "EI_N_m2": Field(check=POS, default=None)},
+    "drive": {"J_kg_m2": Field(check=POS), "r_m": Field(check=POS), "i_w": Field(check=POS),
+              "eta": Field(check=UNIT_OPEN), "omega_0_rad_s": Field(check=POS),
+              "omega_n_rad_s": Field(check=POS), "M_n_Nm": Field(check=POS), "M_p_Nm": Field(check=POS),
+              "motor_displacement_m3_rev": Field(check=POS, default=None)},
+    "initial": {"S_k0_N": Field("tension", check=NONNEG, default="holding")},
+    "simulation": {"t_end_s": Field(check=POS, default=12.0), "dt_out_s": Field(check=POS, default=1e-3),
+                   "rtol": Field(check=_interval(0.0, 1e-3, hi_open=False), default=1e-9),
+                   "atol": Field(check=POS, default=1e-10)},
+    "start": {"objective": Field("choice", default="minmax", choices=("minmax", "shortest")),
+              "T_s": Field(check=POS, default=1.0),
+              "N": Field("int", check=Check(lambda v: v >= 10, "an integer >= 10"), default=100),
+              "M": Field("int", check=Check(lambda v: 1 <= v <= 50, "an integer in [1, 50]"), default=4),
+              "weights": Field("loads", check=NONNEG,
+                               default={"rope_tension_N": 1.0, "boom_force_N": 1.0, "drive_torque_Nm": 0.0}),
+              "caps": Field("loads", check=CAP, default={}),
+              "torque_min_Nm": Field(default=0.0),
+              "torque_rate_max_Nm_s": Field(check=POS, default=5.0e4),
+              "settle_window_s": Field(check=POS, default=3.0),
+              "export_period_s": Field(check=POS, default=0.01),
+              "breakpoints": Field("int", check=Check(lambda v: v >= 2, "an integer >= 2"), default=8)},
+}
+SECTIONS_OPTIONAL = {"name", "description", "site", "initial", "simulation", "start"}
+ROPE_GEOMETRY = ("E_k_Pa", "d_m", "L_k_m")
+BOOM_REDUCED = ("m_n_kg", "c_n_N_per_m")
+BOOM_GEOMETRY = ("L_m", "a_m", "m_c_kg", "EI_N_m2")
+
+
+@dataclass(frozen=True)
+class StartSettings:
+    """Optimal start: objective, duration T [s], N intervals of M steps, limits."""
+
+    objective: str = "minmax"
+    T: float = 1.0
+    N: int = 100
+    M: int = 4
+    weights: dict = field(default_factory=lambda: {"rope_tension_N": 1.0, "boom_force_N": 1.0,
+                                                   "drive_torque_Nm": 0.0})
+    caps: dict = field(default_factory=dict)
+    torque_min: float = 0.0
+    torque_rate_max: float = 5.0e4
+    settle_window: float = 3.0
+    export_period: float = 0.01
+    breakpoints: int = 8
+
+
+@dataclass(frozen=True)
+class Problem:
+    name: str
+    source: str
+    description: str
+    params: Parameters
+    simulation: SimulationSettings
+    start: StartSettings
+    raw: dict
+
+
+def _fail_unknown(file, path, key, allowed):
+    near = difflib.get_close_matches(str(key), [str(a) for a in allowed], n=1, cutoff=0.6)
+    hint = f" (did you mean '{near[0]}'?)" if near else ""
+    raise ProblemError(file, f"{path}{key}", f"one of the known keys {sorted(allowed)}{hint}", key)
+
+
+def _value(file, key, spec: Field, v):
+    if spec.kind == "str":
+        if not isinstance(v, str):
+            raise ProblemError(file, key, "a string", v)
+        return v
+    if spec.kind == "choice":
+        if v not in spec.choices:
+            raise ProblemError(file, key, f"one of {', '.join(spec.choices)}", v)
+        return v
+    if spec.kind == "tension" and v == "holding":
+        return None
+    if spec.kind == "loads":
+        if not isinstance(v, dict):
+            raise ProblemError(file, key, f"a mapping with keys among {', '.join(LOADS)}", v)
+        out = {}
+        for k, x in v.items():
+            if k not in LOADS:
+                _fail_unknown(file, key + ".", k, LOADS)
+            if x is None:
+                continue
+            out[k] = _number(file, f"{key}.{k}", spec.check, x)
+        return out
+    if spec.kind == "int":
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ProblemError(file, key, spec.check.words, v)
+        if not spec.check.ok(v):
+            raise ProblemError(file, key, spec.check.words, v)
+        return v
+    expected = spec.check.words + (" or 'holding'" if spec.kind == "tension" else "")
+    return _number(file, key, spec.check, v, expected)
+
+
+def _number(file, key, check: Check, v, expected=None):
+    expected = expected or check.words
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ProblemError(file, key, expected + (" (units belong in the key name)" if isinstance(v, str) else ""), v)
+    v = float(v)
+    if not math.isfinite(v):
+        raise ProblemError(file, key, "a finite number", v)
+    if not check.ok(v):
+        raise ProblemError(file, key, expected, v)
+    return v
+
+
+def _section(file, name, spec: dict, data) -> dict:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ProblemError(file, name, "a mapping of keys to values", data)
+    for k in data:
+        if k not in spec:
+            _fail_unknown(file, name + ".", k, spec)
+    out = {}
+    for k, f in spec.items():
+        if k not in data or data[k] is None and f.default is not REQUIRED:
+            if f.default is REQUIRED:
+                raise ProblemError(file, f"{name}.{k}", f"this key ({f.check.words})")
+            out[k] = f.default
+        else:
+            out[k] = _value(file, f"{name}.{k}", f, data[k])
+    return out
+
+
+def _either(file, section, values, alone, group):
+    """Exactly one of ``alone`` (keys given together) or ``group`` must be given."""
+    have_a = [k for k in alone if values[k] is not None]
+    have_g = [k for k in group if values[k] is not None]
+    if have_a and have_g:
+        raise ProblemError(file, f"{section}.{have_g[0]}",
+                           f"either {' and '.join(alone)} or {', '.join(group)}, not both")
+    if have_g:
+        missing = [k for k in group if values[k] is None]
+        if missing:
+            raise ProblemError(file, f"{section}.{missing[0]}",
+                               f"this key, with {', '.join(k for k in group if k != missing[0])}")
+        return "geometry"
+    missing = [k for k in alone if values[k] is None]
+    if missing:
+        raise ProblemError(file, f"{section}.{missing[0]}",
+                           f"this key (a positive number), or the geometry {', '.join(group)}")
+    return "reduced"
+
+
+def parse(data, file="<problem>") -> Problem:
+    """Validate a decoded YAML document and build the ``Problem``."""
+    if data is None:
+        raise ProblemError(file, "(top level)", "a mapping of sections; the file is empty")
+    if not isinstance(data, dict):
+        raise ProblemError(file, "(top level)", "a mapping of sections", data)
+    for k in data:
+        if k not in SCHEMA:
+            _fail_unknown(file, "", k, SCHEMA)
+    for k in SCHEMA:
+        if k not in SECTIONS_OPTIONAL and k not in data:
+            raise ProblemError(file, k, f"this section, with keys {', '.join(SCHEMA[k])}")
+    top = {k: _value(file, k, SCHEMA[k], data[k]) if data.get(k) is not None else SCHEMA[k].default
+           for k in ("name", "description")}
+    sec = {k: _section(file, k, SCHEMA[k], data.get(k)) for k in SCHEMA if isinstance(SCHEMA[k], dict)}
+
+    rope, boom, drive = sec["rope"], sec["boom"], sec["drive"]
+    if _either(file, "rope", rope, ("c_N_per_m",), ROPE_GEOMETRY) == "geometry":
+        c = rope_stiffness(rope["E_k_Pa"], rope["d_m"], rope["L_k_m"])
+    else:
+        c = rope["c_N_per_m"]
+    if _either(file, "boom", boom, BOOM_REDUCED, BOOM_GEOMETRY) == "geometry":
+        if not boom["a_m"] < boom["L_m"]:
+            raise ProblemError(file, "boom.a_m", f"a pulley position inside the boom, below L_m = {boom['L_m']:g} m",
+                               boom["a_m"])
+        m_n, c_n = boom_from_geometry(boom["L_m"], boom["a_m"], boom["m_c_kg"], boom["EI_N_m2"])
+    else:
+        m_n, c_n = boom["m_n_kg"], boom["c_n_N_per_m"]
+    if not drive["omega_n_rad_s"] < drive["omega_0_rad_s"]:
+        raise ProblemError(file, "drive.omega_n_rad_s",
+                           f"a nominal speed below omega_0_rad_s = {drive['omega_0_rad_s']:g} rad/s",
+                           drive["omega_n_rad_s"])
+    p = Parameters(
+        m=sec["log"]["m_kg"], f0=sec["log"]["f0"], g=sec["site"]["g_m_s2"], lam=sec["site"]["lambda_rad"],
+        alpha=rope["alpha_rad"], c=c, b=rope["b_N_s_per_m"], theta=boom["theta_rad"], m_n=m_n, c_n=c_n,
+        b_n=boom["b_n_N_s_per_m"], J=drive["J_kg_m2"], r=drive["r_m"], i_w=drive["i_w"], eta=drive["eta"],
+        omega_0=drive["omega_0_rad_s"], omega_n=drive["omega_n_rad_s"], M_n=drive["M_n_Nm"],
+        M_p=drive["M_p_Nm"], S_k0=sec["initial"]["S_k0_N"],
+        motor_displacement_m3_rev=drive["motor_displacement_m3_rev"])
+    if p.F_res <= 0:
+        raise ProblemError(file, "site.lambda_rad", "a slope and resistance that hold the log back "
+                           f"(F0 + m*g*sin(lambda) = {p.F_res:.4g} N is not positive)", sec["site"]["lambda_rad"])
+    hold = p.r * p.S_st
+    start_torque = p.motor_drum_torque(0.0)
+    if not start_torque > hold:
+        raise ProblemError(file, "drive.M_p_Nm", f"a starting torque that can hold the log: M_p*i_w*eta = "
+                           f"{start_torque:.4g} N*m at the drum, must exceed r*S_st = {hold:.4g} N*m", p.M_p)
+    sim = sec["simulation"]
+    if sim["dt_out_s"] > sim["t_end_s"] / 10:
+        raise ProblemError(file, "simulation.dt_out_s",
+                           f"an output period at most t_end_s/10 = {sim['t_end_s'] / 10:g} s", sim["dt_out_s"])
+    st = sec["start"]
+    if st["torque_min_Nm"] > p.r * p.S_initial:
+        raise ProblemError(file, "start.torque_min_Nm", f"a minimum torque at most the initial holding torque "
+                           f"r*S_k0 = {p.r * p.S_initial:.4g} N*m", st["torque_min_Nm"])
+    if st["objective"] == "shortest" and not st["caps"]:
+        raise ProblemError(file, "start.caps", "at least one overload cap for the shortest-start objective")
+    if not any(v > 0 for v in st["weights"].values()):
+        raise ProblemError(file, "start.weights", "at least one positive weight", st["weights"])
+    if st["export_period_s"] > st["T_s"]:
+        raise ProblemError(file, "start.export_period_s", f"a period at most T_s = {st['T_s']:g} s",
+                           st["export_period_s"])
+    start = StartSettings(objective=st["objective"], T=st["T_s"], N=st["N"], M=st["M"],
+                          weights={k: st["weights"].get(k, 0.0) for k in LOADS}, caps=dict(st["caps"]),
+                          torque_min=st["torque_min_Nm"], torque_rate_max=st["torque_rate_max_Nm_s"],
+                          settle_window=st["settle_window_s"], export_period=st["export_period_s"],
+                          breakpoints=st["breakpoints"])
+    name = top["name"] or Path(str(file)).stem
+    return Problem(name=name, source=str(file), description=top["description"], params=p,
+                   simulation=SimulationSettings(t_end=sim["t_end_s"], dt_out=sim["dt_out_s"],
+                                                 rtol=sim["rtol"], atol=sim["atol"]),
+                   start=start, raw=data)
+
+
+def load(path) -> Problem:
+    """Read and validate a YAML problem file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ProblemError(path, "(file)", "an existing problem file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ProblemError(path, "(file)", f"a readable UTF-8 text file ({type(e).__name__})") from None
+    try:
+        data = yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "(syntax)"
+        what = getattr(e, "problem", None) or "valid YAML"
+        raise ProblemError(path, where, f"valid YAML ({what})") from None
+    return parse(data, path)

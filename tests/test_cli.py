@@ -1,0 +1,81 @@
+"""The command line: committed results regenerate, bad input gets one line and no output."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from softstart.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _close(a, b, path="summary"):
+    """Recursive comparison: same keys, numbers to 1e-9 relative."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), path
+        for k in a:
+            _close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _close(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and isinstance(b, (int, float)):
+        assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12), f"{path}: {a} != {b}"
+    else:
+        assert a == b, f"{path}: {a!r} != {b!r}"
+
+
+def test_simulate_regenerates_committed_summary(tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)  # the summary records the problem path as given
+    out = tmp_path / "paper"
+    assert main(["simulate", "problems/paper.yaml", "--out", str(out)]) == 0
+    new = json.loads((out / "summary.json").read_text())
+    committed = json.loads((ROOT / "results" / "paper" / "summary.json").read_text())
+    _close(new["problem"], committed["problem"])
+    _close(new["baseline"], committed["baseline"])
+    assert (out / "table1.md").read_text() == (ROOT / "results" / "paper" / "table1.md").read_text()
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["summary.json", "timeseries.csv", "table1.md"] + new["baseline"]["figures"])
+
+
+def test_summary_contract(tmp_path):
+    out = tmp_path / "r"
+    assert main(["simulate", str(ROOT / "problems" / "paper.yaml"), "--out", str(out)]) == 0
+    b = json.loads((out / "summary.json").read_text())["baseline"]
+    names = {"drive_torque_Nm", "rope_tension_N", "boom_force_N", "drum_speed_rad_s", "log_speed_m_s",
+             "boom_deflection_m", "boom_speed_m_s", "rope_stretch_m"}
+    assert set(b["peak"]) == names and set(b["steady"]) == names
+    assert set(b["overload"]) == names - {"boom_speed_m_s"}
+    assert set(b["settle_time_s"]) == names - {"boom_speed_m_s"}
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "t_s" and names <= set(header)
+
+
+def test_console_script_runs(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "softstart.cli", "simulate", str(tmp_path / "missing.yaml")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "missing.yaml" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("edit, key", [
+    (("m_kg: 1280", "m_kg: -1280"), "log.m_kg"),
+    (("eta: 0.875", "eta: 1.5"), "drive.eta"),
+    (("omega_n_rad_s: 238.64", "omega_n_rad_s: 300"), "drive.omega_n_rad_s"),
+    (("M_p_Nm: 83.34", "M_p_Nm: 20"), "drive.M_p_Nm"),
+    (("c_N_per_m: 4.082e5", "c_N_pr_m: 4.082e5"), "rope.c_N_pr_m"),
+    (("r_m: 0.1", "r_m: .nan"), "drive.r_m"),
+])
+def test_bad_problem_one_line_nothing_written(paper_copy, tmp_path, capsys, edit, key):
+    text = paper_copy.read_text()
+    assert edit[0] in text
+    paper_copy.write_text(text.replace(edit[0], edit[1]))
+    out = tmp_path / "out"
+    assert main(["simulate", str(paper_copy), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(paper_copy) in err and key in err
+    assert not out.exists() and list(tmp_path.iterdir()) == [paper_copy]
