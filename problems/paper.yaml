@@ -47,7 +47,7 @@ start:
     boom_force_N: 1.0
     drive_torque_Nm: 0.0
   torque_min_Nm: 0.0
-  torque_rate_max_Nm_s: 5.0e4
+  torque_rate_max_Nm_s: 2.0e3  # about the full starting torque in 1.5 s: a typical valve ramp
   settle_window_s: 3.0
   export_period_s: 0.01
   breakpoints: 8

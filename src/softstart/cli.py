@@ -15,10 +15,12 @@ from pathlib import Path
 
 from . import __version__
 from .drives import AbruptStart
-from .plots import paper_figures
+from .optimisation import VERIFY_TOL, SolverFailed, StartInfeasible, StartProblem, lower_bound, solve_start
+from .plots import overlay_figures, paper_figures
 from .problem import ProblemError, load
-from .reports import problem_block, table1, timeseries_csv, to_json
-from .simulation import Simulator
+from .reports import (breakpoints_csv, comparison, problem_block, profile_csv, table1, timeseries_csv,
+                      to_json)
+from .simulation import LOADS, Simulator
 
 EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_SOLVER = 2, 3, 4
 
@@ -83,14 +85,104 @@ def _baseline_line(b: dict, out: Path) -> str:
             f"(peak over exact steady); results in {out}")
 
 
-COMMANDS = {"simulate": cmd_simulate}
+def optimise(problem):
+    """Optimal start, verified, and its breakpoint table; failures become ``Failure``."""
+    p, st = problem.params, problem.start
+    try:
+        sol, tr = solve_start(p, st)
+    except StartInfeasible:
+        try:
+            shortest = StartProblem(p, st).shortest_feasible()
+        except (StartInfeasible, SolverFailed):
+            raise Failure(f"{problem.source}: start: infeasible: no torque profile within the motor envelope "
+                          f"and caps {st.caps or '{}'} reaches the steady state; relax start.caps or "
+                          "start.torque_rate_max_Nm_s", EXIT_INFEASIBLE) from None
+        raise Failure(f"{problem.source}: start.T_s: infeasible: T_s = {st.T:g} s is too short for the motor "
+                      f"envelope{' and caps' if st.caps else ''}; the shortest feasible start is {shortest:.4g} s",
+                      EXIT_INFEASIBLE) from None
+    except SolverFailed as e:
+        raise Failure(f"{problem.source}: start: Ipopt failed ({e.status}); try more intervals (start.N), "
+                      "a longer start (start.T_s) or a looser torque_rate_max_Nm_s", EXIT_SOLVER) from None
+    for note in sol.refinements:
+        print(f"softstart: WARNING: {note}", file=sys.stderr)
+    try:
+        table, tr_table = solve_start(p, st, T=sol.T, knots=st.breakpoints, warm=sol)
+    except (StartInfeasible, SolverFailed) as e:
+        raise Failure(f"{problem.source}: start.breakpoints: no {st.breakpoints}-point table found ({e}); "
+                      "try more breakpoints", EXIT_SOLVER) from None
+    return sol, tr, table, tr_table
+
+
+def optimal_block(sol, tr) -> dict:
+    """The ``"optimal"`` summary block: like ``"baseline"``, plus the start's own figures."""
+    p = sol.problem.p
+    block = tr.summary()
+    lb = lower_bound(p, sol.T)
+    planned = sol.planned_overload()
+    block.update({
+        "drive": f"optimal torque profile ({sol.problem.settings.objective}), then motor characteristic",
+        "objective": sol.problem.settings.objective,
+        "start_time_s": sol.T,
+        "lower_bound": lb,
+        "gap_percent": {n: 100.0 * (block["overload"][n] / lb[n] - 1.0) for n in LOADS},
+        "planned_overload": planned,
+        "verified_window_s": float(tr.t[-1]),
+        "verification": {
+            "max_excess_percent": max(100.0 * (block["overload"][n] / planned[n] - 1.0) for n in LOADS),
+            "tolerance_percent": 100.0 * VERIFY_TOL,
+            "refinements": sol.refinements},
+        "solver": {"status": sol.status, "iterations": sol.iterations, "seconds": sol.solve_seconds,
+                   "build_seconds": sol.build_seconds},
+        "settings": {"N": sol.problem.settings.N, "M": sol.problem.settings.M,
+                     "torque_min_Nm": sol.problem.settings.torque_min,
+                     "torque_rate_max_Nm_s": sol.problem.settings.torque_rate_max,
+                     "weights": sol.problem.settings.weights, "caps": sol.problem.settings.caps},
+    })
+    return block
+
+
+def cmd_run(problem, out: Path) -> None:
+    tr_base = baseline(problem)
+    sol, tr, table, tr_table = optimise(problem)
+    st = problem.start
+    with atomic_dir(out) as tmp:
+        summary = {"softstart_version": __version__, "problem": problem_block(problem),
+                   "baseline": write_baseline(problem, tr_base, tmp), "optimal": optimal_block(sol, tr)}
+        k_block = {"points": len(table.problem.knots), "t_s": [float(table.t[k]) for k in table.problem.knots],
+                   "drum_torque_Nm": [float(table.torque[k]) for k in table.problem.knots],
+                   "overload": {n: tr_table.overload(n) for n in LOADS},
+                   "planned_overload": table.planned_overload(),
+                   "solver": {"status": table.status, "iterations": table.iterations,
+                              "seconds": table.solve_seconds}}
+        summary["breakpoints"] = k_block
+        text, _ = profile_csv(tr, sol.T, st.export_period)
+        (tmp / "profile.csv").write_text(text, encoding="utf-8")
+        (tmp / "profile_breakpoints.csv").write_text(
+            breakpoints_csv(problem.params, k_block["t_s"], k_block["drum_torque_Nm"]), encoding="utf-8")
+        (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(tr), encoding="utf-8")
+        o = summary["optimal"]
+        o["figures"] = overlay_figures({"abrupt start": tr_base, "optimal": tr,
+                                        f"{k_block['points']}-point table": tr_table}, tmp, sol.T,
+                                       o["lower_bound"], o["gap_percent"], window=tr.t[-1])
+        (tmp / "comparison.md").write_text(comparison(summary), encoding="utf-8")
+        (tmp / "summary.json").write_text(to_json(summary), encoding="utf-8")
+    print(_baseline_line(summary["baseline"], out))
+    ol = o["overload"]
+    print(f"optimal start in {sol.T:.4g} s: overload rope tension {ol['rope_tension_N']:.4f}, boom force "
+          f"{ol['boom_force_N']:.4f}, drive torque {ol['drive_torque_Nm']:.4f} (verified); gap to the lower "
+          f"bound {o['gap_percent']['rope_tension_N']:+.2f}% (rope); Ipopt {sol.status}, "
+          f"{sol.iterations} iterations")
+
+
+COMMANDS = {"simulate": cmd_simulate, "run": cmd_run}
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="softstart", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"softstart {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    helps = {"simulate": "abrupt-start baseline and the paper's Table 1 beside ours"}
+    helps = {"simulate": "abrupt-start baseline and the paper's Table 1 beside ours",
+             "run": "baseline, optimal start, verification, export and comparison"}
     for name, text in helps.items():
         sp = sub.add_parser(name, help=text)
         sp.add_argument("problem", help="problem file (YAML)")

@@ -65,3 +65,34 @@ def paper_figures(tr, out: Path, caption: str = "abrupt start") -> list[str]:
         _save(fig, out / fname)
         names.append(fname)
     return names
+
+OVERLAYS = ("drive_torque_Nm", "rope_tension_N", "boom_force_N", "log_speed_m_s")
+
+
+def overlay_figures(trajectories: dict, out: Path, T: float, lower_bound: dict, gap: dict,
+                    window: float | None = None) -> list[str]:
+    """Before/after figures: each trajectory (label -> Trajectory) on one axis per quantity."""
+    names = []
+    first = next(iter(trajectories.values()))
+    t_max = window or first.t[-1]
+    for name in OVERLAYS:
+        num, title, ylabel, scale = TIME_HISTORIES[name]
+        fig, ax = plt.subplots(figsize=(7.5, 3.8))
+        for i, (label, tr) in enumerate(trajectories.items()):
+            keep = tr.t <= t_max
+            ol = tr.overload(name)
+            ax.plot(tr.t[keep], tr[name][keep] * scale, lw=1.0 if i else 0.8, color=f"C{i}",
+                    label=f"{label}: overload {ol:.3f}")
+        ss = first.steady[name]
+        _mark_steady(ax, ss, scale)
+        if name in lower_bound:
+            ax.axhline(lower_bound[name] * ss * scale, color="C3", ls=":", lw=1.2,
+                       label=f"lower bound for T = {T:.3g} s: {lower_bound[name]:.4f} (gap {gap[name]:+.2f}%)")
+        ax.axvline(T, color="0.5", lw=0.8, ls="-.")
+        ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title}: before and after", xlim=(0, t_max))
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7)
+        fname = f"compare_{name}.png"
+        _save(fig, out / fname)
+        names.append(fname)
+    return names

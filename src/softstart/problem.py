@@ -102,7 +102,7 @@ SCHEMA: dict[str, dict[str, Field] | Field] = {
                                default={"rope_tension_N": 1.0, "boom_force_N": 1.0, "drive_torque_Nm": 0.0}),
               "caps": Field("loads", check=CAP, default={}),
               "torque_min_Nm": Field(default=0.0),
-              "torque_rate_max_Nm_s": Field(check=POS, default=5.0e4),
+              "torque_rate_max_Nm_s": Field(check=POS, default=2.0e3),
               "settle_window_s": Field(check=POS, default=3.0),
               "export_period_s": Field(check=POS, default=0.01),
               "breakpoints": Field("int", check=Check(lambda v: v >= 2, "an integer >= 2"), default=8)},
@@ -125,7 +125,7 @@ class StartSettings:
                                                    "drive_torque_Nm": 0.0})
     caps: dict = field(default_factory=dict)
     torque_min: float = 0.0
-    torque_rate_max: float = 5.0e4
+    torque_rate_max: float = 2.0e3
     settle_window: float = 3.0
     export_period: float = 0.01
     breakpoints: int = 8

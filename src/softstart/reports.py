@@ -182,3 +182,88 @@ def timeseries_csv(tr: Trajectory, names=REPORTED + ("rope_stretch_rate_m_s", "d
     for row in zip(*cols):
         w.writerow([f"{v:.10g}" for v in row])
     return buf.getvalue()
+
+
+def motor_shaft_torque(p: Parameters, drum_torque):
+    """Torque at the hydraulic motor's shaft [N*m] for a drum torque [N*m]."""
+    return drum_torque / (p.i_w * p.eta)
+
+
+def _profile_rows(p: Parameters, t, drum_torque, drum_speed, log_speed):
+    cols = {"t_s": t, "drum_torque_Nm": drum_torque, "motor_torque_Nm": motor_shaft_torque(p, drum_torque)}
+    if drum_speed is not None:
+        char = p.motor_drum_torque(drum_speed)
+        cols.update({"drum_speed_rad_s": drum_speed, "log_speed_m_s": log_speed,
+                     "characteristic_fraction": drum_torque / char})
+    if p.motor_displacement_m3_rev:
+        # ideal motor: torque = pressure * displacement / (2*pi)
+        cols["pressure_Pa"] = 2 * math.pi * cols["motor_torque_Nm"] / p.motor_displacement_m3_rev
+    return cols
+
+
+def _csv(cols: dict) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols.keys())
+    for row in zip(*cols.values()):
+        w.writerow([f"{v:.10g}" for v in row])
+    return buf.getvalue()
+
+
+def export_times(T: float, period: float) -> np.ndarray:
+    """Sample times 0, period, ..., T [s] (T always included)."""
+    n = int(math.floor(T / period + 1e-9))
+    t = period * np.arange(n + 1)
+    return t if abs(t[-1] - T) < 1e-9 else np.append(t, T)
+
+
+def profile_csv(tr: Trajectory, T: float, period: float) -> tuple[str, dict]:
+    """``profile.csv`` from a verified trajectory, sampled every ``period`` over [0, T]."""
+    t = export_times(T, period)
+    cols = _profile_rows(tr.p, t, *(np.interp(t, tr.t, tr[n]) for n in
+                                    ("drive_torque_Nm", "drum_speed_rad_s", "log_speed_m_s")))
+    return _csv(cols), cols
+
+
+def breakpoints_csv(p: Parameters, t, torque) -> str:
+    """``profile_breakpoints.csv``: the K (time, torque) points of a PLC ramp table."""
+    return _csv(_profile_rows(p, np.asarray(t), np.asarray(torque), None, None))
+
+
+def comparison(summary: dict) -> str:
+    """Markdown: overload factors before (abrupt start) and after (optimal, breakpoint table)."""
+    b, o, k = summary["baseline"], summary["optimal"], summary.get("breakpoints")
+    T = o["start_time_s"]
+    lines = ["# Overload factors before and after", "",
+             f"Start of T = {T:.4g} s ({o['objective']}); overload = verified peak over the exact steady "
+             f"value; lower bound = 1 + m*v_ss/(T*F_res) for the rope and its counterparts for boom and torque. "
+             f"Verified by CVODES over [0, T + {o['verified_window_s'] - T:.4g} s].", "",
+             "| quantity | abrupt start | optimal | gap to bound | lower bound |"
+             + (f" {k['points']}-point table |" if k else ""),
+             "|---|---|---|---|---|" + ("---|" if k else "")]
+    for n in LOADS_ORDER:
+        row = (f"| {n} | {b['overload'][n]:.4f} | {o['overload'][n]:.4f} | {o['gap_percent'][n]:+.2f}% | "
+               f"{o['lower_bound'][n]:.4f} |")
+        if k:
+            row += f" {k['overload'][n]:.4f} |"
+        lines.append(row)
+    lines += ["", "| quantity | abrupt: peak | optimal: peak | exact steady | abrupt: settle | optimal: settle |",
+              "|---|---|---|---|---|---|"]
+    for n in REPORTED:
+        st_b, st_o = b["settle_time_s"].get(n), o["settle_time_s"].get(n)
+        lines.append(f"| {n} | {b['peak'][n]:.5g} | {o['peak'][n]:.5g} | {b['steady'][n]:.5g} | "
+                     f"{'-' if st_b is None else f'{st_b:.3f} s'} | {'-' if st_o is None else f'{st_o:.3f} s'} |")
+    s = o["solver"]
+    lines += ["", f"Solver: Ipopt {s['status']} in {s['iterations']} iterations.",
+              f"Largest excess of a verified peak over the optimiser's own: "
+              f"{o['verification']['max_excess_percent']:+.3f}%."]
+    if o["verification"]["refinements"]:
+        lines += ["", "**Refined:** " + "; ".join(o["verification"]["refinements"])]
+    if k:
+        lines += ["", f"The {k['points']}-point breakpoint table hands over to the motor characteristic at T with "
+                  "a continuous torque but not at the steady state, so the lower bound (which assumes the steady "
+                  "state at T) does not bind it; its overloads are verified the same way."]
+    return "\n".join(lines) + "\n"
+
+
+LOADS_ORDER = ("rope_tension_N", "boom_force_N", "drive_torque_Nm")
