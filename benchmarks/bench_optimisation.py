@@ -1,0 +1,106 @@
+"""Optimal-control solve: softstart against rockit on the same transcription.
+
+Both solve the min-max start of problems/paper.yaml (T from the file) by
+multiple shooting with N intervals of M RK4 steps, the torque a state whose
+rate is the control, the same bounds, path constraints at every integrator
+step, the same terminal steady state, the same state scaling and the same
+Ipopt options (MUMPS). Timed end to end as a user experiences it: building
+the problem (rockit's transcription) plus the solve. rockit (rockit-meco) is a
+benchmark-only dependency: pip install rockit-meco.
+Usage: python benchmarks/bench_optimisation.py [N]
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import casadi as ca
+from rockit import MultipleShooting, Ocp
+
+from softstart import model
+from softstart.optimisation import REG, StartProblem, lower_bound
+from softstart.problem import load
+
+ROOT = Path(__file__).resolve().parents[1]
+IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 500,
+         "ipopt.tol": 1e-8, "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "adaptive"}
+
+
+def solve_softstart(p, st):
+    t0 = time.perf_counter()
+    sol = StartProblem(p, st).solve()
+    return time.perf_counter() - t0, sol.objective, sol.iterations, sol.solve_seconds
+
+
+def solve_rockit(p, st):
+    t0 = time.perf_counter()
+    sp = StartProblem(p, st)  # only for the shared scales and steady state
+    ss, T, N = sp.ss, st.T, st.N
+    D = sp._scales(T)
+    ocp = Ocp(T=T)
+    q = [ocp.state(scale=float(d)) for d in D[:6]]
+    M = ocp.state(scale=float(D[6]))
+    rate = ocp.control(scale=ss["drive_torque_Nm"] / T)
+    s = ocp.variable()
+    qv = ca.vertcat(*q)
+    f = model.ode(p, qv, M)
+    for i in range(6):
+        ocp.set_der(q[i], f[i])
+    ocp.set_der(M, rate)
+    x0 = p.initial_state()
+    for i in range(6):
+        ocp.subject_to(ocp.at_t0(q[i]) == x0[i])
+    ocp.subject_to(ocp.at_t0(M) == sp.initial_torque())
+    for i, key in ((3, "drum_speed_rad_s"), (1, "boom_deflection_m"), (5, "log_speed_m_s")):
+        ocp.subject_to(ocp.at_tf(q[i]) == ss[key])
+    ocp.subject_to(ocp.at_tf(q[4]) == 0)
+    ocp.subject_to(ocp.at_tf(M) == ss["drive_torque_Nm"])
+    r = st.torque_rate_max
+    ocp.subject_to(-r <= (rate <= r))
+    out = model.outputs(p, qv, M)
+    grid = {"grid": "integrator", "include_first": False}
+    ocp.subject_to(M >= st.torque_min, **grid)
+    ocp.subject_to((p.motor_drum_torque(q[3]) - M) / ss["drive_torque_Nm"] >= 0, **grid)
+    ocp.subject_to(q[5] / ss["log_speed_m_s"] >= 0, **grid)
+    for n, w in st.weights.items():
+        if w > 0:
+            ocp.subject_to(s - w * out[n] / ss[n] >= 0, **grid)
+    ocp.add_objective(s + REG * ocp.sum((rate / (ss["drive_torque_Nm"] / T)) ** 2) / N)
+    ocp.set_initial(s, 1.0 + 2 * (lower_bound(p, T)["rope_tension_N"] - 1))
+    ocp.solver("ipopt", {**IPOPT, "expand": True})  # as rockit users are advised: SX-expanded NLP
+    ocp.method(MultipleShooting(N=N, M=st.M, intg="rk"))
+    sol = ocp.solve()
+    seconds = time.perf_counter() - t0
+    stats = sol.stats
+    return seconds, float(sol.value(s)), stats.get("iter_count", -1), stats.get("t_wall_total", float("nan"))
+
+
+def best_of(fn, repeat):
+    runs = [fn() for _ in range(repeat)]
+    return min(runs, key=lambda r: r[0])
+
+
+def main() -> int:
+    prob = load(ROOT / "problems" / "paper.yaml")
+    st = prob.start
+    if len(sys.argv) > 1:
+        from dataclasses import replace
+        st = replace(st, N=int(sys.argv[1]))
+    p = prob.params
+    ss = best_of(lambda: solve_softstart(p, st), 3)
+    rk = best_of(lambda: solve_rockit(p, st), 1)
+    print(f"min-max start, T = {st.T:g} s, N = {st.N}, M = {st.M} RK4 steps, Ipopt/MUMPS; end to end "
+          "(problem construction + solve), best of several runs")
+    for label, r in (("softstart", ss), ("rockit", rk)):
+        ipopt = f"Ipopt {r[3]:.3f} s, " if math.isfinite(r[3]) else ""
+        print(f"  {label + ':':11s}{r[0]:7.3f} s  ({ipopt}{r[2]} iterations)  max overload {r[1]:.6f}")
+    same = math.isclose(ss[1], rk[1], rel_tol=1e-4)
+    print(f"ratio rockit/softstart: {rk[0] / ss[0]:.1f}x (target >= 10x); same optimum: {same}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

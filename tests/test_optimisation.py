@@ -1,0 +1,163 @@
+"""The optimal soft start: bound, verification, export, shortest start, infeasibility."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from softstart.cli import main
+from softstart.optimisation import StartInfeasible, StartProblem, lower_bound, solve_start
+from softstart.reports import profile_csv
+from softstart.simulation import LOADS
+
+MINMAX = ("rope_tension_N", "boom_force_N")
+
+
+@pytest.fixture(scope="session")
+def optimal_1s(paper):
+    return solve_start(paper.params, replace(paper.start, T=1.0))
+
+
+@pytest.fixture(scope="session")
+def run_out(tmp_path_factory, paper):
+    out = tmp_path_factory.mktemp("run") / "paper"
+    assert main(["run", str(paper.source), "--out", str(out)]) == 0
+    return out
+
+
+def test_lower_bound_matches_notes(paper):
+    # shared/model-notes.md: about 1.173 at T = 0.5 s, 1.087 at 1 s, 1.043 at 2 s
+    for T, notes in ((0.5, 1.173), (1.0, 1.087), (2.0, 1.043)):
+        assert lower_bound(paper.params, T)["rope_tension_N"] == pytest.approx(notes, abs=6e-4)
+
+
+@pytest.mark.parametrize("T, within", [(1.0, 0.02), (2.0, 0.01)])
+def test_verified_overloads_close_to_lower_bound(paper, optimal_1s, T, within):
+    sol, tr = optimal_1s if T == 1.0 else solve_start(paper.params, replace(paper.start, T=T))
+    lb = lower_bound(paper.params, T)
+    for n in MINMAX:
+        assert lb[n] <= tr.overload(n) <= lb[n] * (1 + within), n
+
+
+def test_solution_never_beats_lower_bound(paper, optimal_1s):
+    for T in (0.5, 1.0, 3.0):
+        sol, tr = optimal_1s if T == 1.0 else solve_start(paper.params, replace(paper.start, T=T))
+        lb = lower_bound(paper.params, T)
+        for n in LOADS:
+            assert tr.overload(n) >= lb[n] * (1 - 1e-9), (T, n)
+            assert sol.planned_overload()[n] >= lb[n] * (1 - 1e-9), (T, n)
+
+
+def test_resimulation_matches_optimiser(paper, optimal_1s):
+    sol, tr = optimal_1s
+    t, y = sol.sample("integrator")
+    ss = paper.params.steady
+    for n in ("rope_tension_N", "boom_force_N", "drive_torque_Nm", "drum_speed_rad_s", "log_speed_m_s"):
+        verified = np.interp(t, tr.t, tr[n])
+        assert np.max(np.abs(verified - y[n])) < 2e-3 * ss[n], n
+    planned = sol.planned_overload()
+    for n in LOADS:
+        assert tr.overload(n) == pytest.approx(planned[n], rel=5e-3)
+
+
+def test_sample_refine_agrees_with_integrator_grid(optimal_1s):
+    sol, _ = optimal_1s
+    t1, y1 = sol.sample("integrator")
+    t2, y2 = sol.sample("integrator", refine=4)
+    assert t2.size == 4 * (t1.size - 1) + 1
+    assert np.allclose(y2["rope_tension_N"][::4], y1["rope_tension_N"], rtol=1e-4)
+    tc, yc = sol.sample("control")
+    assert tc.size == sol.N + 1 and np.allclose(yc["drive_torque_Nm"], sol.torque)
+
+
+def test_ends_at_exact_steady_state(paper, optimal_1s):
+    sol, tr = optimal_1s
+    ss = paper.params.steady
+    k = int(np.argmin(np.abs(tr.t - sol.T)))
+    for n in ("drum_speed_rad_s", "log_speed_m_s", "rope_tension_N", "boom_force_N", "drive_torque_Nm"):
+        assert tr[n][k] == pytest.approx(ss[n], rel=2e-3), n  # the steep characteristic amplifies speed errors
+    # and stays there after the handover to the motor characteristic
+    after = tr.t > sol.T + 0.01
+    assert np.max(np.abs(tr["rope_tension_N"][after] / ss["rope_tension_N"] - 1)) < 2e-3
+
+
+def test_exported_profile_respects_envelope_and_rate(paper, run_out):
+    p, st = paper.params, paper.start
+    rows = np.genfromtxt(run_out / "profile.csv", delimiter=",", names=True)
+    t, M = rows["t_s"], rows["drum_torque_Nm"]
+    assert t[0] == 0.0 and t[-1] == pytest.approx(st.T) and np.allclose(np.diff(t), st.export_period)
+    assert np.all(M >= st.torque_min - 1e-9)
+    char = p.motor_drum_torque(rows["drum_speed_rad_s"])
+    assert np.all(M <= char * (1 + 1e-9))
+    assert np.all(rows["characteristic_fraction"] <= 1 + 1e-9)
+    assert np.max(np.abs(np.diff(M) / np.diff(t))) <= st.torque_rate_max * (1 + 1e-6)
+    assert np.allclose(rows["motor_torque_Nm"] * p.i_w * p.eta, M)
+    bp = np.genfromtxt(run_out / "profile_breakpoints.csv", delimiter=",", names=True)
+    assert bp.size == st.breakpoints
+    assert np.max(np.abs(np.diff(bp["drum_torque_Nm"]) / np.diff(bp["t_s"]))) <= st.torque_rate_max * (1 + 1e-6)
+
+
+def test_summary_optimal_contract(run_out):
+    s = json.loads((run_out / "summary.json").read_text())
+    b, o = s["baseline"], s["optimal"]
+    for key in ("peak", "steady", "overload", "settle_time_s"):
+        assert o[key].keys() == b[key].keys()
+    assert o["lower_bound"].keys() == set(LOADS) and o["gap_percent"].keys() == set(LOADS)
+    assert {"status", "iterations", "seconds"} <= o["solver"].keys()
+    assert o["start_time_s"] == 1.0
+    for n in MINMAX:
+        assert o["overload"][n] < b["overload"][n] / 2
+        assert o["gap_percent"][n] == pytest.approx(100 * (o["overload"][n] / o["lower_bound"][n] - 1))
+    assert len(s["breakpoints"]["t_s"]) == 8
+    assert (run_out / "comparison.md").read_text().count("|") > 20
+
+
+def _drop_timings(summary):
+    for blk in ("optimal", "breakpoints"):
+        summary[blk]["solver"].pop("seconds")
+        summary[blk]["solver"].pop("build_seconds", None)
+    summary["problem"].pop("source")
+    return summary
+
+
+def test_run_regenerates_committed_results(run_out):
+    from test_cli import ROOT, _close
+    new = _drop_timings(json.loads((run_out / "summary.json").read_text()))
+    committed = _drop_timings(json.loads((ROOT / "results" / "paper" / "summary.json").read_text()))
+    _close(new, committed)
+    for name in ("profile.csv", "profile_breakpoints.csv", "comparison.md", "table1.md"):
+        assert (run_out / name).read_text() == (ROOT / "results" / "paper" / name).read_text(), name
+
+
+def test_run_is_deterministic(paper, run_out, tmp_path):
+    out = tmp_path / "again"
+    assert main(["run", str(paper.source), "--out", str(out)]) == 0
+    for name in ("profile.csv", "profile_breakpoints.csv", "timeseries.csv", "optimal_timeseries.csv"):
+        assert (out / name).read_bytes() == (run_out / name).read_bytes(), name
+    a, b = (_drop_timings(json.loads((d / "summary.json").read_text())) for d in (run_out, out))
+    assert a == b
+
+
+def test_shortest_start_meets_caps(paper):
+    caps = {"rope_tension_N": 1.15}
+    st = replace(paper.start, objective="shortest", caps=caps)
+    sol, tr = solve_start(paper.params, st)
+    assert tr.overload("rope_tension_N") <= 1.15
+    # and it is short: the lower bound says no start under T* can meet the cap
+    lb = lower_bound(paper.params, sol.T)["rope_tension_N"]
+    assert lb <= 1.15
+    assert sol.T < 1.25 * StartProblem(paper.params, st).shortest_bound()
+
+
+def test_too_short_start_is_infeasible_with_shortest_time(paper, paper_copy, tmp_path, capsys):
+    with pytest.raises(StartInfeasible):
+        StartProblem(paper.params, replace(paper.start, T=0.1)).solve()
+    text = paper_copy.read_text().replace("T_s: 1.0 ", "T_s: 0.1 ")
+    paper_copy.write_text(text)
+    out = tmp_path / "out"
+    assert main(["run", str(paper_copy), "--out", str(out)]) == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "infeasible" in err and "shortest feasible start" in err
+    assert "start.T_s" in err and "Traceback" not in err
+    assert not out.exists()
