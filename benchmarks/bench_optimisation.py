@@ -21,12 +21,11 @@ import casadi as ca
 from rockit import MultipleShooting, Ocp
 
 from softstart import model
+from softstart.optimisation import IPOPT_OPTIONS as IPOPT
 from softstart.optimisation import REG, StartProblem, lower_bound
 from softstart.problem import load
 
 ROOT = Path(__file__).resolve().parents[1]
-IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 500,
-         "ipopt.tol": 1e-8, "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "adaptive"}
 
 
 def solve_softstart(p, st):

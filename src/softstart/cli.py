@@ -2,6 +2,7 @@
 
 Exit codes: 0 done, 2 bad input (one line on stderr, nothing written),
 3 the optimal start is infeasible, 4 the solver failed otherwise.
+SOFTSTART_DEBUG=1 shows the traceback of a numerical failure instead.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import signal
 import shutil
 import sys
 from pathlib import Path
@@ -37,7 +39,10 @@ class Failure(Exception):
 def atomic_dir(target: Path):
     """Yield a fresh folder beside ``target``; move it into place only on success."""
     target = Path(target)
+    if target.exists() and not target.is_dir():
+        raise Failure(f"{target}: --out: expected a folder, found a file", EXIT_BAD_INPUT)
     target.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale(target)
     tmp = target.parent / f".{target.name}.partial-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
@@ -51,6 +56,25 @@ def atomic_dir(target: Path):
         target.rename(old)
     tmp.rename(target)
     shutil.rmtree(old, ignore_errors=True)
+
+
+def _remove_stale(target: Path) -> None:
+    """Remove partial folders that killed runs (SIGKILL, power loss) left beside ``target``."""
+    for d in target.parent.glob(f".{target.name}.*-*"):
+        kind, _, pid = d.name.rpartition("-")
+        if not (kind.endswith(".partial") or kind.endswith(".old")) or not pid.isdigit():
+            continue
+        try:
+            os.kill(int(pid), 0)
+            continue  # its run is still going
+        except ProcessLookupError:
+            shutil.rmtree(d, ignore_errors=True)
+        except PermissionError:
+            continue
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt  # unwind, so that partial results are removed
 
 
 def baseline(problem):
@@ -188,6 +212,7 @@ def main(argv=None) -> int:
         sp.add_argument("problem", help="problem file (YAML)")
         sp.add_argument("--out", help="results folder (default: results/<problem name>)")
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         problem = load(args.problem)
         out = Path(args.out) if args.out else Path("results") / problem.name
@@ -201,6 +226,18 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("softstart: interrupted; previous results left untouched", file=sys.stderr)
         return 130
+    except RuntimeError as e:  # CasADi: an integrator or solver that gave up
+        if os.environ.get("SOFTSTART_DEBUG"):
+            raise
+        first = " ".join(str(e).split())[:300]
+        print(f"softstart: error: {args.problem}: the numerical solution failed ({first}); check the "
+              "problem's parameters and simulation tolerances", file=sys.stderr)
+        return EXIT_SOLVER
+    except OSError as e:
+        print(f"softstart: error: cannot write results: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0
 
 

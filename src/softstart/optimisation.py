@@ -25,12 +25,15 @@ import numpy as np
 from . import model
 from .drives import TorqueProfile
 from .parameters import Parameters
-from .problem import StartSettings
+from .problem import MAX_START_S, StartSettings
 from .simulation import LOADS, SimulationSettings, Simulator, Trajectory
 
 NX = 7  # [beta, u, x, beta_dot, u_dot, x_dot, M]
 REG = 1e-6  # weight of the smoothing term on the (scaled) torque rate
 VERIFY_TOL = 0.005  # a verified peak may exceed the optimiser's by at most 0.5 %
+# MUMPS, sequential, fixed options and a fixed initial guess: the same input gives the same iterates
+IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 500,
+                 "ipopt.tol": 1e-8, "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "adaptive"}
 POST_WINDOW = 1.0  # [s] after the handover kept in a breakpoint table's min-max
 CAP_MARGIN = 1e-3  # caps are imposed 0.1 % tighter, so that verified peaks meet them
 LOAD_OF = {"drive_torque_Nm": lambda p, x: x[6],
@@ -254,9 +257,7 @@ class StartProblem:
         n_cont = n_eq
         w = ca.vertcat(ca.vec(Xs), Us, z)
         f = z + REG * ca.sumsqr(Us) / Us.numel()
-        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 500,
-                "ipopt.tol": 1e-8, "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "adaptive"}
-        solver = ca.nlpsol("softstart_ocp", "ipopt", {"x": w, "f": f, "g": g_all}, opts)
+        solver = ca.nlpsol("softstart_ocp", "ipopt", {"x": w, "f": f, "g": g_all}, dict(IPOPT_OPTIONS))
         lbg = np.zeros(g_all.numel())
         ubg = np.concatenate([np.zeros(n_cont), np.full(g_all.numel() - n_cont, np.inf)])
         return solver, D, rate_scale, lbg, ubg, len(groups)
@@ -277,7 +278,7 @@ class StartProblem:
         lbX, ubX = lbX / D[:, None], ubX / D[:, None]
         r = st.torque_rate_max / rate_scale
         if free_T:
-            z_lb, z_ub = 1e-3, 100.0 / T_ref
+            z_lb, z_ub = 1e-3, MAX_START_S / T_ref
         else:
             z_lb, z_ub = 0.0, np.inf
         lbx = np.concatenate([lbX.ravel(order="F"), np.full(n_u, -r), [z_lb]])
@@ -323,6 +324,9 @@ class StartProblem:
         T_ref = T
         if free_T:
             T_ref = max(T, self.shortest_bound())
+            if T_ref > MAX_START_S:
+                raise StartInfeasible(f"the caps {self.settings.caps} need a start longer than "
+                                      f"{MAX_START_S:g} s by the lower bound alone")
         self.n_post = 0 if self.knots is None else int(round(min(st.settle_window, POST_WINDOW) / (T_ref / st.N)))
         t0 = time.perf_counter()
         solver, D, rate_scale, lbg, ubg, n_u = self._build(free_T, T_ref)

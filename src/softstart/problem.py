@@ -21,8 +21,26 @@ from .simulation import LOADS, SimulationSettings
 REQUIRED = object()
 
 
+class _DuplicateKey(yaml.MarkedYAMLError):
+    pass
+
+
 class _Loader(yaml.SafeLoader):
-    """Safe YAML loader that reads ``4.082e5`` and ``1e6`` as numbers (as YAML 1.2 does)."""
+    """Safe YAML loader that reads ``4.082e5`` and ``1e6`` as numbers (as YAML 1.2 does)
+    and refuses a key given twice in one mapping (plain YAML keeps the last silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                dup = key in seen
+            except TypeError:  # an unhashable key: let the base class say so
+                break
+            if dup:
+                raise _DuplicateKey(problem=f"key '{key}' given twice", problem_mark=key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 _Loader.add_implicit_resolver(
@@ -39,7 +57,7 @@ class ProblemError(ValueError):
         if got is not REQUIRED:
             shown = repr(got)
             msg += f", got {shown if len(shown) <= 60 else shown[:57] + '...'}"
-        super().__init__(msg)
+        super().__init__(" ".join(msg.split()))  # always one line
 
 
 @dataclass(frozen=True)
@@ -90,13 +108,13 @@ SCHEMA: dict[str, dict[str, Field] | Field] = {
               "eta": Field(check=UNIT_OPEN), "omega_0_rad_s": Field(check=POS),
               "omega_n_rad_s": Field(check=POS), "M_n_Nm": Field(check=POS), "M_p_Nm": Field(check=POS),
               "motor_displacement_m3_rev": Field(check=POS, default=None)},
-    "initial": {"S_k0_N": Field("tension", check=NONNEG, default="holding")},
+    "initial": {"S_k0_N": Field("tension", check=NONNEG, default=None)},  # None: holding
     "simulation": {"t_end_s": Field(check=POS, default=12.0), "dt_out_s": Field(check=POS, default=1e-3),
                    "rtol": Field(check=_interval(0.0, 1e-3, hi_open=False), default=1e-9),
                    "atol": Field(check=POS, default=1e-10)},
     "start": {"objective": Field("choice", default="minmax", choices=("minmax", "shortest")),
               "T_s": Field(check=POS, default=1.0),
-              "N": Field("int", check=Check(lambda v: v >= 10, "an integer >= 10"), default=100),
+              "N": Field("int", check=Check(lambda v: 10 <= v <= 2000, "an integer in [10, 2000]"), default=100),
               "M": Field("int", check=Check(lambda v: 1 <= v <= 50, "an integer in [1, 50]"), default=4),
               "weights": Field("loads", check=NONNEG,
                                default={"rope_tension_N": 1.0, "boom_force_N": 1.0, "drive_torque_Nm": 0.0}),
@@ -107,6 +125,9 @@ SCHEMA: dict[str, dict[str, Field] | Field] = {
               "export_period_s": Field(check=POS, default=0.01),
               "breakpoints": Field("int", check=Check(lambda v: v >= 2, "an integer >= 2"), default=8)},
 }
+MAX_SAMPLES = 2_000_000   # output samples of one time series
+MAX_START_S = 100.0       # longest start the optimiser is asked for [s]
+SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
 SECTIONS_OPTIONAL = {"name", "description", "site", "initial", "simulation", "start"}
 ROPE_GEOMETRY = ("E_k_Pa", "d_m", "L_k_m")
 BOOM_REDUCED = ("m_n_kg", "c_n_N_per_m")
@@ -275,6 +296,10 @@ def parse(data, file="<problem>") -> Problem:
                            f"(F0 + m*g*sin(lambda) = {p.F_res:.4g} N is not positive)", sec["site"]["lambda_rad"])
     hold = p.r * p.S_st
     start_torque = p.motor_drum_torque(0.0)
+    if p.K <= 0:
+        raise ProblemError(file, "drive.M_n_Nm", "a nominal torque above M_p*(1 - omega_n/omega_0) = "
+                           f"{p.M_p * (1 - p.omega_n / p.omega_0):.4g} N*m, so that the characteristic is a "
+                           "downward parabola (K > 0)", p.M_n)
     if not start_torque > hold:
         raise ProblemError(file, "drive.M_p_Nm", f"a starting torque that can hold the log: M_p*i_w*eta = "
                            f"{start_torque:.4g} N*m at the drum, must exceed r*S_st = {hold:.4g} N*m", p.M_p)
@@ -282,6 +307,10 @@ def parse(data, file="<problem>") -> Problem:
     if sim["dt_out_s"] > sim["t_end_s"] / 10:
         raise ProblemError(file, "simulation.dt_out_s",
                            f"an output period at most t_end_s/10 = {sim['t_end_s'] / 10:g} s", sim["dt_out_s"])
+    if sim["t_end_s"] / sim["dt_out_s"] > MAX_SAMPLES:
+        raise ProblemError(file, "simulation.dt_out_s", f"at most {MAX_SAMPLES:.0e} output samples: "
+                           f"a period of at least t_end_s/{MAX_SAMPLES:.0e} = {sim['t_end_s'] / MAX_SAMPLES:.3g} s",
+                           sim["dt_out_s"])
     st = sec["start"]
     if st["torque_min_Nm"] > p.r * p.S_initial:
         raise ProblemError(file, "start.torque_min_Nm", f"a minimum torque at most the initial holding torque "
@@ -293,12 +322,25 @@ def parse(data, file="<problem>") -> Problem:
     if st["export_period_s"] > st["T_s"]:
         raise ProblemError(file, "start.export_period_s", f"a period at most T_s = {st['T_s']:g} s",
                            st["export_period_s"])
+    if st["T_s"] / st["export_period_s"] > MAX_SAMPLES:
+        raise ProblemError(file, "start.export_period_s", f"at most {MAX_SAMPLES:.0e} samples over T_s",
+                           st["export_period_s"])
+    if st["breakpoints"] > st["N"] + 1:
+        raise ProblemError(file, "start.breakpoints", f"at most N + 1 = {st['N'] + 1} points", st["breakpoints"])
+    if st["T_s"] > MAX_START_S:
+        raise ProblemError(file, "start.T_s", f"a start of at most {MAX_START_S:g} s", st["T_s"])
+    if (st["T_s"] + st["settle_window_s"]) / min(1e-3, st["T_s"] / (st["N"] * st["M"])) > MAX_SAMPLES:
+        raise ProblemError(file, "start.settle_window_s", "a verification window (T_s + settle_window_s) of at "
+                           f"most {MAX_SAMPLES:.0e} samples of min(1 ms, T_s/(N*M))", st["settle_window_s"])
     start = StartSettings(objective=st["objective"], T=st["T_s"], N=st["N"], M=st["M"],
                           weights={k: st["weights"].get(k, 0.0) for k in LOADS}, caps=dict(st["caps"]),
                           torque_min=st["torque_min_Nm"], torque_rate_max=st["torque_rate_max_Nm_s"],
                           settle_window=st["settle_window_s"], export_period=st["export_period_s"],
                           breakpoints=st["breakpoints"])
     name = top["name"] or Path(str(file)).stem
+    if not SAFE_NAME.fullmatch(name):
+        raise ProblemError(file, "name", "a plain name for the results folder (letters, digits, '.', '_', '-', "
+                           "not starting with '.')", name)
     return Problem(name=name, source=str(file), description=top["description"], params=p,
                    simulation=SimulationSettings(t_end=sim["t_end_s"], dt_out=sim["dt_out_s"],
                                                  rtol=sim["rtol"], atol=sim["atol"]),
@@ -307,6 +349,11 @@ def parse(data, file="<problem>") -> Problem:
 
 def load(path) -> Problem:
     """Read and validate a YAML problem file."""
+    return parse(read(path), Path(path))
+
+
+def read(path):
+    """The decoded YAML document of a problem file (not yet validated)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -321,4 +368,4 @@ def load(path) -> Problem:
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "(syntax)"
         what = getattr(e, "problem", None) or "valid YAML"
         raise ProblemError(path, where, f"valid YAML ({what})") from None
-    return parse(data, path)
+    return data

@@ -1,0 +1,2 @@
+# softstart bad problem: an empty file
+# expect-key: (top level)

@@ -1,0 +1,4 @@
+# softstart bad problem: a list instead of a mapping
+# expect-key: (top level)
+- log
+- rope

@@ -1,0 +1,3 @@
+# softstart bad problem: not UTF-8 text
+# expect-key: (file)
+name: café

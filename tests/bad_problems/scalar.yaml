@@ -1,0 +1,3 @@
+# softstart bad problem: a plain string
+# expect-key: (top level)
+just some text

@@ -1,0 +1,87 @@
+"""Atomic outputs: an interrupted or killed run leaves the previous results untouched."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import softstart.cli as cli
+
+PAPER = Path(__file__).resolve().parents[1] / "problems" / "paper.yaml"
+
+
+@pytest.fixture
+def previous(tmp_path):
+    target = tmp_path / "results" / "paper"
+    target.mkdir(parents=True)
+    (target / "summary.json").write_text('{"previous": true}\n')
+    return target
+
+
+def leftovers(target: Path):
+    return sorted(p.name for p in target.parent.iterdir() if p.name != target.name)
+
+
+def test_interrupt_while_writing_in_process(previous, monkeypatch, capsys):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "table1", interrupted)  # half of the files are written by then
+    assert cli.main(["simulate", str(PAPER), "--out", str(previous)]) == 130
+    assert "previous results left untouched" in capsys.readouterr().err
+    assert [p.name for p in previous.iterdir()] == ["summary.json"]
+    assert (previous / "summary.json").read_text() == '{"previous": true}\n'
+    assert leftovers(previous) == []
+
+
+def _start(target: Path):
+    return subprocess.Popen([sys.executable, "-m", "softstart.cli", "simulate", str(PAPER), "--out", str(target)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_partial(proc, target: Path, timeout=60.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if any(p.name.startswith(f".{target.name}.partial-") for p in target.parent.iterdir()):
+            return True
+        if proc.poll() is not None:
+            return False
+        time.sleep(0.005)
+    return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_during_a_real_run(previous, sig):
+    proc = _start(previous)
+    assert _wait_for_partial(proc, previous), "the run never started writing"
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert (previous / "summary.json").read_text() == '{"previous": true}\n'
+    assert [p.name for p in previous.iterdir()] == ["summary.json"]
+    assert leftovers(previous) == []
+
+
+def test_killed_run_leaves_previous_and_next_run_cleans_up(previous):
+    proc = _start(previous)
+    assert _wait_for_partial(proc, previous)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert (previous / "summary.json").read_text() == '{"previous": true}\n'
+    stale = leftovers(previous)
+    assert len(stale) == 1 and stale[0].startswith(".paper.partial-")
+    assert cli.main(["simulate", str(PAPER), "--out", str(previous)]) == 0
+    assert leftovers(previous) == []
+    assert "baseline" in (previous / "summary.json").read_text()
+
+
+def test_partial_folder_of_a_live_run_is_kept(previous):
+    live = previous.parent / f".paper.partial-{os.getpid()}"
+    live.mkdir()
+    cli._remove_stale(previous)
+    assert live.exists()
