@@ -2,6 +2,7 @@
 
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,11 +20,22 @@ def optimal_1s(paper):
     return solve_start(paper.params, replace(paper.start, T=1.0))
 
 
+PROBLEMS = sorted((Path(__file__).resolve().parents[1] / "problems").glob("*.yaml"))
+_RUNS = {}
+
+
+def run_problem(tmp_path_factory, path: Path) -> Path:
+    """``softstart run`` on a committed problem, once per session."""
+    if path.stem not in _RUNS:
+        out = tmp_path_factory.mktemp("run") / path.stem
+        assert main(["run", str(path), "--out", str(out)]) == 0
+        _RUNS[path.stem] = out
+    return _RUNS[path.stem]
+
+
 @pytest.fixture(scope="session")
 def run_out(tmp_path_factory, paper):
-    out = tmp_path_factory.mktemp("run") / "paper"
-    assert main(["run", str(paper.source), "--out", str(out)]) == 0
-    return out
+    return run_problem(tmp_path_factory, Path(paper.source))
 
 
 def test_lower_bound_matches_notes(paper):
@@ -121,13 +133,17 @@ def _drop_timings(summary):
     return summary
 
 
-def test_run_regenerates_committed_results(run_out):
+@pytest.mark.parametrize("path", PROBLEMS, ids=[p.stem for p in PROBLEMS])
+def test_run_regenerates_committed_results(tmp_path_factory, path):
     from test_cli import ROOT, _close
-    new = _drop_timings(json.loads((run_out / "summary.json").read_text()))
-    committed = _drop_timings(json.loads((ROOT / "results" / "paper" / "summary.json").read_text()))
+    out = run_problem(tmp_path_factory, path)
+    committed_dir = ROOT / "results" / path.stem
+    new = _drop_timings(json.loads((out / "summary.json").read_text()))
+    committed = _drop_timings(json.loads((committed_dir / "summary.json").read_text()))
     _close(new, committed)
     for name in ("profile.csv", "profile_breakpoints.csv", "comparison.md", "table1.md"):
-        assert (run_out / name).read_text() == (ROOT / "results" / "paper" / name).read_text(), name
+        assert (out / name).read_text() == (committed_dir / name).read_text(), name
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed_dir.iterdir())
 
 
 def test_run_is_deterministic(paper, run_out, tmp_path):

@@ -13,6 +13,7 @@ import os
 import signal
 import shutil
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from . import __version__
@@ -22,7 +23,7 @@ from .plots import overlay_figures, paper_figures
 from .problem import ProblemError, load
 from .reports import (breakpoints_csv, comparison, problem_block, profile_csv, table1, timeseries_csv,
                       to_json)
-from .simulation import LOADS, Simulator
+from .simulation import LOADS, simulate
 
 EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_SOLVER = 2, 3, 4
 
@@ -79,7 +80,7 @@ def _terminate(signum, frame):
 
 def baseline(problem):
     """Simulate the abrupt start of ``problem``; returns the trajectory."""
-    return Simulator(problem.params, AbruptStart(), problem.simulation).run()
+    return simulate(problem.params, AbruptStart.name, problem.simulation)
 
 
 def write_baseline(problem, tr, out: Path) -> dict:
@@ -130,7 +131,9 @@ def optimise(problem):
     for note in sol.refinements:
         print(f"softstart: WARNING: {note}", file=sys.stderr)
     try:
-        table, tr_table = solve_start(p, st, T=sol.T, knots=st.breakpoints, warm=sol)
+        # the table is for the start just found: min-max at its T, within the same caps
+        table, tr_table = solve_start(p, replace(st, objective="minmax", T=sol.T), knots=st.breakpoints,
+                                      warm=sol)
     except (StartInfeasible, SolverFailed) as e:
         raise Failure(f"{problem.source}: start.breakpoints: no {st.breakpoints}-point table found ({e}); "
                       "try more breakpoints", EXIT_SOLVER) from None

@@ -263,6 +263,7 @@ class StartProblem:
         return solver, D, rate_scale, lbg, ubg, len(groups)
 
     def _bounds(self, D, rate_scale, n_u, free_T, T_ref):
+        """Bounds: initial state, torque floor, steady state at T (not for tables), rate limit."""
         st, p, ss = self.settings, self.p, self.ss
         N = st.N
         lbX = np.full((NX, N + self.n_post + 1), -np.inf)
@@ -285,7 +286,9 @@ class StartProblem:
         ubx = np.concatenate([ubX.ravel(order="F"), np.full(n_u, r), [z_ub]])
         return lbx, ubx
 
-    def _guess(self, D, rate_scale, n_u, T, T_ref, free_T, warm: OptimalStart | None):
+    def _guess(self, D, rate_scale, T_ref, free_T, warm: OptimalStart | None):
+        """Initial guess: the ``warm`` solution, or smooth speed ramps to the steady state."""
+        T = T_ref
         p, ss, N = self.p, self.ss, self.settings.N
         if warm is not None and warm.N == N:
             X = warm.X[:N + 1].T
@@ -331,7 +334,7 @@ class StartProblem:
         t0 = time.perf_counter()
         solver, D, rate_scale, lbg, ubg, n_u = self._build(free_T, T_ref)
         lbx, ubx = self._bounds(D, rate_scale, n_u, free_T, T_ref)
-        w0 = self._guess(D, rate_scale, n_u, T_ref, T_ref, free_T, warm)
+        w0 = self._guess(D, rate_scale, T_ref, free_T, warm)
         build = time.perf_counter() - t0
         t0 = time.perf_counter()
         sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
@@ -356,10 +359,10 @@ class StartProblem:
 
     def shortest_bound(self) -> float:
         """Shortest T [s] the overload caps allow by the lower bound (0 without caps)."""
-        p, ss = self.p, self.ss
+        p = self.p
         T = 0.0
         for n, cap in self.settings.caps.items():
-            lb1 = lower_bound(p, 1.0)[n] - 1.0  # excess scales as 1/T (for S_k0 = S_st exactly)
+            lb1 = lower_bound(p, 1.0)[n] - 1.0  # every bound's excess over 1 scales exactly as 1/T
             if cap > 1 and lb1 > 0:
                 T = max(T, lb1 / (cap - 1.0))
         return T

@@ -34,6 +34,8 @@ SYMBOLS: dict[str, tuple[str, str, str, str]] = {
     "M_n": ("M_n", "drive.M_n_Nm", "N*m", "motor nominal torque"),
     "M_p": ("M_p", "drive.M_p_Nm", "N*m", "motor starting torque"),
     "S_k0": ("S_k0", "initial.S_k0_N", "N", "initial rope tension ('holding' = S_st)"),
+    "motor_displacement_m3_rev": ("-", "drive.motor_displacement_m3_rev", "m^3/rev",
+                                  "motor displacement, optional (for the pressure column)"),
 }
 
 

@@ -160,7 +160,6 @@ class Problem:
     params: Parameters
     simulation: SimulationSettings
     start: StartSettings
-    raw: dict
 
 
 def _fail_unknown(file, path, key, allowed):
@@ -344,7 +343,7 @@ def parse(data, file="<problem>") -> Problem:
     return Problem(name=name, source=str(file), description=top["description"], params=p,
                    simulation=SimulationSettings(t_end=sim["t_end_s"], dt_out=sim["dt_out_s"],
                                                  rtol=sim["rtol"], atol=sim["atol"]),
-                   start=start, raw=data)
+                   start=start)
 
 
 def load(path) -> Problem:

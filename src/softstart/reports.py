@@ -60,7 +60,7 @@ def _fmt_pct(v):
     return "-" if v is None else f"{v:+.1f}%"
 
 
-def _ours_peak(tr: Trajectory, name: str, row_label: str) -> float:
+def _ours_peak(tr: Trajectory, name: str) -> float:
     if name == "boom_speed_m_s":
         return tr.amplitude(name)
     return tr.peak(name)[1]
@@ -87,7 +87,7 @@ def table1(tr: Trajectory) -> str:
     ]
     reasons = []
     for label, name, scale, unit, pk, st, fac, stab, why in PAPER_TABLE1:
-        ours = _ours_peak(tr, name, label) * scale
+        ours = _ours_peak(tr, name) * scale
         ours_ss = ss[name] * scale if st is not None else None
         d_pk, d_ss = _pct(ours, pk), _pct(ours_ss, st)
         lines.append(f"| {label} | {unit} | {_fmt(pk)} | {_fmt(ours)} | {_fmt_pct(d_pk)} | {_fmt(st)} | "

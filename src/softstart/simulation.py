@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 
 from . import model
-from .drives import DriveLaw
+from .drives import DRIVES, DriveLaw
 from .drives.base import NUMPY
 from .parameters import Parameters
 
@@ -104,7 +104,7 @@ class Simulator:
         table = np.array([u for _, u in segs], dtype=float).reshape(len(segs), self.drive.n_u)
         return table[idx].T
 
-    def run(self, energy: bool = False, q0=None) -> "Trajectory":
+    def run(self, energy: bool = False) -> "Trajectory":
         t, q, u = self._sym
         tg = self.grid()
         dae = {"x": q, "t": t, "u": u, "ode": self._ode}
@@ -116,7 +116,7 @@ class Simulator:
         U_left = self.u_on(tg)
         U = np.zeros((self.drive.n_u, tg.size))
         U[:, 1:] = U_left[:, :-1]
-        x0 = np.asarray(self.p.initial_state() if q0 is None else q0, dtype=float)
+        x0 = np.asarray(self.p.initial_state(), dtype=float)
         # zero-copy call: CasADi writes the states straight into numpy buffers
         Q = np.zeros((tg.size, 6))
         W = np.zeros((tg.size, len(self.power_names))) if energy else None
@@ -290,7 +290,15 @@ class Trajectory:
         return out
 
 
-def simulate(p: Parameters, drive: DriveLaw, settings: SimulationSettings | None = None,
-             energy: bool = False) -> Trajectory:
-    """Simulate ``drive`` on the system ``p`` from the initial state of eq. (21)."""
+def simulate(p: Parameters, drive: DriveLaw | str = "abrupt", settings: SimulationSettings | None = None,
+             energy: bool = False, **law_options) -> Trajectory:
+    """Simulate a start-up law on the system ``p`` from the initial state of eq. (21).
+
+    ``drive``: a ``DriveLaw``, or a name in ``drives.DRIVES`` built with ``law_options``
+    (``simulate(p, "profile", times_s=..., torques_Nm=...)``).
+    """
+    if isinstance(drive, str):
+        if drive not in DRIVES:
+            raise ValueError(f"unknown drive law {drive!r}; known: {', '.join(DRIVES)}")
+        drive = DRIVES[drive](**law_options)
     return Simulator(p, drive, settings or SimulationSettings()).run(energy=energy)
