@@ -177,3 +177,26 @@ def test_too_short_start_is_infeasible_with_shortest_time(paper, paper_copy, tmp
     assert err.count("\n") == 1 and "infeasible" in err and "shortest feasible start" in err
     assert "start.T_s" in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_verification_excess_triggers_refinement(paper, monkeypatch):
+    from softstart import optimisation
+    monkeypatch.setattr(optimisation, "VERIFY_TOL", -1.0)  # every verification now "fails"
+    monkeypatch.setattr(optimisation, "MAX_REFINEMENTS", 1)
+    sol, tr = solve_start(paper.params, replace(paper.start, N=20, M=3))
+    assert sol.problem.settings.M == 6
+    assert len(sol.refinements) == 2
+    assert "refined to M = 6" in sol.refinements[0] and "still" in sol.refinements[1]
+
+
+def test_refinement_is_reported_loudly(paper_copy, tmp_path, capsys, monkeypatch):
+    from softstart import optimisation
+    monkeypatch.setattr(optimisation, "VERIFY_TOL", -1.0)
+    monkeypatch.setattr(optimisation, "MAX_REFINEMENTS", 1)
+    paper_copy.write_text(paper_copy.read_text().replace("N: 100 ", "N: 20 ").replace("M: 4 ", "M: 5 "))
+    out = tmp_path / "out"
+    assert main(["run", str(paper_copy), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("WARNING") == 2 and "refined to M = 10" in err
+    s = json.loads((out / "summary.json").read_text())["optimal"]["verification"]
+    assert len(s["refinements"]) == 2 and s["within_tolerance"] is False

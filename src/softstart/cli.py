@@ -156,6 +156,7 @@ def optimal_block(sol, tr) -> dict:
         "verified_window_s": float(tr.t[-1]),
         "verification": {
             "max_excess_percent": max(100.0 * (block["overload"][n] / planned[n] - 1.0) for n in LOADS),
+            "within_tolerance": sol.verified_within_tolerance,
             "tolerance_percent": 100.0 * VERIFY_TOL,
             "refinements": sol.refinements},
         "solver": {"status": sol.status, "iterations": sol.iterations, "seconds": sol.solve_seconds,

@@ -35,6 +35,8 @@ VERIFY_TOL = 0.005  # a verified peak may exceed the optimiser's by at most 0.5 
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 500,
                  "ipopt.tol": 1e-8, "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "adaptive"}
 POST_WINDOW = 1.0  # [s] after the handover kept in a breakpoint table's min-max
+POST_STEP = 0.5  # RK4 step times the fastest closed-loop |eigenvalue| after the handover
+MAX_REFINEMENTS = 3  # times the RK4 steps per interval may be doubled to pass verification
 CAP_MARGIN = 1e-3  # caps are imposed 0.1 % tighter, so that verified peaks meet them
 LOAD_OF = {"drive_torque_Nm": lambda p, x: x[6],
            "rope_tension_N": lambda p, x: model.outputs(p, x, x[6])["rope_tension_N"],
@@ -103,6 +105,7 @@ class OptimalStart:
     solve_seconds: float
     build_seconds: float
     refinements: list = field(default_factory=list)
+    verified_within_tolerance: bool | None = None  # set by solve_start
 
     @property
     def N(self) -> int:
@@ -137,10 +140,10 @@ class OptimalStart:
             t, X = t_nodes, self.X
             flag = np.append(handover, 1.0 if n_int > N else 0.0)
         elif grid == "integrator":
-            steps = self.problem.settings.M * refine
-            h = dt / steps
             rows, times, flags = [self.X[0]], [0.0], [0.0]
             for k in range(n_int):
+                steps = self.problem.settings.M * refine * (self.problem.post_substeps if handover[k] else 1)
+                h = dt / steps
                 f = lambda x, u, k=k: self.problem.f_aug(x, u, handover[k])  # noqa: E731
                 xs = _rk4_steps(f, ca.DM(self.X[k]), self.rate[k], h, steps)
                 rows += [np.array(x).ravel() for x in xs]
@@ -180,6 +183,8 @@ class StartProblem:
                                  [ca.vertcat(model.ode(p, q[:6], M_eff), (1 - flag) * rate)])
         self.ss = p.steady
         self.n_post = 0  # intervals after the handover at T inside the NLP (breakpoint tables only)
+        # RK4 sub-steps per profile step after the handover, where the characteristic's slope adds a fast pole
+        self.post_substeps = 1
 
     # --- helpers --------------------------------------------------------------
     def verify_settings(self, T: float) -> SimulationSettings:
@@ -206,11 +211,17 @@ class StartProblem:
         return [list(range(a, b)) for a, b in zip(self.knots[:-1], self.knots[1:])]
 
     # --- transcription ----------------------------------------------------------
-    def _interval(self, free_T: bool, D, rate_scale, weights, caps):
-        """SX function of one shooting interval: (x_k, x_k+1, rate, z, h) -> (defect, path terms)."""
+    def _interval(self, free_T: bool, D, rate_scale, weights, caps, handover: bool):
+        """SX function of one shooting interval: (x_k, x_k+1, rate, z, h) -> (defect, path terms).
+
+        ``h`` is the RK4 step of the profile; after the handover each step is cut into
+        ``post_substeps`` (the characteristic's fast pole), the path checked as often as before.
+        """
         p, ss, M = self.p, self.ss, self.settings.M
         xk, xn = ca.SX.sym("xk", NX), ca.SX.sym("xn", NX)
-        u, z, h, flag = ca.SX.sym("u"), ca.SX.sym("z"), ca.SX.sym("h"), ca.SX.sym("handover")
+        u, z, h = ca.SX.sym("u"), ca.SX.sym("z"), ca.SX.sym("h")
+        flag = 1.0 if handover else 0.0
+        k = self.post_substeps if handover else 1
         Dm = ca.DM(D)
 
         def path_terms(x):
@@ -225,11 +236,11 @@ class StartProblem:
                     terms.append(caps[n] * (1 - CAP_MARGIN) - ol)
             return terms
 
-        steps = _rk4_steps(lambda x, r: self.f_aug(x, r, flag), Dm * xk, u * rate_scale, h, M)
+        steps = _rk4_steps(lambda x, r: self.f_aug(x, r, flag), Dm * xk, u * rate_scale, h / k, M * k)
         path = []
-        for xj in steps[:-1] + [Dm * xn]:  # every RK4 step; the last one is the next node
+        for xj in steps[k - 1:-1:k] + [Dm * xn]:  # every (profile) RK4 step; the last is the next node
             path += path_terms(xj)
-        return ca.Function("interval", [xk, xn, u, z, h, flag], [xn - steps[-1] / Dm, ca.vertcat(*path)])
+        return ca.Function("interval", [xk, xn, u, z, h], [xn - steps[-1] / Dm, ca.vertcat(*path)])
 
     def _build(self, free_T: bool, T_ref: float):
         st, ss = self.settings, self.ss
@@ -239,20 +250,25 @@ class StartProblem:
         weights = {n: w for n, w in st.weights.items() if w > 0}
         groups = self._groups()
         n_int = N + self.n_post
-        F = self._interval(free_T, D, rate_scale, weights, st.caps).map(n_int)
         Xs = ca.MX.sym("X", NX, n_int + 1)
         Us = ca.MX.sym("U", len(groups))
         z = ca.MX.sym("z")  # s (min-max epigraph) or T / T_ref (shortest start)
         h = (z * T_ref if free_T else T_ref) / (N * M)
-        U_int = ca.horzcat(*[Us[g] for g, ks in enumerate(groups) for _ in ks], ca.MX.zeros(1, self.n_post))
-        flags = ca.DM([[0.0] * N + [1.0] * self.n_post])
-        defect, path = F(Xs[:, :-1], Xs[:, 1:], U_int, z, h, flags)
-        g_list = [ca.vec(defect)]
+        U_int = ca.horzcat(*[Us[g] for g, ks in enumerate(groups) for _ in ks])
+        F = self._interval(free_T, D, rate_scale, weights, st.caps, handover=False).map(N)
+        defect, path = F(Xs[:, :N], Xs[:, 1:N + 1], U_int, z, h)
+        defects, paths = [defect], [path]
+        if self.n_post:
+            F_post = self._interval(free_T, D, rate_scale, weights, st.caps, handover=True).map(self.n_post)
+            defect, path = F_post(Xs[:, N:-1], Xs[:, N + 1:], 0, z, h)
+            defects.append(defect)
+            paths.append(path)
+        g_list = [ca.vec(ca.horzcat(*defects))]
         if self.knots is not None:
             # handover: the profile ends on the characteristic, so the torque is continuous at T
             g_list.append((self.p.motor_drum_torque(D[3] * Xs[3, N]) - D[6] * Xs[6, N]) / ss["drive_torque_Nm"])
         n_eq = sum(g.numel() for g in g_list)
-        g_list.append(ca.vec(path))
+        g_list.append(ca.vec(ca.horzcat(*paths)))
         g_all = ca.vertcat(*g_list)
         n_cont = n_eq
         w = ca.vertcat(ca.vec(Xs), Us, z)
@@ -310,7 +326,8 @@ class StartProblem:
             U = np.diff(M)[[ks[0] for ks in self._groups()]] / (T / N)
             z = 1.0 if free_T else 1.0 + 2 * (lower_bound(p, T)["rope_tension_N"] - 1)
         if self.n_post:  # after the handover: roll the characteristic forward with RK4
-            h, M = T / N / self.settings.M, self.settings.M
+            M = self.settings.M * self.post_substeps
+            h = T / N / M
             cols, x = [], ca.DM(X[:, -1])
             for _ in range(self.n_post):
                 x = _rk4_steps(lambda xx, r: self.f_aug(xx, r, 1.0), x, 0.0, h, M)[-1]
@@ -331,6 +348,9 @@ class StartProblem:
                 raise StartInfeasible(f"the caps {self.settings.caps} need a start longer than "
                                       f"{MAX_START_S:g} s by the lower bound alone")
         self.n_post = 0 if self.knots is None else int(round(min(st.settle_window, POST_WINDOW) / (T_ref / st.N)))
+        if self.n_post:
+            h = T_ref / (st.N * st.M)
+            self.post_substeps = max(1, math.ceil(h * model.fastest_mode(self.p, closed_loop=True) / POST_STEP))
         t0 = time.perf_counter()
         solver, D, rate_scale, lbg, ubg, n_u = self._build(free_T, T_ref)
         lbx, ubx = self._bounds(D, rate_scale, n_u, free_T, T_ref)
@@ -393,8 +413,8 @@ def solve_start(p: Parameters, settings: StartSettings, T: float | None = None, 
     """Solve, re-simulate and refine until verified; returns (solution, verified trajectory).
 
     If a verified peak exceeds the optimiser's own by more than 0.5 %, the
-    problem is solved again with twice the RK4 steps per interval (up to 4
-    times); each such refinement is recorded in ``solution.refinements``.
+    problem is solved again with twice the RK4 steps per interval (up to
+    ``MAX_REFINEMENTS`` times); each refinement is recorded in ``solution.refinements``.
     ``knots``: restrict the torque to that many linear breakpoints (PLC ramp
     blocks), placed where the ``warm`` solution's torque bends most
     (``select_knots``), their torques optimised again.
@@ -404,16 +424,26 @@ def solve_start(p: Parameters, settings: StartSettings, T: float | None = None, 
     prob = StartProblem(p, settings, knots=knots)
     sol = prob.solve(T, warm=warm)
     notes = []
-    for _ in range(4):
+    for _ in range(MAX_REFINEMENTS + 1):
         tr = sol.verify()
         planned = sol.planned_overload()
         worst = max((tr.overload(n) / planned[n] - 1.0, n) for n in LOADS if settings.weights.get(n, 0) > 0
                     or n in settings.caps)
-        if worst[0] <= VERIFY_TOL:
+        within = worst[0] <= VERIFY_TOL
+        if within:
+            break
+        if len(notes) == MAX_REFINEMENTS:
+            notes.append(f"verified {worst[1]} peak still {100 * worst[0]:.2f}% above the optimiser's after "
+                         f"{MAX_REFINEMENTS} refinements: the reported (verified) overloads stand; try more "
+                         "intervals (start.N)")
             break
         notes.append(f"verified {worst[1]} peak {100 * worst[0]:.2f}% above the optimiser's with "
                      f"M = {prob.settings.M}; refined to M = {2 * prob.settings.M}")
         prob = StartProblem(p, replace(prob.settings, M=2 * prob.settings.M), knots=knots)
-        sol = prob.solve(sol.T, warm=sol)
+        try:
+            sol = prob.solve(sol.T, warm=sol)
+        except (StartInfeasible, SolverFailed):
+            sol = prob.solve(sol.T)  # the warm start can mislead Ipopt: once more from the smooth guess
     sol.refinements = notes
+    sol.verified_within_tolerance = within
     return sol, tr

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import yaml
 
+from .model import fastest_mode
 from .parameters import Parameters, boom_from_geometry, rope_stiffness
 from .simulation import LOADS, SimulationSettings
 
@@ -125,6 +126,7 @@ SCHEMA: dict[str, dict[str, Field] | Field] = {
               "export_period_s": Field(check=POS, default=0.01),
               "breakpoints": Field("int", check=Check(lambda v: v >= 2, "an integer >= 2"), default=8)},
 }
+RK4_STEP_RESOLUTION = 1.0  # largest RK4 step times the fastest mode's |eigenvalue|
 MAX_SAMPLES = 2_000_000   # output samples of one time series
 MAX_START_S = 100.0       # longest start the optimiser is asked for [s]
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
@@ -331,6 +333,12 @@ def parse(data, file="<problem>") -> Problem:
     if (st["T_s"] + st["settle_window_s"]) / min(1e-3, st["T_s"] / (st["N"] * st["M"])) > MAX_SAMPLES:
         raise ProblemError(file, "start.settle_window_s", "a verification window (T_s + settle_window_s) of at "
                            f"most {MAX_SAMPLES:.0e} samples of min(1 ms, T_s/(N*M))", st["settle_window_s"])
+    h_max = RK4_STEP_RESOLUTION / fastest_mode(p, closed_loop=False)
+    if st["T_s"] / (st["N"] * st["M"]) > h_max:
+        need = math.ceil(st["T_s"] / (st["N"] * h_max))
+        raise ProblemError(file, "start.M", f"at least {need} RK4 steps per interval (or more intervals N): the "
+                           f"step T_s/(N*M) must not exceed {h_max:.3g} s, {RK4_STEP_RESOLUTION:g}/omega of the "
+                           "fastest mode", st["M"])
     start = StartSettings(objective=st["objective"], T=st["T_s"], N=st["N"], M=st["M"],
                           weights={k: st["weights"].get(k, 0.0) for k in LOADS}, caps=dict(st["caps"]),
                           torque_min=st["torque_min_Nm"], torque_rate_max=st["torque_rate_max_Nm_s"],

@@ -105,32 +105,45 @@ class Simulator:
         return table[idx].T
 
     def run(self, energy: bool = False) -> "Trajectory":
-        t, q, u = self._sym
+        """Integrate over the output grid; CVODES restarts at each jump of the drive law."""
         tg = self.grid()
+        U_left = self.u_on(tg)  # U_left[:, k] acts on [t_k, t_{k+1})
+        Q = np.zeros((tg.size, 6))
+        W = np.zeros((tg.size, len(self.power_names))) if energy else None
+        Q[0] = self.p.initial_state()
+        cuts = [0] + [int(np.argmin(np.abs(tg - tj))) for tj in self.drive.discontinuities()
+                      if tg[0] < tj < tg[-1]] + [tg.size - 1]
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            self._integrate(tg[a:b + 1], U_left[:, a:b], Q[a:b + 1], None if W is None else W[a:b + 1])
+        if not np.all(np.isfinite(Q)):
+            raise RuntimeError("the integrator failed: non-finite states")
+        return Trajectory(self, tg, Q, U_left, W)
+
+    def _integrate(self, tg, U_left, Q, W) -> None:
+        """One CVODES run over ``tg`` from ``Q[0]``, writing states (and work) in place."""
+        t, q, u = self._sym
+        energy = W is not None
         dae = {"x": q, "t": t, "u": u, "ode": self._ode}
         if energy:
             dae["quad"] = self._power
         F = _cached(("sim", self._key, energy, tg.tobytes()),
-                    lambda: ca.integrator("sim", "cvodes", dae, 0.0, tg, self._opts()))
-        # Column k of u acts on (t_{k-1}, t_k]; column 0 is unused. U_left[:, k] acts on [t_k, t_{k+1}).
-        U_left = self.u_on(tg)
-        U = np.zeros((self.drive.n_u, tg.size))
-        U[:, 1:] = U_left[:, :-1]
-        x0 = np.asarray(self.p.initial_state(), dtype=float)
-        # zero-copy call: CasADi writes the states straight into numpy buffers
-        Q = np.zeros((tg.size, 6))
-        W = np.zeros((tg.size, len(self.power_names))) if energy else None
-        Uc = np.ascontiguousarray(U.T)
-        buf, call = F.buffer()
+                    lambda: ca.integrator("sim", "cvodes", dae, float(tg[0]), tg, self._opts()))
+        # CasADi applies column k of u on (t_{k-1}, t_k]; column 0 is unused
+        U = np.zeros((tg.size, self.drive.n_u))
+        U[1:] = U_left.T
+        x0 = Q[0].copy()
+        q_out = np.zeros((tg.size, 6))
+        w_out = np.zeros((tg.size, len(self.power_names))) if energy else None
+        buf, call = F.buffer()  # zero-copy: CasADi writes straight into the numpy buffers
         buf.set_arg(0, memoryview(x0))
-        buf.set_arg(3, memoryview(Uc))
-        buf.set_res(0, memoryview(Q))
+        buf.set_arg(3, memoryview(U))
+        buf.set_res(0, memoryview(q_out))
         if energy:
-            buf.set_res(2, memoryview(W))
+            buf.set_res(2, memoryview(w_out))
         call()
-        if not np.all(np.isfinite(Q)):
-            raise RuntimeError("the integrator failed: non-finite states")
-        return Trajectory(self, tg, Q, U_left, W)
+        Q[:] = q_out
+        if energy:
+            W[:] = w_out + W[0]
 
     def refiner(self, n: int):
         """``n`` parallel integrators over one grid interval each, in scaled time, fine output."""

@@ -34,6 +34,10 @@ class DriveLaw:
         """[(start time [s], u)], sorted; the last segment runs to the end."""
         return [(0.0, [])]
 
+    def discontinuities(self) -> list[float]:
+        """Times [s] where the torque may jump: the integrator restarts there."""
+        return []
+
     def cache_key(self) -> tuple:
         """Everything the torque expression depends on besides ``u`` (for caching integrators)."""
         return (type(self).__module__, type(self).__qualname__)

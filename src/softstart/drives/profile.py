@@ -44,5 +44,9 @@ class TorqueProfile(DriveLaw):
         segs.append((float(self.times[-1]), [1.0, 0.0, 0.0, float(self.times[-1])]))
         return segs
 
+    def discontinuities(self):
+        # at the handover the characteristic replaces the profile, which need not match it
+        return [float(self.times[-1])]
+
     def describe(self) -> str:
         return f"torque profile of {self.times.size} points over {self.T:g} s, then motor characteristic"
