@@ -122,6 +122,10 @@ def test_summary_optimal_contract(run_out):
         assert o["overload"][n] < b["overload"][n] / 2
         assert o["gap_percent"][n] == pytest.approx(100 * (o["overload"][n] / o["lower_bound"][n] - 1))
     assert len(s["breakpoints"]["t_s"]) == 8
+    # the optimum beats the conventional valve ramp of the same duration on what it minimises
+    assert s["ramp"]["overload"].keys() == o["overload"].keys()
+    for n in MINMAX:
+        assert o["overload"][n] < s["ramp"]["overload"][n]
     assert (run_out / "comparison.md").read_text().count("|") > 20
 
 

@@ -17,7 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from . import __version__
-from .drives import AbruptStart
+from .drives import AbruptStart, LinearRamp
 from .optimisation import VERIFY_TOL, SolverFailed, StartInfeasible, StartProblem, lower_bound, solve_start
 from .plots import overlay_figures, paper_figures
 from .problem import ProblemError, load
@@ -169,9 +169,17 @@ def optimal_block(sol, tr) -> dict:
     return block
 
 
+def valve_ramp(problem, T: float):
+    """The conventional start to compare with: the torque limit ramped linearly over T."""
+    p = problem.params
+    law = LinearRamp(T, p.r * p.S_initial, p.motor_drum_torque(0.0))
+    return law, simulate(p, law, StartProblem(p, problem.start).verify_settings(T))
+
+
 def cmd_run(problem, out: Path) -> None:
     tr_base = baseline(problem)
     sol, tr, table, tr_table = optimise(problem)
+    ramp, tr_ramp = valve_ramp(problem, sol.T)
     st = problem.start
     with atomic_dir(out) as tmp:
         summary = {"softstart_version": __version__, "problem": problem_block(problem),
@@ -183,14 +191,15 @@ def cmd_run(problem, out: Path) -> None:
                    "solver": {"status": table.status, "iterations": table.iterations,
                               "seconds": table.solve_seconds}}
         summary["breakpoints"] = k_block
+        summary["ramp"] = dict(tr_ramp.summary(), drive=ramp.describe())
         text, _ = profile_csv(tr, sol.T, st.export_period)
         (tmp / "profile.csv").write_text(text, encoding="utf-8")
         (tmp / "profile_breakpoints.csv").write_text(
             breakpoints_csv(problem.params, k_block["t_s"], k_block["drum_torque_Nm"]), encoding="utf-8")
         (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(tr), encoding="utf-8")
         o = summary["optimal"]
-        o["figures"] = overlay_figures({"abrupt start": tr_base, "optimal": tr,
-                                        f"{k_block['points']}-point table": tr_table}, tmp, sol.T,
+        o["figures"] = overlay_figures({"abrupt start": tr_base, f"valve ramp over {sol.T:.3g} s": tr_ramp,
+                                        "optimal": tr, f"{k_block['points']}-point table": tr_table}, tmp, sol.T,
                                        o["lower_bound"], o["gap_percent"], window=tr.t[-1])
         (tmp / "comparison.md").write_text(comparison(summary), encoding="utf-8")
         (tmp / "summary.json").write_text(to_json(summary), encoding="utf-8")

@@ -2,15 +2,20 @@
 
 The drive torque M [N*m] is a state whose rate (piecewise constant on N
 intervals) is the control, so M is continuous and piecewise linear. Each
-interval is integrated by M_steps fixed RK4 steps (SX, expanded); the path
-constraints (motor envelope, overload epigraph and caps, log not sliding
-back) hold at every RK4 step, not only at the shooting nodes. The start begins
-in the baseline's initial state with the drum held by M = r*S_k0, and ends at
-the exact steady state at T, where the motor's own characteristic takes over.
+interval is integrated by M fixed RK4 steps, written out as one SX function
+and mapped over the intervals of the NLP; the path constraints (motor
+envelope, overload epigraph and caps, log not sliding back) hold at every RK4
+step, not only at the shooting nodes. The start begins in the baseline's
+initial state with the drum held by M = r*S_k0, and ends at the exact steady
+state at T, where the motor's own characteristic takes over.
+
+A breakpoint table (``knots``) shares one rate between consecutive knots and,
+instead of the steady state at T, hands over with a continuous torque and keeps
+the min-max for ``POST_WINDOW`` after T under the characteristic.
 
 ``StartProblem`` is the problem, ``OptimalStart`` its solution (with
 ``sample`` between nodes, ``profile`` and ``verify``), ``solve_start`` the
-short front end.
+short front end that also verifies and refines.
 """
 
 from __future__ import annotations
@@ -44,11 +49,7 @@ LOAD_OF = {"drive_torque_Nm": lambda p, x: x[6],
 
 
 class StartInfeasible(RuntimeError):
-    """No admissible torque profile for the requested start; ``shortest_T`` if known [s]."""
-
-    def __init__(self, message: str, shortest_T: float | None = None):
-        super().__init__(message)
-        self.shortest_T = shortest_T
+    """No admissible torque profile for the requested start."""
 
 
 class SolverFailed(RuntimeError):
@@ -188,6 +189,7 @@ class StartProblem:
 
     # --- helpers --------------------------------------------------------------
     def verify_settings(self, T: float) -> SimulationSettings:
+        """CVODES over [0, T + settle window], output at least every RK4 step (1 ms at most)."""
         N, M = self.settings.N, self.settings.M
         dt = min(1e-3, T / N / M)
         t_end = T + self.settings.settle_window

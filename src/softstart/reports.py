@@ -232,21 +232,23 @@ def breakpoints_csv(p: Parameters, t, torque) -> str:
 
 def comparison(summary: dict) -> str:
     """Markdown: overload factors before (abrupt start) and after (optimal, breakpoint table)."""
-    b, o, k = summary["baseline"], summary["optimal"], summary.get("breakpoints")
+    b, o, k, r = summary["baseline"], summary["optimal"], summary.get("breakpoints"), summary.get("ramp")
     T = o["start_time_s"]
     lines = ["# Overload factors before and after", "",
              f"Start of T = {T:.4g} s ({o['objective']}); overload = verified peak over the exact steady "
              f"value; lower bound = 1 + m*v_ss/(T*F_res) for the rope and its counterparts for boom and torque. "
              f"Verified by CVODES over [0, T + {o['verified_window_s'] - T:.4g} s].", "",
-             "| quantity | abrupt start | optimal | gap to bound | lower bound |"
-             + (f" {k['points']}-point table |" if k else ""),
-             "|---|---|---|---|---|" + ("---|" if k else "")]
+             "| quantity | abrupt start |" + (" valve ramp over T |" if r else "")
+             + " optimal | gap to bound | lower bound |" + (f" {k['points']}-point table |" if k else ""),
+             "|---|---|" + ("---|" if r else "") + "---|---|---|" + ("---|" if k else "")]
     for n in LOADS_ORDER:
-        row = (f"| {n} | {b['overload'][n]:.4f} | {o['overload'][n]:.4f} | {o['gap_percent'][n]:+.2f}% | "
-               f"{o['lower_bound'][n]:.4f} |")
+        row = (f"| {n} | {b['overload'][n]:.4f} |" + (f" {r['overload'][n]:.4f} |" if r else "")
+               + f" {o['overload'][n]:.4f} | {o['gap_percent'][n]:+.2f}% | {o['lower_bound'][n]:.4f} |")
         if k:
             row += f" {k['overload'][n]:.4f} |"
         lines.append(row)
+    if r:
+        lines += ["", f"Valve ramp: {r['drive']} (a ramped pressure-relief setpoint, for comparison)."]
     lines += ["", "| quantity | abrupt: peak | optimal: peak | exact steady | abrupt: settle | optimal: settle |",
               "|---|---|---|---|---|---|"]
     for n in REPORTED:

@@ -1,10 +1,12 @@
 """Simulation of a start-up law with CasADi's CVODES integrator, and its trajectory.
 
-The integrator runs over the whole output grid in one call; the drive law's
-parameters ``u`` are piecewise constant between grid points, and every
+The integrator runs over the whole output grid in one call, restarted only
+where the drive law's torque may jump (``DriveLaw.discontinuities``). The
+law's parameters ``u`` are piecewise constant between grid points and every
 breakpoint of the law is a grid point, so no kink of the torque falls inside
-an integrator step. Peaks are refined between grid points (``Trajectory.sample``),
-because a peak can hide between two samples.
+an output interval. Peaks are refined between grid points by re-integrating
+the intervals around them (``Trajectory.sample_interval``), because a peak can
+hide between two samples.
 """
 
 from __future__ import annotations

@@ -10,10 +10,8 @@ from __future__ import annotations
 from .base import DriveLaw
 from .abrupt import AbruptStart
 from .profile import TorqueProfile
+from .ramps import LinearRamp
 
-DRIVES: dict[str, type[DriveLaw]] = {
-    AbruptStart.name: AbruptStart,
-    TorqueProfile.name: TorqueProfile,
-}
+DRIVES: dict[str, type[DriveLaw]] = {law.name: law for law in (AbruptStart, LinearRamp, TorqueProfile)}
 
-__all__ = ["DRIVES", "DriveLaw", "AbruptStart", "TorqueProfile"]
+__all__ = ["DRIVES", "DriveLaw", "AbruptStart", "LinearRamp", "TorqueProfile"]
