@@ -72,6 +72,12 @@ def test_without_initial_tension_the_log_slides_back():
     assert tr.summary()["min_log_speed_after_start_m_s"] < 0
 
 
-def test_unknown_drive_law_name(paper):
-    with pytest.raises(ValueError, match="known: abrupt, profile"):
-        simulate(paper.params, "ramp")
+def test_drive_laws_by_name(paper):
+    with pytest.raises(ValueError, match="known: abrupt, ramp, profile"):
+        simulate(paper.params, "shaper")
+    p, s = paper.params, SimulationSettings(t_end=2.0)
+    ramp = simulate(p, "ramp", s, T_s=1.0, start_Nm=p.r * p.S_st, end_Nm=p.motor_drum_torque(0.0))
+    abrupt = simulate(p, "abrupt", s)
+    # a ramped torque limit starts more gently than the abrupt start
+    assert ramp.overload("rope_tension_N") < abrupt.overload("rope_tension_N")
+    assert ramp["drive_torque_Nm"][0] == pytest.approx(p.r * p.S_st)

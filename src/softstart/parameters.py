@@ -128,7 +128,7 @@ class Parameters:
             disc = bq * bq - 4 * a * cq
             sq = math.sqrt(max(disc, 0.0))
             roots = [(-bq + sq) / (2 * a), (-bq - sq) / (2 * a)]
-        roots = [w for w in roots if 0 < w < self.omega_0]
+        roots = [min(w, self.omega_0) for w in roots if 0 < w <= self.omega_0 * (1 + 1e-12)]
         if not roots:
             raise ValueError("the motor characteristic has no steady state holding the log")
         beta_dot = max(roots) / self.i_w

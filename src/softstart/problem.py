@@ -13,6 +13,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from .model import fastest_mode
@@ -333,7 +334,12 @@ def parse(data, file="<problem>") -> Problem:
     if (st["T_s"] + st["settle_window_s"]) / min(1e-3, st["T_s"] / (st["N"] * st["M"])) > MAX_SAMPLES:
         raise ProblemError(file, "start.settle_window_s", "a verification window (T_s + settle_window_s) of at "
                            f"most {MAX_SAMPLES:.0e} samples of min(1 ms, T_s/(N*M))", st["settle_window_s"])
-    h_max = RK4_STEP_RESOLUTION / fastest_mode(p, closed_loop=False)
+    try:
+        h_max = RK4_STEP_RESOLUTION / fastest_mode(p, closed_loop=False)
+    except (ValueError, ZeroDivisionError, np.linalg.LinAlgError) as e:
+        raise ProblemError(file, "(parameters)", f"a system with a steady state under the motor characteristic ({e})")
+    if not math.isfinite(h_max):
+        raise ProblemError(file, "(parameters)", "parameters of sizes that give finite dynamics")
     if st["T_s"] / (st["N"] * st["M"]) > h_max:
         need = math.ceil(st["T_s"] / (st["N"] * h_max))
         raise ProblemError(file, "start.M", f"at least {need} RK4 steps per interval (or more intervals N): the "
