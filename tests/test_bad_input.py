@@ -153,3 +153,15 @@ def test_no_traceback_on_missing_file(tmp_path, capsys):
     assert main(["run", str(tmp_path / "nope.yaml")]) == 2
     assert "nope.yaml: (file): expected an existing problem file" in capsys.readouterr().err
     assert sys.exc_info() == (None, None, None)
+
+
+def test_diverging_simulation_is_explained(paper_copy, tmp_path, capsys):
+    # a valid problem whose weak drive lets the drum run backwards: the quadratic
+    # characteristic then grows without bound and the states diverge
+    text = paper_copy.read_text()
+    for a, b in (("f0: 0.70", "f0: 0.0224"), ("alpha_rad: 0.109", "alpha_rad: 0.0172"), ("eta: 0.875", "eta: 0.05")):
+        assert a in text
+        text = text.replace(a, b)
+    paper_copy.write_text(text)
+    line = assert_rejected(capsys, tmp_path, paper_copy, 4, command="simulate")
+    assert "the drum runs backwards" in line and "CVODES gave up" in line

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import io
 import os
 import signal
 import shutil
@@ -23,7 +24,7 @@ from .plots import overlay_figures, paper_figures
 from .problem import ProblemError, load
 from .reports import (breakpoints_csv, comparison, problem_block, profile_csv, table1, timeseries_csv,
                       to_json)
-from .simulation import LOADS, simulate
+from .simulation import LOADS, IntegrationFailed, simulate
 
 EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_SOLVER = 2, 3, 4
 
@@ -74,6 +75,15 @@ def _remove_stale(target: Path) -> None:
             continue
 
 
+@contextlib.contextmanager
+def quiet_numerics():
+    """Keep CasADi's and CVODES's own console chatter out of the output; a failure
+    is reported in one line of ours instead."""
+    sink = io.StringIO()
+    with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+        yield sink
+
+
 def _terminate(signum, frame):
     raise KeyboardInterrupt  # unwind, so that partial results are removed
 
@@ -95,7 +105,8 @@ def write_baseline(problem, tr, out: Path) -> dict:
 
 
 def cmd_simulate(problem, out: Path) -> None:
-    tr = baseline(problem)
+    with quiet_numerics():
+        tr = baseline(problem)
     with atomic_dir(out) as tmp:
         summary = {"softstart_version": __version__, "problem": problem_block(problem),
                    "baseline": write_baseline(problem, tr, tmp)}
@@ -128,8 +139,6 @@ def optimise(problem):
     except SolverFailed as e:
         raise Failure(f"{problem.source}: start: Ipopt failed ({e.status}); try more intervals (start.N), "
                       "a longer start (start.T_s) or a looser torque_rate_max_Nm_s", EXIT_SOLVER) from None
-    for note in sol.refinements:
-        print(f"softstart: WARNING: {note}", file=sys.stderr)
     try:
         # the table is for the start just found: min-max at its T, within the same caps
         table, tr_table = solve_start(p, replace(st, objective="minmax", T=sol.T), knots=st.breakpoints,
@@ -177,9 +186,12 @@ def valve_ramp(problem, T: float):
 
 
 def cmd_run(problem, out: Path) -> None:
-    tr_base = baseline(problem)
-    sol, tr, table, tr_table = optimise(problem)
-    ramp, tr_ramp = valve_ramp(problem, sol.T)
+    with quiet_numerics():
+        tr_base = baseline(problem)
+        sol, tr, table, tr_table = optimise(problem)
+        ramp, tr_ramp = valve_ramp(problem, sol.T)
+    for note in sol.refinements:
+        print(f"softstart: WARNING: {note}", file=sys.stderr)
     st = problem.start
     with atomic_dir(out) as tmp:
         summary = {"softstart_version": __version__, "problem": problem_block(problem),
@@ -239,6 +251,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("softstart: interrupted; previous results left untouched", file=sys.stderr)
         return 130
+    except IntegrationFailed as e:
+        print(f"softstart: error: {args.problem}: the simulation failed: {e}", file=sys.stderr)
+        return EXIT_SOLVER
     except RuntimeError as e:  # CasADi: an integrator or solver that gave up
         if os.environ.get("SOFTSTART_DEBUG"):
             raise

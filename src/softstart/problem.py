@@ -207,7 +207,10 @@ def _number(file, key, check: Check, v, expected=None):
     expected = expected or check.words
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ProblemError(file, key, expected + (" (units belong in the key name)" if isinstance(v, str) else ""), v)
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:
+        v = math.inf
     if not math.isfinite(v):
         raise ProblemError(file, key, "a finite number", v)
     if not check.ok(v):

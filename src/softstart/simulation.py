@@ -58,6 +58,10 @@ def clear_cache() -> None:
     _CACHE.clear()
 
 
+class IntegrationFailed(RuntimeError):
+    """CVODES could not integrate the start; the message says where and, if it can, why."""
+
+
 class Simulator:
     """CasADi functions for one parameter set and drive law; integrators are cached."""
 
@@ -116,10 +120,38 @@ class Simulator:
         cuts = [0] + [int(np.argmin(np.abs(tg - tj))) for tj in self.drive.discontinuities()
                       if tg[0] < tj < tg[-1]] + [tg.size - 1]
         for a, b in zip(cuts[:-1], cuts[1:]):
-            self._integrate(tg[a:b + 1], U_left[:, a:b], Q[a:b + 1], None if W is None else W[a:b + 1])
-        if not np.all(np.isfinite(Q)):
-            raise RuntimeError("the integrator failed: non-finite states")
+            try:
+                self._integrate(tg[a:b + 1], U_left[:, a:b], Q[a:b + 1], None if W is None else W[a:b + 1])
+                if not np.all(np.isfinite(Q[a:b + 1])):
+                    raise RuntimeError("non-finite states")
+            except RuntimeError:
+                raise IntegrationFailed(self._diagnose(tg[a:b + 1], U_left[:, a:b], Q[a])) from None
         return Trajectory(self, tg, Q, U_left, W)
+
+    def _diagnose(self, tg, U_left, q0, chunk: int = 50) -> str:
+        """Why CVODES gave up: integrate ``chunk`` samples at a time up to the failure."""
+        q = np.array(q0, dtype=float)
+        t_ok, slowest = tg[0], (np.inf, tg[0])
+        for a in range(0, tg.size - 1, chunk):
+            b = min(a + chunk, tg.size - 1)
+            Q = np.zeros((b - a + 1, 6))
+            Q[0] = q
+            try:
+                self._integrate(tg[a:b + 1], U_left[:, a:b], Q, None)
+            except RuntimeError:
+                break
+            if not np.all(np.isfinite(Q)):
+                break
+            i = int(np.argmin(Q[:, 3]))
+            slowest = min(slowest, (Q[i, 3], tg[a + i]))
+            q, t_ok = Q[-1], tg[b]
+        where = f"CVODES gave up after t = {t_ok:.4g} s"
+        if slowest[0] < 0:
+            return (f"the drum runs backwards (down to {slowest[0]:.3g} rad/s at t = {slowest[1]:.4g} s), where "
+                    f"the quadratic motor characteristic (eq. 14) no longer holds, and the states diverge; {where}; "
+                    "the drive cannot start this load (check drive.M_p_Nm, drive.eta, drive.r_m and the load)")
+        return (f"{where} with drum speed {q[3]:.4g} rad/s and log speed {q[5]:.4g} m/s; check the problem's "
+                "parameters and simulation tolerances")
 
     def _integrate(self, tg, U_left, Q, W) -> None:
         """One CVODES run over ``tg`` from ``Q[0]``, writing states (and work) in place."""
