@@ -153,7 +153,10 @@ def test_run_regenerates_committed_results(tmp_path_factory, path):
 def test_run_is_deterministic(paper, run_out, tmp_path):
     out = tmp_path / "again"
     assert main(["run", str(paper.source), "--out", str(out)]) == 0
-    for name in ("profile.csv", "profile_breakpoints.csv", "timeseries.csv", "optimal_timeseries.csv"):
+    names = sorted(p.name for p in run_out.iterdir() if p.name != "summary.json")
+    assert names == sorted(p.name for p in out.iterdir() if p.name != "summary.json")
+    assert "profile.csv" in names and any(n.endswith(".png") for n in names)
+    for name in names:  # CSV, Markdown and PNG alike
         assert (out / name).read_bytes() == (run_out / name).read_bytes(), name
     a, b = (_drop_timings(json.loads((d / "summary.json").read_text())) for d in (run_out, out))
     assert a == b
@@ -204,3 +207,14 @@ def test_refinement_is_reported_loudly(paper_copy, tmp_path, capsys, monkeypatch
     assert err.count("WARNING") == 2 and "refined to M = 10" in err
     s = json.loads((out / "summary.json").read_text())["optimal"]["verification"]
     assert len(s["refinements"]) == 2 and s["within_tolerance"] is False
+
+
+def test_pressure_column_from_motor_displacement(paper, optimal_1s):
+    from softstart.reports import _profile_rows
+    _, tr = optimal_1s
+    p = replace(paper.params, motor_displacement_m3_rev=2.0e-5)  # 20 cm^3 per revolution
+    t = np.array([0.0, 0.5, 1.0])
+    M = np.interp(t, tr.t, tr["drive_torque_Nm"])
+    cols = _profile_rows(p, t, M, np.interp(t, tr.t, tr["drum_speed_rad_s"]), np.interp(t, tr.t, tr["log_speed_m_s"]))
+    assert np.allclose(cols["pressure_Pa"] * 2.0e-5 / (2 * np.pi), M / (p.i_w * p.eta))
+    assert "pressure_Pa" not in _profile_rows(paper.params, t, M, None, None)
