@@ -111,9 +111,9 @@ def main() -> int:
         if r_ss is None or r_sp is None:
             print(f"{target:14.0e}  not reached by {'softstart' if r_ss is None else 'scipy'}")
             continue
-        t_sp, _ = best_of(lambda: run_scipy(r_sp), repeat=3)
-        t_cold, _ = best_of(lambda: run_softstart(r_ss))
-        t_warm, _ = best_of(lambda: run_softstart(r_ss, cold=False))
+        t_sp, _ = best_of(lambda r=r_sp: run_scipy(r), repeat=3)
+        t_cold, _ = best_of(lambda r=r_ss: run_softstart(r))
+        t_warm, _ = best_of(lambda r=r_ss: run_softstart(r, cold=False))
         print(f"{target:14.0e} {t_sp * 1e3:9.1f} ms @ {r_sp:.0e} {t_cold * 1e3:9.1f} ms @ {r_ss:.0e} "
               f"{t_sp / t_cold:5.1f}x {t_warm * 1e3:12.1f} ms {t_sp / t_warm:5.1f}x")
     return 0

@@ -9,7 +9,6 @@ import pytest
 
 from softstart.cli import main
 from softstart.optimisation import StartInfeasible, StartProblem, lower_bound, solve_start
-from softstart.reports import profile_csv
 from softstart.simulation import LOADS
 
 MINMAX = ("rope_tension_N", "boom_force_N")

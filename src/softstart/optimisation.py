@@ -364,7 +364,7 @@ class StartProblem:
         stats = solver.stats()
         status = stats["return_status"]
         w = np.array(sol["x"]).ravel()
-        N, n_nodes = st.N, st.N + self.n_post + 1
+        n_nodes = st.N + self.n_post + 1
         X = (w[:NX * n_nodes].reshape(n_nodes, NX) * D)
         U = w[NX * n_nodes:NX * n_nodes + n_u] * rate_scale
         rate = np.zeros(n_nodes - 1)

@@ -340,7 +340,8 @@ def parse(data, file="<problem>") -> Problem:
     try:
         h_max = RK4_STEP_RESOLUTION / fastest_mode(p, closed_loop=False)
     except (ValueError, ZeroDivisionError, np.linalg.LinAlgError) as e:
-        raise ProblemError(file, "(parameters)", f"a system with a steady state under the motor characteristic ({e})")
+        raise ProblemError(file, "(parameters)",
+                           f"a system with a steady state under the motor characteristic ({e})") from None
     if not math.isfinite(h_max):
         raise ProblemError(file, "(parameters)", "parameters of sizes that give finite dynamics")
     if st["T_s"] / (st["N"] * st["M"]) > h_max:

@@ -10,6 +10,7 @@ import csv
 import io
 import json
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -18,9 +19,22 @@ from .simulation import REPORTED, Trajectory
 
 DIFF_LIMIT = 3.0  # percent; larger differences get a stated reason
 
+class Row(NamedTuple):
+    """A row of the paper's Table 1 as printed, with our quantity and the reason for a peak difference."""
+
+    label: str
+    name: str          # our output
+    scale: float       # ours to the row's unit
+    unit: str
+    peak: float
+    steady: float | None
+    factor: float | None
+    stabilisation: str
+    reason: str
+
+
 # Table 1 of the paper, as printed (values in the units of the row, kilo for loads).
-# (row as printed, our quantity, display scale, unit, peak, steady, factor, stabilisation, peak reason)
-PAPER_TABLE1 = [
+PAPER_TABLE1 = [Row(*r) for r in [
     ("Angular velocity of the drive drum", "drum_speed_rad_s", 1.0, "rad/s", 6.8, 6.2, 1.10, "within 4.0 s",
      "rounding to two figures"),
     ("Velocity of the equivalent boom mass (amplitude)", "boom_speed_m_s", 1.0, "m/s", 0.3, 0.0, None,
@@ -40,7 +54,7 @@ PAPER_TABLE1 = [
      "rounding; read off the paper's Fig. 11"),
     ("Force in the elastic element of the boom", "boom_force_N", 1e-3, "kN", 26.5, 9.1, 2.91,
      "attains steady state by 12th s", "rounding; read off the paper's Fig. 12"),
-]
+]]
 SWAP = {"rope_stretch_m": "rope_stretch_rate_m_s", "rope_stretch_rate_m_s": "rope_stretch_m"}
 
 
@@ -86,7 +100,7 @@ def table1(tr: Trajectory) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     reasons = []
-    for label, name, scale, unit, pk, st, fac, stab, why in PAPER_TABLE1:
+    for label, name, scale, unit, pk, st, _, _, why in PAPER_TABLE1:
         ours = _ours_peak(tr, name) * scale
         ours_ss = ss[name] * scale if st is not None else None
         d_pk, d_ss = _pct(ours, pk), _pct(ours_ss, st)
@@ -111,7 +125,7 @@ def table1(tr: Trajectory) -> str:
               "| quantity | paper factor (printed) | paper peak / paper steady | ours: peak / exact steady | "
               "diff to printed | paper: stabilisation | ours: last exit from +-2% band |",
               "|---|---|---|---|---|---|---|"]
-    for label, name, scale, unit, pk, st, fac, stab, why in PAPER_TABLE1:
+    for label, name, _, _, pk, st, fac, stab, _ in PAPER_TABLE1:
         if fac is None:
             continue
         ratio = pk / st
@@ -154,7 +168,7 @@ def clean(v):
 def problem_block(problem) -> dict:
     p: Parameters = problem.params
     params = {}
-    for attr, (sym, key, unit, meaning) in SYMBOLS.items():
+    for attr, (_, key, _, _) in SYMBOLS.items():
         params[key] = getattr(p, attr) if attr != "S_k0" else p.S_initial
     return {
         "name": problem.name,
