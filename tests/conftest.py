@@ -26,3 +26,12 @@ def paper_copy(tmp_path):
     dst = tmp_path / "paper.yaml"
     shutil.copy(PAPER, dst)
     return dst
+
+
+# Fuzzing draws the same examples on every run, so a run's outcome never depends on luck;
+# fresh random examples locally with: pytest --hypothesis-profile=explore
+from hypothesis import settings  # noqa: E402
+
+settings.register_profile("repeatable", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False, database=None)
+settings.load_profile("repeatable")
