@@ -19,7 +19,8 @@ from pathlib import Path
 
 from . import __version__
 from .drives import AbruptStart, LinearRamp
-from .optimisation import VERIFY_TOL, SolverFailed, StartInfeasible, StartProblem, lower_bound, solve_start
+from .optimisation import (VERIFY_TOL, SolverFailed, StartInfeasible, StartProblem, lower_bound, solve_start,
+                           verify_settings)
 from .plots import overlay_figures, paper_figures
 from .problem import ProblemError, load
 from .reports import (breakpoints_csv, comparison, problem_block, profile_csv, table1, timeseries_csv,
@@ -182,7 +183,7 @@ def valve_ramp(problem, T: float):
     """The conventional start to compare with: the torque limit ramped linearly over T."""
     p = problem.params
     law = LinearRamp(T, p.r * p.S_initial, p.motor_drum_torque(0.0))
-    return law, simulate(p, law, StartProblem(p, problem.start).verify_settings(T))
+    return law, simulate(p, law, verify_settings(problem.start, T))
 
 
 def cmd_run(problem, out: Path) -> None:

@@ -107,6 +107,7 @@ class OptimalStart:
     build_seconds: float
     refinements: list = field(default_factory=list)
     verified_within_tolerance: bool | None = None  # set by solve_start
+    _planned: dict | None = field(default=None, repr=False)
 
     @property
     def N(self) -> int:
@@ -159,14 +160,23 @@ class OptimalStart:
 
     def planned_overload(self) -> dict[str, float]:
         """Overload factors of the optimiser's own trajectory at its RK4 steps."""
-        t, y = self.sample("integrator")
-        ss = self.problem.p.steady
-        return {n: float(np.max(y[n]) / ss[n]) for n in LOADS}
+        if self._planned is None:
+            _, y = self.sample("integrator")
+            ss = self.problem.p.steady
+            self._planned = {n: float(np.max(y[n]) / ss[n]) for n in LOADS}
+        return dict(self._planned)
 
     def verify(self, settings: SimulationSettings | None = None) -> Trajectory:
         """Re-simulate the profile with CVODES over [0, T + settle window]."""
-        s = settings or self.problem.verify_settings(self.T)
+        s = settings or verify_settings(self.problem.settings, self.T)
         return Simulator(self.problem.p, self.profile(), s).run()
+
+
+def verify_settings(settings: StartSettings, T: float) -> SimulationSettings:
+    """CVODES over [0, T + settle window], output at least every RK4 step (1 ms at most)."""
+    dt = min(1e-3, T / settings.N / settings.M)
+    t_end = T + settings.settle_window
+    return SimulationSettings(t_end=round(t_end / dt) * dt, dt_out=dt, rtol=1e-9, atol=1e-10)
 
 
 class StartProblem:
@@ -188,13 +198,6 @@ class StartProblem:
         self.post_substeps = 1
 
     # --- helpers --------------------------------------------------------------
-    def verify_settings(self, T: float) -> SimulationSettings:
-        """CVODES over [0, T + settle window], output at least every RK4 step (1 ms at most)."""
-        N, M = self.settings.N, self.settings.M
-        dt = min(1e-3, T / N / M)
-        t_end = T + self.settings.settle_window
-        return SimulationSettings(t_end=round(t_end / dt) * dt, dt_out=dt, rtol=1e-9, atol=1e-10)
-
     def initial_torque(self) -> float:
         """Torque holding the drum at rest at t = 0: r*S_k0 [N*m]."""
         return self.p.r * self.p.S_initial

@@ -31,10 +31,14 @@ def _mark_steady(ax, value, scale):
     ax.axhline(value * scale, color="k", ls="--", lw=0.9, label=f"exact steady {value * scale:.4g}")
 
 
-def _save(fig, path: Path):
+def _finish(fig, ax, out: Path, fname: str, names: list, fontsize: int = 8) -> None:
+    """Grid, legend, save without a time stamp, close; record the file name."""
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=fontsize)
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI, metadata={"Software": None})
+    fig.savefig(out / fname, dpi=DPI, metadata={"Software": None})
     plt.close(fig)
+    names.append(fname)
 
 
 def paper_figures(tr, out: Path, caption: str = "abrupt start") -> list[str]:
@@ -48,22 +52,14 @@ def paper_figures(tr, out: Path, caption: str = "abrupt start") -> list[str]:
         tp, vp = tr.peak(name)
         ax.plot([tp], [vp * scale], "o", color="C3", ms=5, label=f"peak {vp * scale:.4g} at {tp:.3f} s")
         ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title} (cf. paper Fig. {num})")
-        ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
-        fname = f"fig{num:02d}_{name}.png"
-        _save(fig, out / fname)
-        names.append(fname)
+        _finish(fig, ax, out, f"fig{num:02d}_{name}.png", names)
     for num, (xn, yn, title, xl, yl) in PHASE_PORTRAITS.items():
         fig, ax = plt.subplots(figsize=(5.2, 4.4))
         ax.plot(tr[xn], tr[yn], lw=0.6)
         ax.plot([tr.steady[xn]], [tr.steady[yn]], "k+", ms=12, mew=2, label="exact steady state")
         ax.plot([tr[xn][0]], [tr[yn][0]], "o", color="C2", ms=5, label="t = 0")
         ax.set(xlabel=xl, ylabel=yl, title=f"{title} (cf. paper Fig. {num})")
-        ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
-        fname = f"fig{num:02d}_phase_{xn}.png"
-        _save(fig, out / fname)
-        names.append(fname)
+        _finish(fig, ax, out, f"fig{num:02d}_phase_{xn}.png", names)
     return names
 
 OVERLAYS = ("drive_torque_Nm", "rope_tension_N", "boom_force_N", "log_speed_m_s")
@@ -86,13 +82,9 @@ def overlay_figures(trajectories: dict, out: Path, T: float, lower_bound: dict, 
         ss = first.steady[name]
         _mark_steady(ax, ss, scale)
         if name in lower_bound:
-            ax.axhline(lower_bound[name] * ss * scale, color="C3", ls=":", lw=1.2,
+            ax.axhline(lower_bound[name] * ss * scale, color="k", ls=":", lw=1.2,
                        label=f"lower bound for T = {T:.3g} s: {lower_bound[name]:.4f} (gap {gap[name]:+.2f}%)")
         ax.axvline(T, color="0.5", lw=0.8, ls="-.")
         ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title}: before and after", xlim=(0, t_max))
-        ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=7)
-        fname = f"compare_{name}.png"
-        _save(fig, out / fname)
-        names.append(fname)
+        _finish(fig, ax, out, f"compare_{name}.png", names, fontsize=7)
     return names
