@@ -193,7 +193,6 @@ def cmd_run(problem, out: Path) -> None:
         ramp, tr_ramp = valve_ramp(problem, sol.T)
     for note in sol.refinements:
         print(f"softstart: WARNING: {note}", file=sys.stderr)
-    st = problem.start
     with atomic_dir(out) as tmp:
         summary = {"softstart_version": __version__, "problem": problem_block(problem),
                    "baseline": write_baseline(problem, tr_base, tmp), "optimal": optimal_block(sol, tr)}
@@ -205,8 +204,7 @@ def cmd_run(problem, out: Path) -> None:
                               "seconds": table.solve_seconds}}
         summary["breakpoints"] = k_block
         summary["ramp"] = dict(tr_ramp.summary(), drive=ramp.describe())
-        text, _ = profile_csv(tr, sol.T, st.export_period)
-        (tmp / "profile.csv").write_text(text, encoding="utf-8")
+        (tmp / "profile.csv").write_text(profile_csv(tr, sol.T, problem.start.export_period), encoding="utf-8")
         (tmp / "profile_breakpoints.csv").write_text(
             breakpoints_csv(problem.params, k_block["t_s"], k_block["drum_torque_Nm"]), encoding="utf-8")
         (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(tr), encoding="utf-8")

@@ -189,13 +189,7 @@ def to_json(obj) -> str:
 def timeseries_csv(tr: Trajectory, names=REPORTED + ("rope_stretch_rate_m_s", "drum_angle_rad",
                                                      "log_travel_m")) -> str:
     """CSV text: ``t_s`` and the named outputs on the output grid, 10 significant digits."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(("t_s",) + tuple(names))
-    cols = [tr.t] + [tr[n] for n in names]
-    for row in zip(*cols):
-        w.writerow([f"{v:.10g}" for v in row])
-    return buf.getvalue()
+    return _csv({"t_s": tr.t, **{n: tr[n] for n in names}})
 
 
 def motor_shaft_torque(p: Parameters, drum_torque):
@@ -216,6 +210,7 @@ def _profile_rows(p: Parameters, t, drum_torque, drum_speed, log_speed):
 
 
 def _csv(cols: dict) -> str:
+    """CSV text of equal-length columns, 10 significant digits."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols.keys())
@@ -231,12 +226,12 @@ def export_times(T: float, period: float) -> np.ndarray:
     return t if abs(t[-1] - T) < 1e-9 else np.append(t, T)
 
 
-def profile_csv(tr: Trajectory, T: float, period: float) -> tuple[str, dict]:
+def profile_csv(tr: Trajectory, T: float, period: float) -> str:
     """``profile.csv`` from a verified trajectory, sampled every ``period`` over [0, T]."""
     t = export_times(T, period)
     cols = _profile_rows(tr.p, t, *(np.interp(t, tr.t, tr[n]) for n in
                                     ("drive_torque_Nm", "drum_speed_rad_s", "log_speed_m_s")))
-    return _csv(cols), cols
+    return _csv(cols)
 
 
 def breakpoints_csv(p: Parameters, t, torque) -> str:
