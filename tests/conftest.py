@@ -3,7 +3,6 @@ from pathlib import Path
 
 import pytest
 
-from softstart.cli import baseline
 from softstart.problem import load
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -17,7 +16,7 @@ def paper():
 
 @pytest.fixture(scope="session")
 def paper_baseline(paper):
-    return baseline(paper)
+    return paper.simulate("abrupt").trajectory
 
 
 @pytest.fixture

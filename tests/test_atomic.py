@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 
 import softstart.cli as cli
+import softstart.studies.run as run_study
+from softstart.atomic import remove_stale
 
 PAPER = Path(__file__).resolve().parents[1] / "problems" / "paper.yaml"
 
@@ -23,14 +25,14 @@ def previous(tmp_path):
 
 
 def leftovers(target: Path):
-    return sorted(p.name for p in target.parent.iterdir() if p.name != target.name)
+    return sorted(p.name for p in target.parent.iterdir() if p.name != target.name and not p.name.endswith(".lock"))
 
 
 def test_interrupt_while_writing_in_process(previous, monkeypatch, capsys):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "table1", interrupted)  # half of the files are written by then
+    monkeypatch.setattr(run_study, "table1", interrupted)  # half of the files are written by then
     assert cli.main(["simulate", str(PAPER), "--out", str(previous)]) == 130
     assert "previous results left untouched" in capsys.readouterr().err
     assert [p.name for p in previous.iterdir()] == ["summary.json"]
@@ -83,5 +85,5 @@ def test_killed_run_leaves_previous_and_next_run_cleans_up(previous):
 def test_partial_folder_of_a_live_run_is_kept(previous):
     live = previous.parent / f".paper.partial-{os.getpid()}"
     live.mkdir()
-    cli._remove_stale(previous)
+    remove_stale(previous)
     assert live.exists()

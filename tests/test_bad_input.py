@@ -9,7 +9,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from softstart import optimisation
+from softstart.ocp import transcription
 from softstart.cli import main
 from softstart.problem import ProblemError, load, parse, read
 
@@ -128,8 +128,13 @@ def test_fuzz_cli_writes_nothing(tmp_path, capsys, leaf, value):
 
 # --- solver failures --------------------------------------------------------------
 def test_ipopt_failure_is_reported_with_status(paper_copy, tmp_path, capsys, monkeypatch):
-    monkeypatch.setitem(optimisation.IPOPT_OPTIONS, "ipopt.max_iter", 3)
-    line = assert_rejected(capsys, tmp_path, paper_copy, 4)
+    monkeypatch.setitem(transcription.IPOPT_OPTIONS, "ipopt.max_iter", 3)
+    transcription.clear_cache()  # solvers are built with the options of their time
+    try:
+        line = assert_rejected(capsys, tmp_path, paper_copy, 4)
+    finally:
+        monkeypatch.undo()
+        transcription.clear_cache()
     assert "Maximum_Iterations_Exceeded" in line and "try" in line
 
 

@@ -1,17 +1,24 @@
 """The optimal soft start: bound, verification, export, shortest start, infeasibility."""
 
 import json
+import os
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from softstart import ocp
 from softstart.cli import main
-from softstart.optimisation import StartInfeasible, StartProblem, lower_bound, solve_start
+from softstart.ocp import StartInfeasible, lower_bound
 from softstart.simulation import LOADS
 
 MINMAX = ("rope_tension_N", "boom_force_N")
+
+
+def solve_start(p, st):
+    sol, tr, _, _ = ocp.solve_verified(p, st)
+    return sol, tr
 
 
 @pytest.fixture(scope="session")
@@ -24,10 +31,15 @@ _RUNS = {}
 
 
 def run_problem(tmp_path_factory, path: Path) -> Path:
-    """``softstart run`` on a committed problem, once per session."""
+    """``softstart run problems/NAME.yaml`` from the repository's root, as the README says, once per session."""
     if path.stem not in _RUNS:
         out = tmp_path_factory.mktemp("run") / path.stem
-        assert main(["run", str(path), "--out", str(out)]) == 0
+        cwd = os.getcwd()
+        os.chdir(path.parents[1])
+        try:
+            assert main(["run", f"problems/{path.name}", "--out", str(out)]) == 0
+        finally:
+            os.chdir(cwd)
         _RUNS[path.stem] = out
     return _RUNS[path.stem]
 
@@ -115,7 +127,7 @@ def test_summary_optimal_contract(run_out):
     for key in ("peak", "steady", "overload", "settle_time_s"):
         assert o[key].keys() == b[key].keys()
     assert o["lower_bound"].keys() == set(LOADS) and o["gap_percent"].keys() == set(LOADS)
-    assert {"status", "iterations", "seconds"} <= o["solver"].keys()
+    assert o["solver"].keys() == {"status", "iterations"}  # timings stay out of committed files
     assert o["start_time_s"] == 1.0
     for n in MINMAX:
         assert o["overload"][n] < b["overload"][n] / 2
@@ -128,37 +140,28 @@ def test_summary_optimal_contract(run_out):
     assert (run_out / "comparison.md").read_text().count("|") > 20
 
 
-def _drop_timings(summary):
-    for blk in ("optimal", "breakpoints"):
-        summary[blk]["solver"].pop("seconds")
-        summary[blk]["solver"].pop("build_seconds", None)
-    summary["problem"].pop("source")
-    return summary
-
-
 @pytest.mark.parametrize("path", PROBLEMS, ids=[p.stem for p in PROBLEMS])
 def test_run_regenerates_committed_results(tmp_path_factory, path):
-    from test_cli import ROOT, _close
+    """Every committed file of ``results/NAME/`` comes back byte for byte (summary.json included)."""
+    from test_cli import ROOT
     out = run_problem(tmp_path_factory, path)
     committed_dir = ROOT / "results" / path.stem
-    new = _drop_timings(json.loads((out / "summary.json").read_text()))
-    committed = _drop_timings(json.loads((committed_dir / "summary.json").read_text()))
-    _close(new, committed)
-    for name in ("profile.csv", "profile_breakpoints.csv", "comparison.md", "table1.md"):
-        assert (out / name).read_text() == (committed_dir / name).read_text(), name
-    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed_dir.iterdir())
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed_dir.iterdir()
+                                                            if not p.name.startswith("pareto"))
+    for f in sorted(out.iterdir()):
+        assert f.read_bytes() == (committed_dir / f.name).read_bytes(), f.name
 
 
-def test_run_is_deterministic(paper, run_out, tmp_path):
+def test_run_is_deterministic(paper, run_out, tmp_path, monkeypatch):
+    from test_cli import ROOT
+    monkeypatch.chdir(ROOT)
     out = tmp_path / "again"
-    assert main(["run", str(paper.source), "--out", str(out)]) == 0
-    names = sorted(p.name for p in run_out.iterdir() if p.name != "summary.json")
-    assert names == sorted(p.name for p in out.iterdir() if p.name != "summary.json")
-    assert "profile.csv" in names and any(n.endswith(".png") for n in names)
-    for name in names:  # CSV, Markdown and PNG alike
+    assert main(["run", "problems/paper.yaml", "--out", str(out)]) == 0
+    names = sorted(p.name for p in run_out.iterdir())
+    assert names == sorted(p.name for p in out.iterdir())
+    assert "profile.csv" in names and "summary.json" in names and any(n.endswith(".png") for n in names)
+    for name in names:  # CSV, Markdown, JSON and PNG alike
         assert (out / name).read_bytes() == (run_out / name).read_bytes(), name
-    a, b = (_drop_timings(json.loads((d / "summary.json").read_text())) for d in (run_out, out))
-    assert a == b
 
 
 def test_shortest_start_meets_caps(paper):
@@ -169,12 +172,12 @@ def test_shortest_start_meets_caps(paper):
     # and it is short: the lower bound says no start under T* can meet the cap
     lb = lower_bound(paper.params, sol.T)["rope_tension_N"]
     assert lb <= 1.15
-    assert sol.T < 1.25 * StartProblem(paper.params, st).shortest_bound()
+    assert sol.T < 1.25 * ocp.shortest_bound(paper.params, caps)
 
 
 def test_too_short_start_is_infeasible_with_shortest_time(paper, paper_copy, tmp_path, capsys):
     with pytest.raises(StartInfeasible):
-        StartProblem(paper.params, replace(paper.start, T=0.1)).solve()
+        ocp.solve(paper.params, replace(paper.start, T=0.1))
     text = paper_copy.read_text().replace("T_s: 1.0 ", "T_s: 0.1 ")
     paper_copy.write_text(text)
     out = tmp_path / "out"
@@ -186,19 +189,17 @@ def test_too_short_start_is_infeasible_with_shortest_time(paper, paper_copy, tmp
 
 
 def test_verification_excess_triggers_refinement(paper, monkeypatch):
-    from softstart import optimisation
-    monkeypatch.setattr(optimisation, "VERIFY_TOL", -1.0)  # every verification now "fails"
-    monkeypatch.setattr(optimisation, "MAX_REFINEMENTS", 1)
-    sol, tr = solve_start(paper.params, replace(paper.start, N=20, M=3))
-    assert sol.problem.settings.M == 6
-    assert len(sol.refinements) == 2
-    assert "refined to M = 6" in sol.refinements[0] and "still" in sol.refinements[1]
+    monkeypatch.setattr(ocp, "VERIFY_TOL", -1.0)  # every verification now "fails"
+    monkeypatch.setattr(ocp, "MAX_REFINEMENTS", 1)
+    sol, tr, notes, within = ocp.solve_verified(paper.params, replace(paper.start, N=20, M=3))
+    assert sol.settings.M == 6 and sol.structure.M == 6 and not within
+    assert len(notes) == 2
+    assert "refined to M = 6" in notes[0] and "still" in notes[1]
 
 
 def test_refinement_is_reported_loudly(paper_copy, tmp_path, capsys, monkeypatch):
-    from softstart import optimisation
-    monkeypatch.setattr(optimisation, "VERIFY_TOL", -1.0)
-    monkeypatch.setattr(optimisation, "MAX_REFINEMENTS", 1)
+    monkeypatch.setattr(ocp, "VERIFY_TOL", -1.0)
+    monkeypatch.setattr(ocp, "MAX_REFINEMENTS", 1)
     paper_copy.write_text(paper_copy.read_text().replace("N: 100 ", "N: 20 ").replace("M: 4 ", "M: 5 "))
     out = tmp_path / "out"
     assert main(["run", str(paper_copy), "--out", str(out)]) == 0

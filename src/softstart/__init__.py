@@ -1,3 +1,23 @@
-"""softstart: smooth start-up torque profiles for hydraulic forest-crane winches."""
+"""softstart: smooth start-up torque profiles for hydraulic forest-crane winches.
 
-__version__ = "0.1.0"
+The public API::
+
+    import softstart
+    problem = softstart.Problem.from_yaml("problems/paper.yaml")
+    baseline = problem.simulate("abrupt")        # a SimulationResult
+    start = problem.optimise(T=1.5)              # a VerifiedStart
+    front = softstart.pareto(problem)            # a ParetoResult
+
+Every result has ``.summary()`` (plain data), ``.write(folder)`` (atomic) and
+``.plot()`` (matplotlib Figures). Importing softstart sets no matplotlib backend.
+"""
+
+__version__ = "0.2.0"
+
+from .errors import Failure, Infeasible, NumericalFailure  # noqa: E402
+from .problem import Problem, ProblemError  # noqa: E402
+from .studies.pareto import ParetoResult, pareto  # noqa: E402
+from .studies.run import RunResult, SimulationResult, VerifiedStart, run  # noqa: E402
+
+__all__ = ["Problem", "ProblemError", "Failure", "Infeasible", "NumericalFailure", "pareto", "run",
+           "ParetoResult", "RunResult", "SimulationResult", "VerifiedStart"]

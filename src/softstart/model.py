@@ -22,8 +22,6 @@ boom does not act back on the rope.
 
 from __future__ import annotations
 
-import math
-
 import casadi as ca
 
 from .parameters import Parameters
@@ -46,23 +44,23 @@ OUTPUT_NAMES = {
 }
 
 
-def stretch(p: Parameters, q):
+def stretch(p, q):
     """Rope stretch delta [m] and its rate [m/s]."""
-    ca_ = math.cos(p.alpha)
+    ca_ = ca.cos(p.alpha)
     return q[0] * p.r - q[2] / ca_, q[3] * p.r - q[5] / ca_
 
 
-def ode(p: Parameters, q, M):
+def ode(p, q, M):
     """Right-hand side dq/dt for drum torque ``M`` [N*m]."""
     delta, delta_dot = stretch(p, q)
     S = p.c * delta + p.b * delta_dot
     beta_dd = (M - S * p.r) / p.J
-    u_dd = (p.c * delta * math.cos(p.theta) - p.c_n * q[1] - p.b_n * q[4]) / p.m_n
-    x_dd = (S / math.cos(p.alpha) - p.F_res) / p.m
+    u_dd = (p.c * delta * ca.cos(p.theta) - p.c_n * q[1] - p.b_n * q[4]) / p.m_n
+    x_dd = (S / ca.cos(p.alpha) - p.F_res) / p.m
     return ca.vertcat(q[3], q[4], q[5], beta_dd, u_dd, x_dd)
 
 
-def outputs(p: Parameters, q, M) -> dict:
+def outputs(p, q, M) -> dict:
     """Named outputs (see ``OUTPUT_NAMES``) as expressions of the state and torque."""
     delta, delta_dot = stretch(p, q)
     return {
@@ -87,7 +85,7 @@ def power_flows(p: Parameters, q, M) -> dict:
         "motor_work_J": M * q[3],
         "rope_dissipation_J": p.b * delta_dot ** 2,
         "resistance_work_J": p.F0 * q[5],
-        "boom_input_work_J": p.c * delta * math.cos(p.theta) * q[4],
+        "boom_input_work_J": p.c * delta * ca.cos(p.theta) * q[4],
         "boom_dissipation_J": p.b_n * q[4] ** 2,
     }
 
@@ -97,7 +95,7 @@ def stored_energy(p: Parameters, q) -> dict:
     delta, _ = stretch(p, q)
     return {
         "chain_kinetic_J": 0.5 * p.J * q[3] ** 2 + 0.5 * p.m * q[5] ** 2,
-        "chain_potential_J": 0.5 * p.c * delta ** 2 + p.m * p.g * math.sin(p.lam) * q[2],
+        "chain_potential_J": 0.5 * p.c * delta ** 2 + p.m * p.g * ca.sin(p.lam) * q[2],
         "boom_kinetic_J": 0.5 * p.m_n * q[4] ** 2,
         "boom_potential_J": 0.5 * p.c_n * q[1] ** 2,
     }

@@ -10,6 +10,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+import casadi as ca
+import numpy as np
+
 # attribute -> (paper symbol, problem-file key, unit, meaning)
 SYMBOLS: dict[str, tuple[str, str, str, str]] = {
     "m": ("m", "log.m_kg", "kg", "log mass"),
@@ -39,8 +42,48 @@ SYMBOLS: dict[str, tuple[str, str, str, str]] = {
 }
 
 
+#: order of the physical parameters in the vector form (``Parameters.vector``); S_k0 is the tension used
+VECTOR = ("m", "f0", "g", "lam", "alpha", "c", "b", "theta", "m_n", "c_n", "b_n", "J", "r", "i_w", "eta",
+          "omega_0", "omega_n", "M_n", "M_p", "S_k0")
+
+
+class Physics:
+    """Derived quantities, written once for floats, numpy arrays and CasADi symbols alike."""
+
+    @property
+    def K(self) -> float:
+        """Coefficient of the motor characteristic, eq. (15) [N*m*s^2/rad^2]."""
+        return (self.M_n - self.M_p * (1 - self.omega_n / self.omega_0)) / (
+            self.omega_n * (self.omega_0 - self.omega_n))
+
+    @property
+    def F0(self) -> float:
+        """Resistance to log motion, eq. (13) [N]."""
+        fl, sl, cl = self.f0, ca.sin(self.lam), ca.cos(self.lam)
+        return self.f0 * self.m * self.g * (cl - (fl * cl + sl) / (fl * sl + cl) * ca.sin(self.alpha))
+
+    @property
+    def F_res(self) -> float:
+        """Total constant resistance along the ground, F0 + m*g*sin(lambda) [N]."""
+        return self.F0 + self.m * self.g * ca.sin(self.lam)
+
+    @property
+    def S_st(self) -> float:
+        """Static holding (and steady) rope tension, cos(alpha)*F_res [N]."""
+        return ca.cos(self.alpha) * self.F_res
+
+    def motor_drum_torque(self, beta_dot):
+        """Motor characteristic reduced to the drum, eqs. (14)-(15) [N*m].
+
+        Works on floats, numpy arrays and CasADi symbols; ``beta_dot`` in rad/s.
+        """
+        w = self.i_w * beta_dot
+        return (self.M_p + (self.K * self.omega_0 - self.M_p / self.omega_0) * w
+                - self.K * w * w) * self.i_w * self.eta
+
+
 @dataclass(frozen=True)
-class Parameters:
+class Parameters(Physics):
     """Reduced parameter set of the 3-DOF model (SI units, see ``SYMBOLS``)."""
 
     m: float
@@ -65,29 +108,6 @@ class Parameters:
     S_k0: float | None = None  # None: the holding tension S_st
     motor_displacement_m3_rev: float | None = None
 
-    # --- derived quantities -------------------------------------------------
-    @property
-    def K(self) -> float:
-        """Coefficient of the motor characteristic, eq. (15) [N*m*s^2/rad^2]."""
-        return (self.M_n - self.M_p * (1 - self.omega_n / self.omega_0)) / (
-            self.omega_n * (self.omega_0 - self.omega_n))
-
-    @property
-    def F0(self) -> float:
-        """Resistance to log motion, eq. (13) [N]."""
-        fl, sl, cl = self.f0, math.sin(self.lam), math.cos(self.lam)
-        return self.f0 * self.m * self.g * (cl - (fl * cl + sl) / (fl * sl + cl) * math.sin(self.alpha))
-
-    @property
-    def F_res(self) -> float:
-        """Total constant resistance along the ground, F0 + m*g*sin(lambda) [N]."""
-        return self.F0 + self.m * self.g * math.sin(self.lam)
-
-    @property
-    def S_st(self) -> float:
-        """Static holding (and steady) rope tension, cos(alpha)*F_res [N]."""
-        return math.cos(self.alpha) * self.F_res
-
     @property
     def S_initial(self) -> float:
         """Initial rope tension S_k0 actually used [N]."""
@@ -96,15 +116,6 @@ class Parameters:
     @property
     def initial_tension_label(self) -> str:
         return "holding tension S_st" if self.S_k0 is None else "set in the problem file"
-
-    def motor_drum_torque(self, beta_dot):
-        """Motor characteristic reduced to the drum, eqs. (14)-(15) [N*m].
-
-        Works on floats, numpy arrays and CasADi symbols; ``beta_dot`` in rad/s.
-        """
-        w = self.i_w * beta_dot
-        return (self.M_p + (self.K * self.omega_0 - self.M_p / self.omega_0) * w
-                - self.K * w * w) * self.i_w * self.eta
 
     @property
     def motor_peak(self) -> tuple[float, float]:
@@ -151,8 +162,21 @@ class Parameters:
         # The paper prints u(0) = S_k0*cos(theta); dividing by c_n makes it a length [m].
         return [S0 / (self.c * self.r), S0 * math.cos(self.theta) / self.c_n, 0.0, 0.0, 0.0, 0.0]
 
+    def vector(self) -> np.ndarray:
+        """The physical parameters in ``VECTOR`` order, S_k0 as used (the holding tension if None)."""
+        return np.array([self.S_initial if n == "S_k0" else getattr(self, n) for n in VECTOR], dtype=float)
+
     def as_dict(self) -> dict[str, float | None]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+class SymbolicParameters(Physics):
+    """The parameters as entries of a CasADi vector ``P`` in ``VECTOR`` order: one graph serves every value."""
+
+    def __init__(self, P):
+        for i, name in enumerate(VECTOR):
+            setattr(self, name, P[i])
+        self.S_initial = self.S_k0
 
 
 def boom_from_geometry(L: float, a: float, m_c: float, EI: float) -> tuple[float, float]:

@@ -1,13 +1,15 @@
-"""Figures in the manner of the paper's Figs. 5-12, and before/after overlays."""
+"""Figures in the manner of the paper's Figs. 5-12, and before/after overlays.
+
+Figures are built as ``matplotlib.figure.Figure`` objects, without pyplot, so
+that importing softstart sets no backend; ``save`` writes one without a time
+stamp.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure
 
 # output name -> (paper figure, title, axis label, display scale)
 TIME_HISTORIES = {
@@ -31,49 +33,60 @@ def _mark_steady(ax, value, scale):
     ax.axhline(value * scale, color="k", ls="--", lw=0.9, label=f"exact steady {value * scale:.4g}")
 
 
-def _finish(fig, ax, out: Path, fname: str, names: list, fontsize: int = 8) -> None:
-    """Grid, legend, save without a time stamp, close; record the file name."""
+def new_figure(figsize):
+    """A Figure with one axis."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.add_subplot()
+
+
+def _finish(fig, ax, fname: str, figures: dict, fontsize: int = 8) -> None:
+    """Grid, legend, layout; record the figure under its file name."""
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=fontsize)
     fig.tight_layout()
-    fig.savefig(out / fname, dpi=DPI, metadata={"Software": None})
-    plt.close(fig)
-    names.append(fname)
+    figures[fname] = fig
 
 
-def paper_figures(tr, out: Path, caption: str = "abrupt start") -> list[str]:
-    """Write fig05...fig12 PNGs for one trajectory; return their file names."""
-    names = []
+def save(figures: dict, out: Path) -> list[str]:
+    """Write {file name: Figure} as PNGs without a time stamp; return the file names."""
+    for fname, fig in figures.items():
+        fig.savefig(out / fname, dpi=DPI, metadata={"Software": None})
+    return list(figures)
+
+
+def paper_figures(tr, caption: str = "abrupt start") -> dict:
+    """{file name: Figure} of fig05...fig12 for one trajectory."""
+    names = {}
     for name, (num, title, ylabel, scale) in TIME_HISTORIES.items():
-        fig, ax = plt.subplots(figsize=(7, 3.6))
+        fig, ax = new_figure((7, 3.6))
         ax.plot(tr.t, tr[name] * scale, lw=0.9, label=caption)
         ss = tr.steady[name]
         _mark_steady(ax, ss, scale)
         tp, vp = tr.peak(name)
         ax.plot([tp], [vp * scale], "o", color="C3", ms=5, label=f"peak {vp * scale:.4g} at {tp:.3f} s")
         ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title} (cf. paper Fig. {num})")
-        _finish(fig, ax, out, f"fig{num:02d}_{name}.png", names)
+        _finish(fig, ax, f"fig{num:02d}_{name}.png", names)
     for num, (xn, yn, title, xl, yl) in PHASE_PORTRAITS.items():
-        fig, ax = plt.subplots(figsize=(5.2, 4.4))
+        fig, ax = new_figure((5.2, 4.4))
         ax.plot(tr[xn], tr[yn], lw=0.6)
         ax.plot([tr.steady[xn]], [tr.steady[yn]], "k+", ms=12, mew=2, label="exact steady state")
         ax.plot([tr[xn][0]], [tr[yn][0]], "o", color="C2", ms=5, label="t = 0")
         ax.set(xlabel=xl, ylabel=yl, title=f"{title} (cf. paper Fig. {num})")
-        _finish(fig, ax, out, f"fig{num:02d}_phase_{xn}.png", names)
+        _finish(fig, ax, f"fig{num:02d}_phase_{xn}.png", names)
     return names
 
 OVERLAYS = ("drive_torque_Nm", "rope_tension_N", "boom_force_N", "log_speed_m_s")
 
 
-def overlay_figures(trajectories: dict, out: Path, T: float, lower_bound: dict, gap: dict,
-                    window: float | None = None) -> list[str]:
-    """Before/after figures: each trajectory (label -> Trajectory) on one axis per quantity."""
-    names = []
+def overlay_figures(trajectories: dict, T: float, lower_bound: dict, gap: dict,
+                    window: float | None = None) -> dict:
+    """{file name: Figure} of before/after: each trajectory (label -> Trajectory) on one axis per quantity."""
+    names = {}
     first = next(iter(trajectories.values()))
     t_max = window or first.t[-1]
     for name in OVERLAYS:
         num, title, ylabel, scale = TIME_HISTORIES[name]
-        fig, ax = plt.subplots(figsize=(7.5, 3.8))
+        fig, ax = new_figure((7.5, 3.8))
         for i, (label, tr) in enumerate(trajectories.items()):
             keep = tr.t <= t_max
             ol = tr.overload(name)
@@ -86,5 +99,5 @@ def overlay_figures(trajectories: dict, out: Path, T: float, lower_bound: dict, 
                        label=f"lower bound for T = {T:.3g} s: {lower_bound[name]:.4f} (gap {gap[name]:+.2f}%)")
         ax.axvline(T, color="0.5", lw=0.8, ls="-.")
         ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title}: before and after", xlim=(0, t_max))
-        _finish(fig, ax, out, f"compare_{name}.png", names, fontsize=7)
+        _finish(fig, ax, f"compare_{name}.png", names, fontsize=7)
     return names

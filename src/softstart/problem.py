@@ -7,6 +7,7 @@ key path and what was expected.
 
 from __future__ import annotations
 
+import copy
 import difflib
 import math
 import re
@@ -17,7 +18,9 @@ import numpy as np
 import yaml
 
 from .model import fastest_mode
+from .ocp import MAX_START_S
 from .parameters import Parameters, boom_from_geometry, rope_stiffness
+from .settings import ParetoSettings, StartSettings
 from .simulation import LOADS, SimulationSettings
 
 REQUIRED = object()
@@ -126,43 +129,71 @@ SCHEMA: dict[str, dict[str, Field] | Field] = {
               "settle_window_s": Field(check=POS, default=3.0),
               "export_period_s": Field(check=POS, default=0.01),
               "breakpoints": Field("int", check=Check(lambda v: v >= 2, "an integer >= 2"), default=8)},
+    "pareto": {"T_min_s": Field(check=POS, default=0.5), "T_max_s": Field(check=POS, default=3.0),
+               "points": Field("int", check=Check(lambda v: 2 <= v <= 1000, "an integer in [2, 1000]"),
+                               default=40)},
 }
 RK4_STEP_RESOLUTION = 1.0  # largest RK4 step times the fastest mode's |eigenvalue|
 MAX_SAMPLES = 2_000_000   # output samples of one time series
-MAX_START_S = 100.0       # longest start the optimiser is asked for [s]
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
-SECTIONS_OPTIONAL = {"name", "description", "site", "initial", "simulation", "start"}
+SECTIONS_OPTIONAL = {"name", "description", "site", "initial", "simulation", "start", "pareto"}
 ROPE_GEOMETRY = ("E_k_Pa", "d_m", "L_k_m")
 BOOM_REDUCED = ("m_n_kg", "c_n_N_per_m")
 BOOM_GEOMETRY = ("L_m", "a_m", "m_c_kg", "EI_N_m2")
 
 
 @dataclass(frozen=True)
-class StartSettings:
-    """Optimal start: objective, duration T [s], N intervals of M steps, limits."""
-
-    objective: str = "minmax"
-    T: float = 1.0
-    N: int = 100
-    M: int = 4
-    weights: dict = field(default_factory=lambda: {"rope_tension_N": 1.0, "boom_force_N": 1.0,
-                                                   "drive_torque_Nm": 0.0})
-    caps: dict = field(default_factory=dict)
-    torque_min: float = 0.0
-    torque_rate_max: float = 2.0e3
-    settle_window: float = 3.0
-    export_period: float = 0.01
-    breakpoints: int = 8
-
-
-@dataclass(frozen=True)
 class Problem:
+    """A validated problem: parameters and settings, frozen; studies start from here.
+
+    ``data`` is the decoded problem document, kept so that ``with_overrides``
+    validates a changed problem exactly as a file.
+    """
+
     name: str
     source: str
     description: str
     params: Parameters
     simulation: SimulationSettings
     start: StartSettings
+    pareto: ParetoSettings = field(default_factory=ParetoSettings)
+    data: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_yaml(cls, path) -> "Problem":
+        """Read and validate a YAML problem file (``ProblemError`` on any fault)."""
+        return load(path)
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "<dict>") -> "Problem":
+        """Validate a problem given as nested dicts, keyed as a problem file."""
+        return parse(copy.deepcopy(data), source)
+
+    def with_overrides(self, overrides: dict) -> "Problem":
+        """A new problem with problem-file key paths set, e.g. ``{"log.m_kg": 900}``; validated like a file."""
+        data = copy.deepcopy(self.data)
+        for path, value in overrides.items():
+            keys = str(path).split(".")
+            if len(keys) == 1 and keys[0] in SCHEMA and not isinstance(SCHEMA[keys[0]], dict):
+                data[keys[0]] = value
+                continue
+            if len(keys) != 2 or keys[0] not in SCHEMA or not isinstance(SCHEMA[keys[0]], dict):
+                raise ProblemError(self.source, str(path), "a key path SECTION.KEY of the problem file, with "
+                                   f"SECTION one of {', '.join(k for k in SCHEMA if isinstance(SCHEMA[k], dict))}")
+            section = data.get(keys[0])
+            data[keys[0]] = section = dict(section) if isinstance(section, dict) else {}
+            section[keys[1]] = value
+        return parse(data, self.source)
+
+    def simulate(self, law: str = "abrupt", **options):
+        """Simulate a start-up law of the registry over the problem's window: a ``SimulationResult``."""
+        from .studies.run import simulate_law
+        return simulate_law(self, law, **options)
+
+    def optimise(self, T: float | None = None):
+        """The verified optimal start (at ``T`` [s], else ``start.T_s``): a ``VerifiedStart``."""
+        from .studies.run import optimise
+        return optimise(self, T)
 
 
 def _fail_unknown(file, path, key, allowed):
@@ -334,6 +365,12 @@ def parse(data, file="<problem>") -> Problem:
         raise ProblemError(file, "start.breakpoints", f"at most N + 1 = {st['N'] + 1} points", st["breakpoints"])
     if st["T_s"] > MAX_START_S:
         raise ProblemError(file, "start.T_s", f"a start of at most {MAX_START_S:g} s", st["T_s"])
+    par = sec["pareto"]
+    if not par["T_min_s"] < par["T_max_s"]:
+        raise ProblemError(file, "pareto.T_max_s", f"a start time above T_min_s = {par['T_min_s']:g} s",
+                           par["T_max_s"])
+    if par["T_max_s"] > MAX_START_S:
+        raise ProblemError(file, "pareto.T_max_s", f"a start of at most {MAX_START_S:g} s", par["T_max_s"])
     if (st["T_s"] + st["settle_window_s"]) / min(1e-3, st["T_s"] / (st["N"] * st["M"])) > MAX_SAMPLES:
         raise ProblemError(file, "start.settle_window_s", "a verification window (T_s + settle_window_s) of at "
                            f"most {MAX_SAMPLES:.0e} samples of min(1 ms, T_s/(N*M))", st["settle_window_s"])
@@ -344,10 +381,12 @@ def parse(data, file="<problem>") -> Problem:
                            f"a system with a steady state under the motor characteristic ({e})") from None
     if not math.isfinite(h_max):
         raise ProblemError(file, "(parameters)", "parameters of sizes that give finite dynamics")
-    if st["T_s"] / (st["N"] * st["M"]) > h_max:
-        need = math.ceil(st["T_s"] / (st["N"] * h_max))
+    T_longest = max(st["T_s"], par["T_max_s"]) if "pareto" in data else st["T_s"]
+    if T_longest / (st["N"] * st["M"]) > h_max:
+        need = math.ceil(T_longest / (st["N"] * h_max))
+        which = "T_s" if T_longest == st["T_s"] else "pareto.T_max_s"
         raise ProblemError(file, "start.M", f"at least {need} RK4 steps per interval (or more intervals N): the "
-                           f"step T_s/(N*M) must not exceed {h_max:.3g} s, {RK4_STEP_RESOLUTION:g}/omega of the "
+                           f"step {which}/(N*M) must not exceed {h_max:.3g} s, {RK4_STEP_RESOLUTION:g}/omega of the "
                            "fastest mode", st["M"])
     start = StartSettings(objective=st["objective"], T=st["T_s"], N=st["N"], M=st["M"],
                           weights={k: st["weights"].get(k, 0.0) for k in LOADS}, caps=dict(st["caps"]),
@@ -361,7 +400,9 @@ def parse(data, file="<problem>") -> Problem:
     return Problem(name=name, source=str(file), description=top["description"], params=p,
                    simulation=SimulationSettings(t_end=sim["t_end_s"], dt_out=sim["dt_out_s"],
                                                  rtol=sim["rtol"], atol=sim["atol"]),
-                   start=start)
+                   start=start, pareto=ParetoSettings(T_min=par["T_min_s"], T_max=par["T_max_s"],
+                                                      points=par["points"]),
+                   data=data)
 
 
 def load(path) -> Problem:

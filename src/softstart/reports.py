@@ -189,7 +189,7 @@ def to_json(obj) -> str:
 def timeseries_csv(tr: Trajectory, names=REPORTED + ("rope_stretch_rate_m_s", "drum_angle_rad",
                                                      "log_travel_m")) -> str:
     """CSV text: ``t_s`` and the named outputs on the output grid, 10 significant digits."""
-    return _csv({"t_s": tr.t, **{n: tr[n] for n in names}})
+    return csv_text({"t_s": tr.t, **{n: tr[n] for n in names}})
 
 
 def motor_shaft_torque(p: Parameters, drum_torque):
@@ -209,13 +209,13 @@ def _profile_rows(p: Parameters, t, drum_torque, drum_speed, log_speed):
     return cols
 
 
-def _csv(cols: dict) -> str:
-    """CSV text of equal-length columns, 10 significant digits."""
+def csv_text(cols: dict) -> str:
+    """CSV text of equal-length columns, 10 significant digits; NaN (no value) as an empty cell."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols.keys())
     for row in zip(*cols.values()):
-        w.writerow([f"{v:.10g}" for v in row])
+        w.writerow(["" if v != v else f"{v:.10g}" for v in row])
     return buf.getvalue()
 
 
@@ -231,12 +231,12 @@ def profile_csv(tr: Trajectory, T: float, period: float) -> str:
     t = export_times(T, period)
     cols = _profile_rows(tr.p, t, *(np.interp(t, tr.t, tr[n]) for n in
                                     ("drive_torque_Nm", "drum_speed_rad_s", "log_speed_m_s")))
-    return _csv(cols)
+    return csv_text(cols)
 
 
 def breakpoints_csv(p: Parameters, t, torque) -> str:
     """``profile_breakpoints.csv``: the K (time, torque) points of a PLC ramp table."""
-    return _csv(_profile_rows(p, np.asarray(t), np.asarray(torque), None, None))
+    return csv_text(_profile_rows(p, np.asarray(t), np.asarray(torque), None, None))
 
 
 def comparison(summary: dict) -> str:

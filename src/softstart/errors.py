@@ -1,0 +1,28 @@
+"""Failures a study reports in one line, each with the exit code the CLI gives it."""
+
+from __future__ import annotations
+
+EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_SOLVER = 2, 3, 4
+
+
+class Failure(Exception):
+    """A study that cannot produce results; ``code`` is the exit code, ``str()`` the one line."""
+
+    code = EXIT_SOLVER
+
+    def __init__(self, message: str, code: int | None = None):
+        super().__init__(message)
+        if code is not None:
+            self.code = code
+
+
+class Infeasible(Failure):
+    """No admissible start for what was asked; the message says what to relax."""
+
+    code = EXIT_INFEASIBLE
+
+
+class NumericalFailure(Failure):
+    """Ipopt or CVODES stopped without a result; the message says what to change."""
+
+    code = EXIT_SOLVER

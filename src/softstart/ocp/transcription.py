@@ -1,0 +1,278 @@
+"""Direct multiple shooting of the start, on a parameter vector: built once per structure.
+
+The drive torque M [N*m] is a state whose rate (piecewise constant on N
+intervals) is the control, so M is continuous and piecewise linear. Each
+interval is integrated by M fixed RK4 steps; the path constraints (motor
+envelope, overload epigraph and caps, log not sliding back) hold at every RK4
+step, not only at the nodes.
+
+Everything that is a *value* is an ``nlpsol`` parameter or a bound: the
+physical parameters (``parameters.VECTOR``), the start time (or its reference
+for the shortest start), the weights, the steady state and the scaling are in
+``p``; the caps, the torque floor, the rate limit, the initial and the steady
+state are bounds. Only the *structure* (N, M, objective, knots, which loads are
+weighted or capped, the window after the handover) defines a transcription, so
+``cached_transcription(key)`` builds each one once per process and a sweep re-solves
+it with new values.
+
+A breakpoint table (``knots``) shares one rate between consecutive knots and,
+instead of the steady state at T, hands over with a continuous torque and keeps
+the min-max for ``n_post`` intervals after T under the characteristic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .. import model
+from ..parameters import VECTOR, Parameters, SymbolicParameters
+from ..simulation import LOADS
+from .blocks import Block, structured_nlp
+
+NX = 7  # [beta, u, x, beta_dot, u_dot, x_dot, M]
+REG = 1e-6  # weight of the smoothing term on the (scaled) torque rate
+CAP_MARGIN = 1e-3  # caps are imposed 0.1 % tighter, so that verified peaks meet them
+# MUMPS, sequential, fixed options and a fixed initial guess: the same input gives the same iterates
+IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 500,
+                 "ipopt.tol": 1e-8, "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "adaptive"}
+# a warm start from a neighbouring solution: primal and dual values, a small barrier
+WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
+                "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_bound_frac": 1e-6,
+                "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_slack_bound_frac": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6}
+
+# layout of the NLP parameter vector
+NP_PHYS = len(VECTOR)
+I_T = NP_PHYS                          # T [s] (min-max) or T_ref [s] (shortest)
+I_W = I_T + 1                          # weights, in LOADS order
+I_SS = I_W + len(LOADS)                # steady drive torque, rope tension, boom force, log speed
+I_D = I_SS + 4                         # scales of the 7 states
+I_RATE = I_D + NX                      # scale of the torque rate
+NP = I_RATE + 1
+
+
+@dataclass(frozen=True)
+class Structure:
+    """What defines one NLP; everything else is a value."""
+
+    N: int
+    M: int
+    free_T: bool                       # shortest start: z = T/T_ref is a variable
+    knots: tuple | None = None         # node indices of a breakpoint table (None: a free rate per interval)
+    n_post: int = 0                    # intervals after the handover (breakpoint tables)
+    post_substeps: int = 1             # RK4 sub-steps per step there (the characteristic's fast pole)
+    weighted: tuple = ("rope_tension_N", "boom_force_N")  # loads in the min-max (none for the shortest start)
+    capped: tuple = ()
+
+    @property
+    def groups(self) -> list[list[int]]:
+        """Intervals sharing one torque rate: one group between knots, else one each."""
+        if self.knots is None:
+            return [[k] for k in range(self.N)]
+        return [list(range(a, b)) for a, b in zip(self.knots[:-1], self.knots[1:])]
+
+    @property
+    def n_nodes(self) -> int:
+        return self.N + self.n_post + 1
+
+
+def rk4_steps(f, x, u, h, n):
+    """States after each of ``n`` RK4 steps of size ``h``."""
+    out = []
+    for _ in range(n):
+        k1 = f(x, u)
+        k2 = f(x + h / 2 * k1, u)
+        k3 = f(x + h / 2 * k2, u)
+        k4 = f(x + h * k3, u)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(x)
+    return out
+
+
+def augmented_rhs(p):
+    """(q[7], rate, handover) -> dq/dt: the torque is the state q[6], or the characteristic after T."""
+    def f(q, rate, flag):
+        M_eff = (1 - flag) * q[6] + flag * p.motor_drum_torque(q[3])
+        return ca.vertcat(model.ode(p, q[:6], M_eff), (1 - flag) * rate)
+    return f
+
+
+def load_of(p, x):
+    """The loads of ``LOADS`` at the augmented state ``x`` (torque in x[6])."""
+    return {"drive_torque_Nm": x[6], "rope_tension_N": model.outputs(p, x, x[6])["rope_tension_N"],
+            "boom_force_N": p.c_n * x[1]}
+
+
+class Transcription:
+    """The NLP of one ``Structure``, with its Ipopt solvers (cold and warm-started)."""
+
+    def __init__(self, s: Structure):
+        self.s = s
+        P = ca.SX.sym("P", NP)
+        self._p_sym = P
+        self._functions: dict = {}
+        nX = NX * s.n_nodes
+        self.n_u = len(s.groups)
+        self.nw = nX + self.n_u + 1
+        blocks = [self._interval_block(P, handover=False)]
+        if s.n_post:
+            blocks.append(self._interval_block(P, handover=True))
+        if s.knots is not None:
+            blocks.append(self._handover_block(P))
+        self.blocks = blocks
+        w, p = ca.SX.sym("w", self.nw), ca.SX.sym("p", NP)
+        U, z = w[nX:nX + self.n_u], w[-1]
+        f_fun = ca.Function("f", [w, p], [z + REG * ca.sumsqr(U) / self.n_u])
+        nlp, derivs = structured_nlp(self.nw, ca.MX.sym("p", NP), blocks, f_fun, "softstart_ocp")
+        self.ng = nlp["g"].numel()
+        self.lbg, self.ubg = self._g_bounds()
+        self.cold = ca.nlpsol("softstart_ocp", "ipopt", nlp, dict(IPOPT_OPTIONS, **derivs))
+        self.warm = ca.nlpsol("softstart_ocp_warm", "ipopt", nlp, dict(IPOPT_OPTIONS, **WARM_OPTIONS, **derivs))
+
+    def sampler(self, refine: int = 1) -> ca.Function:
+        """(nodes 7 x n_nodes, rates, P) -> states at every RK4 step (``refine`` times finer), SI."""
+        key = ("sampler", refine)
+        if key not in self._functions:
+            s, P = self.s, self._p_sym
+            p = SymbolicParameters(P[:NP_PHYS])
+            f = augmented_rhs(p)
+            x, r = ca.SX.sym("x", NX), ca.SX.sym("r")
+            h = P[I_T] / (s.N * s.M * refine)
+            parts = []
+            for flag, k, n in ((0.0, 1, s.N), (1.0, s.post_substeps, s.n_post)):
+                if n:
+                    steps = rk4_steps(lambda q, u: f(q, u, flag), x, r, h / k, s.M * refine * k)
+                    one = ca.Function("steps", [x, r, P], [ca.horzcat(*steps[k - 1::k])])
+                    parts.append((one.map(n), n))
+            X, R = ca.MX.sym("X", NX, s.n_nodes), ca.MX.sym("R", 1, s.N + s.n_post)
+            Pm = ca.MX.sym("P", NP)
+            out, k0 = [], 0
+            for F, n in parts:
+                out.append(F(X[:, k0:k0 + n], R[:, k0:k0 + n], Pm))
+                k0 += n
+            self._functions[key] = ca.Function("sample", [X, R, Pm], [ca.horzcat(*out)])
+        return self._functions[key]
+
+    # --- blocks -----------------------------------------------------------------
+    def _path_terms(self, p, P, x, z, flag):
+        """[envelope margin, log speed, epigraph terms, capped overloads] at one RK4 step."""
+        s = self.s
+        ss = {"drive_torque_Nm": P[I_SS], "rope_tension_N": P[I_SS + 1], "boom_force_N": P[I_SS + 2]}
+        char = p.motor_drum_torque(x[3])
+        x = ca.vertcat(x[:6], (1 - flag) * x[6] + flag * char)
+        loads = load_of(p, x)
+        terms = [(char - x[6]) / ss["drive_torque_Nm"], x[5] / P[I_SS + 3]]
+        terms += [z - P[I_W + LOADS.index(n)] * loads[n] / ss[n] for n in s.weighted]
+        terms += [loads[n] / ss[n] for n in s.capped]
+        return terms
+
+    def _interval_block(self, P, handover: bool) -> Block:
+        """(x_k, x_k+1, [rate,] z) -> [defect; path terms] of one shooting interval."""
+        s = self.s
+        xk, xn, z = ca.SX.sym("xk", NX), ca.SX.sym("xn", NX), ca.SX.sym("z")
+        u = ca.SX(0) if handover else ca.SX.sym("u")
+        p = SymbolicParameters(P[:NP_PHYS])
+        D = P[I_D:I_D + NX]
+        h = (z * P[I_T] if s.free_T else P[I_T]) / (s.N * s.M)
+        flag = 1.0 if handover else 0.0
+        k = s.post_substeps if handover else 1
+        f = augmented_rhs(p)
+        steps = rk4_steps(lambda x, r: f(x, r, flag), D * xk, u * P[I_RATE], h / k, s.M * k)
+        path = []
+        for xj in steps[k - 1:-1:k] + [D * xn]:  # every profile RK4 step; the last is the next node
+            path += self._path_terms(p, P, xj, z, flag)
+        v = ca.vertcat(xk, xn, z) if handover else ca.vertcat(xk, xn, u, z)
+        phi = ca.Function("post" if handover else "interval", [v, P], [ca.vertcat(xn - steps[-1] / D, *path)])
+        # global indices of each instance's variables
+        nX, first = NX * s.n_nodes, (s.N if handover else 0)
+        count = s.n_post if handover else s.N
+        ks = np.arange(first, first + count)
+        cols = [NX * ks + i for i in range(NX)] + [NX * (ks + 1) + i for i in range(NX)]
+        if not handover:
+            group_of = np.empty(s.N, dtype=int)
+            for g, members in enumerate(s.groups):
+                group_of[members] = g
+            cols.append(nX + group_of)
+        cols.append(np.full(count, self.nw - 1))
+        return Block(phi, np.vstack(cols))
+
+    def _handover_block(self, P) -> Block:
+        """The profile ends on the characteristic: the torque is continuous at T."""
+        s = self.s
+        v = ca.SX.sym("v", 2)  # scaled drum speed and torque at node N
+        p = SymbolicParameters(P[:NP_PHYS])
+        D = P[I_D:I_D + NX]
+        g = (p.motor_drum_torque(D[3] * v[0]) - D[6] * v[1]) / P[I_SS]
+        idx = np.array([[NX * s.N + 3], [NX * s.N + 6]])
+        return Block(ca.Function("handover", [v, P], [g]), idx)
+
+    def _g_bounds(self):
+        s = self.s
+        per_step_lb = [0.0, 0.0] + [0.0] * len(s.weighted) + [-np.inf] * len(s.capped)
+        lbs, ubs, self._cap_rows = [], [], []
+        for b in self.blocks:
+            name = b.phi.name()
+            if name == "handover":
+                lbs.append(np.zeros(b.n))
+                ubs.append(np.zeros(b.n))
+                continue
+            lb = np.concatenate([np.zeros(NX), np.tile(per_step_lb, s.M)])
+            ub = np.concatenate([np.zeros(NX), np.full(lb.size - NX, np.inf)])
+            lbs.append(np.tile(lb, b.n))
+            ubs.append(np.tile(ub, b.n))
+        return np.concatenate(lbs), np.concatenate(ubs)
+
+    def g_bounds(self, caps: dict) -> tuple[np.ndarray, np.ndarray]:
+        """Constraint bounds with the caps (overload factors) in place."""
+        s = self.s
+        ubg = self.ubg.copy()
+        row = 0
+        n_step = 2 + len(s.weighted) + len(s.capped)
+        for b in self.blocks:
+            if b.phi.name() != "handover":
+                for j, n in enumerate(s.capped):
+                    col = 2 + len(s.weighted) + j
+                    for i in range(b.n):
+                        base = row + i * b.ng + NX + col
+                        ubg[base:base + s.M * n_step:n_step] = caps[n] * (1 - CAP_MARGIN)
+            row += b.n * b.ng
+        return self.lbg, ubg
+
+
+_CACHE: dict[Structure, Transcription] = {}
+
+
+def cached_transcription(s: Structure) -> Transcription:
+    """The transcription of ``s``, built on first use and kept for the process."""
+    if s not in _CACHE:
+        _CACHE[s] = Transcription(s)
+    return _CACHE[s]
+
+
+def clear_cache() -> None:
+    """Forget every built transcription (benchmarks time construction this way)."""
+    _CACHE.clear()
+
+
+def scales(p: Parameters, T: float) -> np.ndarray:
+    """Scales of the 7 states for a start of T [s]: the NLP works on values of order one."""
+    ss = p.steady
+    w_boom = math.sqrt(p.c_n / p.m_n)
+    return np.array([max(1.0, ss["drum_speed_rad_s"] * T), ss["boom_deflection_m"],
+                     max(0.1, ss["log_speed_m_s"] * T), ss["drum_speed_rad_s"],
+                     ss["boom_deflection_m"] * w_boom, ss["log_speed_m_s"], ss["drive_torque_Nm"]])
+
+
+def nlp_parameters(p: Parameters, T_ref: float, weights: dict) -> tuple[np.ndarray, np.ndarray, float]:
+    """(NLP parameter vector, state scales, rate scale [N*m/s]) for ``p`` and T_ref [s]."""
+    ss = p.steady
+    D = scales(p, T_ref)
+    rate_scale = ss["drive_torque_Nm"] / T_ref
+    P = np.concatenate([p.vector(), [T_ref], [weights.get(n, 0.0) for n in LOADS],
+                        [ss["drive_torque_Nm"], ss["rope_tension_N"], ss["boom_force_N"], ss["log_speed_m_s"]],
+                        D, [rate_scale]])
+    return P, D, rate_scale

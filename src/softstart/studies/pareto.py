@@ -1,0 +1,145 @@
+"""The Pareto front of overload against start time: one verified min-max start per T.
+
+The front is solved from the shortest start time to the longest, each point
+starting Ipopt from its neighbour's solution (one transcription serves every
+T, since T is an NLP parameter). Each point is verified by re-simulation.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__, ocp
+from ..atomic import atomic_dir
+from ..plots import new_figure, save
+from ..reports import csv_text, problem_block, to_json
+from ..settings import ParetoSettings
+from ..simulation import LOADS
+from .run import optimise, valve_ramp
+
+COLUMNS = ("start_time_s", "rope_overload", "boom_overload", "torque_overload", "rope_lower_bound",
+           "rope_gap_percent", "iterations", "seconds")
+#: hoisting classes' dynamic factor phi_2 = phi_2,min + beta_2*v (EN 13001-2, quoted in controller-notes.md)
+HOISTING_CLASSES = {"HC1": (1.05, 0.17), "HC2": (1.10, 0.34), "HC3": (1.15, 0.51), "HC4": (1.20, 0.68)}
+
+
+def phi_2(v: float) -> dict[str, float]:
+    """Hoisting classes' dynamic factors at speed v [m/s] (EN 13001-2's phi_2,min and beta_2)."""
+    return {hc: lo + beta * v for hc, (lo, beta) in HOISTING_CLASSES.items()}
+
+
+@dataclass(frozen=True)
+class ParetoPoint:
+    T: float
+    overload: dict          # verified, keyed by LOADS
+    lower_bound: dict
+    ramp_overload: dict     # the linear valve ramp of the same T
+    iterations: int
+    seconds: float          # solve and verification [s] (a timing: not in committed files)
+    within_tolerance: bool
+
+    def row(self) -> dict:
+        return {"start_time_s": self.T, "rope_overload": self.overload["rope_tension_N"],
+                "boom_overload": self.overload["boom_force_N"],
+                "torque_overload": self.overload["drive_torque_Nm"],
+                "rope_lower_bound": self.lower_bound["rope_tension_N"],
+                "rope_gap_percent": 100.0 * (self.overload["rope_tension_N"] / self.lower_bound["rope_tension_N"]
+                                             - 1.0),
+                "iterations": self.iterations, "seconds": self.seconds}
+
+
+@dataclass(frozen=True)
+class ParetoResult:
+    """The front: verified min-max overloads at each start time, with bounds and yardsticks."""
+
+    problem: object
+    settings: ParetoSettings
+    points: tuple
+
+    def table(self) -> dict[str, np.ndarray]:
+        rows = [pt.row() for pt in self.points]
+        return {c: np.array([r[c] for r in rows], dtype=float) for c in COLUMNS}
+
+    def summary(self) -> dict:
+        """Plain data: the settings, each point's overloads, bounds and gaps, the yardsticks."""
+        v_ss = self.problem.params.steady["log_speed_m_s"]
+        return {
+            "settings": {"T_min_s": self.settings.T_min, "T_max_s": self.settings.T_max,
+                         "points": self.settings.points, "objective": "minmax",
+                         "weights": self.problem.start.weights},
+            "phi_2_at_v_ss": phi_2(v_ss),
+            "max_gap_percent": {
+                f"T_at_least_{T_lo:g}_s": max((pt.row()["rope_gap_percent"] for pt in self.points if pt.T >= T_lo),
+                                              default=None) for T_lo in (1.0, 1.5)},
+            "all_verified_within_tolerance": all(pt.within_tolerance for pt in self.points),
+            "points": [{"start_time_s": pt.T, "overload": pt.overload, "lower_bound": pt.lower_bound,
+                        "valve_ramp_overload": pt.ramp_overload, "iterations": pt.iterations}
+                       for pt in self.points],
+        }
+
+    def csv(self) -> str:
+        """``pareto.csv``; ``seconds`` is a timing, so committed files leave it out (``timings=False``)."""
+        return csv_text(self.table())
+
+    def plot(self, ax=None) -> list:
+        """Overload against T: rope and boom, the lower bound, the valve ramp, phi_2 of HC1 to HC4."""
+        if ax is None:
+            fig, ax = new_figure((7.5, 4.4))
+        else:
+            fig = ax.figure
+        tab = self.table()
+        T = tab["start_time_s"]
+        ax.plot(T, tab["rope_overload"], "o-", ms=3, color="C0", label="optimal: rope tension")
+        ax.plot(T, tab["boom_overload"], "s-", ms=2.5, color="C1", lw=0.8, label="optimal: boom force")
+        ax.plot(T, tab["rope_lower_bound"], "k:", lw=1.2, label="lower bound (rope)")
+        ramp = np.array([pt.ramp_overload["rope_tension_N"] for pt in self.points])
+        ax.plot(T, ramp, "-", color="C3", lw=1.0, label="linear valve ramp of the same T (rope)")
+        v_ss = self.problem.params.steady["log_speed_m_s"]
+        for i, (hc, phi) in enumerate(phi_2(v_ss).items()):
+            ax.axhline(phi, color=f"0.{3 + 2 * i}", ls="--", lw=0.8)
+            ax.text(T[-1], phi, f" {hc} phi_2 = {phi:.3f}", va="bottom", ha="right", fontsize=7)
+        ax.set(xlabel="start time T [s]", ylabel="overload (peak / exact steady)",
+               title="Pareto front: overload against start time")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7)
+        fig.tight_layout()
+        return [fig]
+
+    def write(self, folder) -> Path:
+        """Atomically: ``pareto.csv``, ``pareto.png``, ``pareto.json`` (the summary)."""
+        with atomic_dir(Path(folder)) as tmp:
+            tab = self.table()
+            tab["seconds"] = np.full_like(tab["seconds"], np.nan)  # timings stay out of committed files
+            (tmp / "pareto.csv").write_text(csv_text(tab), encoding="utf-8")
+            save({"pareto.png": self.plot()[0]}, tmp)
+            (tmp / "pareto.json").write_text(to_json({"softstart_version": __version__,
+                                                      "problem": problem_block(self.problem),
+                                                      "pareto": self.summary()}), encoding="utf-8")
+        return Path(folder)
+
+
+def pareto(problem, T_grid=None) -> ParetoResult:
+    """The min-max start at each T of ``T_grid`` [s] (default: the problem's ``pareto:`` section)."""
+    ps = problem.pareto
+    if T_grid is None:
+        T_grid = np.linspace(ps.T_min, ps.T_max, ps.points)
+    else:
+        T_grid = np.asarray(T_grid, dtype=float)
+        ps = ParetoSettings(T_min=float(T_grid.min()), T_max=float(T_grid.max()), points=int(T_grid.size))
+    minmax = replace(problem, start=replace(problem.start, objective="minmax"))
+    points, warm = [], None
+    for T in np.sort(T_grid):
+        t0 = time.perf_counter()
+        v = optimise(minmax, T=float(T), warm=warm)
+        ramp = valve_ramp(minmax, float(T)).trajectory
+        points.append(ParetoPoint(T=float(T), overload={n: v.trajectory.overload(n) for n in LOADS},
+                                  lower_bound=ocp.lower_bound(problem.params, float(T)),
+                                  ramp_overload={n: ramp.overload(n) for n in LOADS},
+                                  iterations=v.solution.iterations, seconds=time.perf_counter() - t0,
+                                  within_tolerance=v.within_tolerance))
+        warm = v.solution
+    return ParetoResult(problem, ps, tuple(points))

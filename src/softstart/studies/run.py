@@ -1,0 +1,236 @@
+"""The run study: abrupt baseline, verified optimal start, breakpoint table, valve ramp.
+
+Each result carries ``summary()`` (plain data, the blocks of ``summary.json``),
+``write(folder)`` (atomic) and ``plot()`` (matplotlib Figures). Summaries hold
+no timings, so committed results regenerate byte for byte; ``timings()``
+gives them separately.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from .. import __version__, ocp
+from ..atomic import atomic_dir
+from ..drives import DriveLaw, LinearRamp
+from ..errors import Infeasible, NumericalFailure
+from ..plots import overlay_figures, paper_figures, save
+from ..reports import breakpoints_csv, comparison, problem_block, profile_csv, table1, timeseries_csv, to_json
+from ..simulation import LOADS, Trajectory, simulate
+
+
+def write_json(path: Path, obj) -> None:
+    path.write_text(to_json(obj), encoding="utf-8")
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A simulated start-up law on a problem, with its trajectory."""
+
+    problem: object
+    law: DriveLaw
+    trajectory: Trajectory
+
+    def summary(self) -> dict:
+        """The law's block: peak, steady, overload, settle time, the law's description."""
+        return dict(self.trajectory.summary(), drive=self.law.describe())
+
+    def plot(self, ax=None) -> list:
+        """The paper's Figs. 5-12 for this start, as Figures (``ax`` is not used: one figure each)."""
+        return list(paper_figures(self.trajectory, self.law.describe()).values())
+
+    def write_files(self, out: Path) -> dict:
+        """Time series, Table 1 and figures into ``out``; the summary block with the figure names."""
+        (out / "timeseries.csv").write_text(timeseries_csv(self.trajectory), encoding="utf-8")
+        (out / "table1.md").write_text(table1(self.trajectory), encoding="utf-8")
+        block = self.summary()
+        block["figures"] = save(paper_figures(self.trajectory), out)
+        return block
+
+    def write(self, folder) -> Path:
+        """Atomically: ``summary.json``, ``timeseries.csv``, ``table1.md`` and the figures."""
+        with atomic_dir(Path(folder)) as tmp:
+            summary = {"softstart_version": __version__, "problem": problem_block(self.problem),
+                       "baseline": self.write_files(tmp)}
+            write_json(tmp / "summary.json", summary)
+        return Path(folder)
+
+
+def simulate_law(problem, law: str | DriveLaw = "abrupt", **options) -> SimulationResult:
+    """Simulate a law of the registry (or a ``DriveLaw``) on ``problem``'s window and tolerances."""
+    if isinstance(law, str):
+        from ..drives import DRIVES
+        if law not in DRIVES:
+            raise ValueError(f"unknown drive law {law!r}; known: {', '.join(DRIVES)}")
+        law = DRIVES[law](**options)
+    return SimulationResult(problem, law, simulate(problem.params, law, problem.simulation))
+
+
+@dataclass(frozen=True)
+class VerifiedStart:
+    """An optimal start verified by re-simulation: the solution, its trajectory and the record."""
+
+    problem: object
+    solution: ocp.OptimalStart
+    trajectory: Trajectory
+    refinements: tuple
+    within_tolerance: bool
+
+    @property
+    def T(self) -> float:
+        return self.solution.T
+
+    def lower_bound(self) -> dict:
+        return ocp.lower_bound(self.problem.params, self.T)
+
+    def summary(self) -> dict:
+        """The ``"optimal"`` block: like the baseline's, plus the start's own figures."""
+        sol, st = self.solution, self.solution.settings
+        block = self.trajectory.summary()
+        lb = self.lower_bound()
+        planned = sol.planned_overload()
+        block.update({
+            "drive": f"optimal torque profile ({st.objective}), then motor characteristic",
+            "objective": st.objective,
+            "start_time_s": sol.T,
+            "lower_bound": lb,
+            "gap_percent": {n: 100.0 * (block["overload"][n] / lb[n] - 1.0) for n in LOADS},
+            "planned_overload": planned,
+            "verified_window_s": float(self.trajectory.t[-1]),
+            "verification": {
+                "max_excess_percent": max(100.0 * (block["overload"][n] / planned[n] - 1.0) for n in LOADS),
+                "within_tolerance": self.within_tolerance,
+                "tolerance_percent": 100.0 * ocp.VERIFY_TOL,
+                "refinements": list(self.refinements)},
+            "solver": {"status": sol.status, "iterations": sol.iterations},
+            "settings": {"N": st.N, "M": st.M, "torque_min_Nm": st.torque_min,
+                         "torque_rate_max_Nm_s": st.torque_rate_max, "weights": st.weights, "caps": st.caps},
+        })
+        return block
+
+    def timings(self) -> dict:
+        return {"solve_s": self.solution.solve_seconds, "build_s": self.solution.build_seconds}
+
+    def breakpoint_block(self) -> dict:
+        """A breakpoint table's ``"breakpoints"`` block: its points, verified and planned overloads."""
+        sol = self.solution
+        return {"points": len(sol.knots), "t_s": [float(sol.t[k]) for k in sol.knots],
+                "drum_torque_Nm": [float(sol.torque[k]) for k in sol.knots],
+                "overload": {n: self.trajectory.overload(n) for n in LOADS},
+                "planned_overload": sol.planned_overload(),
+                "solver": {"status": sol.status, "iterations": sol.iterations}}
+
+    def profile_csv(self) -> str:
+        return profile_csv(self.trajectory, self.T, self.solution.settings.export_period)
+
+    def plot(self, ax=None) -> list:
+        """The paper's Figs. 5-12 for the verified optimal start, as Figures."""
+        return list(paper_figures(self.trajectory, "optimal start").values())
+
+    def write(self, folder) -> Path:
+        """Atomically: ``summary.json`` (``"optimal"``), ``profile.csv``, ``optimal_timeseries.csv``."""
+        with atomic_dir(Path(folder)) as tmp:
+            (tmp / "profile.csv").write_text(self.profile_csv(), encoding="utf-8")
+            (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(self.trajectory), encoding="utf-8")
+            write_json(tmp / "summary.json", {"softstart_version": __version__,
+                                              "problem": problem_block(self.problem), "optimal": self.summary()})
+        return Path(folder)
+
+
+def optimise(problem, T: float | None = None, warm: ocp.OptimalStart | None = None) -> VerifiedStart:
+    """The verified optimal start of ``problem`` (at ``T`` [s] if given); failures as one-line errors."""
+    p, st = problem.params, problem.start
+    if T is not None:
+        st = replace(st, T=T)
+    try:
+        sol, tr, notes, within = ocp.solve_verified(p, st, warm=warm)
+    except ocp.StartInfeasible:
+        try:
+            shortest = ocp.shortest_feasible(p, st)
+        except (ocp.StartInfeasible, ocp.SolverFailed):
+            raise Infeasible(f"{problem.source}: start: infeasible: no torque profile within the motor envelope "
+                             f"and caps {st.caps or '{}'} reaches the steady state; relax start.caps or "
+                             "start.torque_rate_max_Nm_s") from None
+        raise Infeasible(f"{problem.source}: start.T_s: infeasible: T_s = {st.T:g} s is too short for the motor "
+                         f"envelope{' and caps' if st.caps else ''}; the shortest feasible start is "
+                         f"{shortest:.4g} s") from None
+    except ocp.SolverFailed as e:
+        raise NumericalFailure(f"{problem.source}: start: Ipopt failed ({e.status}); try more intervals "
+                               "(start.N), a longer start (start.T_s) or a looser torque_rate_max_Nm_s") from None
+    return VerifiedStart(problem, sol, tr, tuple(notes), within)
+
+
+def breakpoint_table(problem, start: VerifiedStart) -> VerifiedStart:
+    """The ``start.breakpoints``-point table for ``start``: min-max at its T, within the same caps."""
+    st = replace(problem.start, objective="minmax", T=start.T)
+    try:
+        sol, tr, notes, within = ocp.solve_verified(problem.params, st, knots=st.breakpoints, warm=start.solution)
+    except (ocp.StartInfeasible, ocp.SolverFailed) as e:
+        raise NumericalFailure(f"{problem.source}: start.breakpoints: no {st.breakpoints}-point table found "
+                               f"({e}); try more breakpoints") from None
+    return VerifiedStart(problem, sol, tr, tuple(notes), within)
+
+
+def valve_ramp(problem, T: float) -> SimulationResult:
+    """The conventional start to compare with: the torque limit ramped linearly over T [s]."""
+    p = problem.params
+    law = LinearRamp(T, p.r * p.S_initial, p.motor_drum_torque(0.0))
+    return SimulationResult(problem, law, simulate(p, law, ocp.verify_settings(problem.start, T)))
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Everything ``softstart run`` reports: baseline, optimal start, its table, the valve ramp."""
+
+    problem: object
+    baseline: SimulationResult
+    optimal: VerifiedStart
+    table: VerifiedStart
+    ramp: SimulationResult
+
+    def summary(self) -> dict:
+        return {"softstart_version": __version__, "problem": problem_block(self.problem),
+                "baseline": self.baseline.summary(),
+                "optimal": self.optimal.summary(), "breakpoints": self.table.breakpoint_block(),
+                "ramp": self.ramp.summary()}
+
+    def _overlays(self) -> dict:
+        o, T = self.optimal, self.optimal.T
+        lb = o.lower_bound()
+        gap = {n: 100.0 * (o.trajectory.overload(n) / lb[n] - 1.0) for n in LOADS}
+        return overlay_figures({"abrupt start": self.baseline.trajectory,
+                                f"valve ramp over {T:.3g} s": self.ramp.trajectory,
+                                "optimal": o.trajectory, f"{len(self.table.solution.knots)}-point table":
+                                    self.table.trajectory}, T, lb, gap, window=o.trajectory.t[-1])
+
+    def plot(self, ax=None) -> list:
+        """Before/after overlays of torque, rope tension, boom force and log speed, as Figures."""
+        return list(self._overlays().values())
+
+    def timings(self) -> dict:
+        return {"optimal": self.optimal.timings(), "breakpoints": self.table.timings()}
+
+    def write(self, folder) -> Path:
+        """Atomically: every file of ``softstart run``."""
+        with atomic_dir(Path(folder)) as tmp:
+            summary = {"softstart_version": __version__, "problem": problem_block(self.problem),
+                       "baseline": self.baseline.write_files(tmp), "optimal": self.optimal.summary()}
+            summary["breakpoints"] = k = self.table.breakpoint_block()
+            summary["ramp"] = self.ramp.summary()
+            (tmp / "profile.csv").write_text(self.optimal.profile_csv(), encoding="utf-8")
+            (tmp / "profile_breakpoints.csv").write_text(
+                breakpoints_csv(self.problem.params, k["t_s"], k["drum_torque_Nm"]), encoding="utf-8")
+            (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(self.optimal.trajectory), encoding="utf-8")
+            summary["optimal"]["figures"] = save(self._overlays(), tmp)
+            (tmp / "comparison.md").write_text(comparison(summary), encoding="utf-8")
+            write_json(tmp / "summary.json", summary)
+        return Path(folder)
+
+
+def run(problem) -> RunResult:
+    """Baseline, verified optimal start, its breakpoint table and the valve ramp of the same T."""
+    base = simulate_law(problem, "abrupt")
+    opt = optimise(problem)
+    table = breakpoint_table(problem, opt)
+    return RunResult(problem, base, opt, table, valve_ramp(problem, opt.T))
