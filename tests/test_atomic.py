@@ -1,5 +1,6 @@
 """Atomic outputs: an interrupted or killed run leaves the previous results untouched."""
 
+import json
 import os
 import signal
 import subprocess
@@ -87,3 +88,16 @@ def test_partial_folder_of_a_live_run_is_kept(previous):
     live.mkdir()
     remove_stale(previous)
     assert live.exists()
+
+
+def test_concurrent_writers_serialise(tmp_path):
+    """Several runs into one folder at once: all exit 0 and the folder is one complete result."""
+    target = tmp_path / "results" / "paper"
+    procs = [_start(target) for _ in range(4)]
+    for proc in procs:
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+    names = sorted(p.name for p in target.iterdir())
+    summary = json.loads((target / "summary.json").read_text())
+    assert sorted(["summary.json", "timeseries.csv", "table1.md"] + summary["baseline"]["figures"]) == names
+    assert leftovers(target) == []

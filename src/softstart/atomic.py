@@ -32,8 +32,12 @@ def _locked(target: Path):
 
 
 @contextlib.contextmanager
-def atomic_dir(target: Path):
-    """Yield a fresh folder beside ``target``; move it into place only on success."""
+def atomic_dir(target: Path, keep: tuple = ()):
+    """Yield a fresh folder beside ``target``; move it into place only on success.
+
+    ``keep``: subfolders of the previous ``target`` written by other commands
+    (``pareto/``), carried over into the new one at the swap.
+    """
     target = Path(target)
     if target.exists() and not target.is_dir():
         raise OutputError(f"{target}: --out: expected a folder, found a file")
@@ -50,6 +54,9 @@ def atomic_dir(target: Path):
         raise
     old = target.parent / f".{target.name}.old-{os.getpid()}"
     with _locked(target):
+        for name in keep:
+            if (target / name).is_dir() and not (tmp / name).exists():
+                (target / name).rename(tmp / name)
         if target.exists():
             target.rename(old)
         tmp.rename(target)

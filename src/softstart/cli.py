@@ -85,6 +85,8 @@ def cmd_pareto(problem, out: Path) -> None:
 COMMANDS = {"simulate": (cmd_simulate, "abrupt-start baseline and the paper's Table 1 beside ours"),
             "run": (cmd_run, "baseline, optimal start, verification, export and comparison"),
             "pareto": (cmd_pareto, "the Pareto front: verified min-max overload against start time")}
+#: default results folder below results/<problem name>/ (run and simulate keep it when they rewrite)
+SUBFOLDER = {"pareto": "pareto"}
 
 
 def main(argv=None) -> int:
@@ -101,7 +103,7 @@ def main(argv=None) -> int:
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         problem = load(args.problem)
-        out = Path(args.out) if args.out else Path("results") / problem.name
+        out = Path(args.out) if args.out else Path("results") / problem.name / SUBFOLDER.get(args.command, "")
         COMMANDS[args.command][0](problem, out)
     except ProblemError as e:
         print(f"softstart: error: {e}", file=sys.stderr)

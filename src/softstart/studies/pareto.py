@@ -105,7 +105,7 @@ class ParetoResult:
         ax.set(xlabel="start time T [s]", ylabel="overload (peak / exact steady)",
                title="Pareto front: overload against start time")
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=7)
+        ax.legend(loc="upper center", fontsize=7)
         fig.tight_layout()
         return [fig]
 

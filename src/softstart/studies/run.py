@@ -20,6 +20,10 @@ from ..reports import breakpoints_csv, comparison, problem_block, profile_csv, t
 from ..simulation import LOADS, Trajectory, simulate
 
 
+#: subfolders of a results folder that other commands write, kept when run or simulate rewrite it
+KEEP = ("pareto",)
+
+
 def write_json(path: Path, obj) -> None:
     path.write_text(to_json(obj), encoding="utf-8")
 
@@ -50,7 +54,7 @@ class SimulationResult:
 
     def write(self, folder) -> Path:
         """Atomically: ``summary.json``, ``timeseries.csv``, ``table1.md`` and the figures."""
-        with atomic_dir(Path(folder)) as tmp:
+        with atomic_dir(Path(folder), keep=KEEP) as tmp:
             summary = {"softstart_version": __version__, "problem": problem_block(self.problem),
                        "baseline": self.write_files(tmp)}
             write_json(tmp / "summary.json", summary)
@@ -213,7 +217,7 @@ class RunResult:
 
     def write(self, folder) -> Path:
         """Atomically: every file of ``softstart run``."""
-        with atomic_dir(Path(folder)) as tmp:
+        with atomic_dir(Path(folder), keep=KEEP) as tmp:
             summary = {"softstart_version": __version__, "problem": problem_block(self.problem),
                        "baseline": self.baseline.write_files(tmp), "optimal": self.optimal.summary()}
             summary["breakpoints"] = k = self.table.breakpoint_block()
