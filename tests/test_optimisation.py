@@ -147,7 +147,7 @@ def test_run_regenerates_committed_results(tmp_path_factory, path):
     out = run_problem(tmp_path_factory, path)
     committed_dir = ROOT / "results" / path.stem
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed_dir.iterdir()
-                                                            if not p.name.startswith("pareto"))
+                                                            if p.name != "pareto" and not p.name.startswith("."))
     for f in sorted(out.iterdir()):
         assert f.read_bytes() == (committed_dir / f.name).read_bytes(), f.name
 

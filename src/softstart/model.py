@@ -46,7 +46,7 @@ OUTPUT_NAMES = {
 
 def stretch(p, q):
     """Rope stretch delta [m] and its rate [m/s]."""
-    ca_ = ca.cos(p.alpha)
+    ca_ = p.cos_alpha
     return q[0] * p.r - q[2] / ca_, q[3] * p.r - q[5] / ca_
 
 
@@ -55,8 +55,8 @@ def ode(p, q, M):
     delta, delta_dot = stretch(p, q)
     S = p.c * delta + p.b * delta_dot
     beta_dd = (M - S * p.r) / p.J
-    u_dd = (p.c * delta * ca.cos(p.theta) - p.c_n * q[1] - p.b_n * q[4]) / p.m_n
-    x_dd = (S / ca.cos(p.alpha) - p.F_res) / p.m
+    u_dd = (p.c * delta * p.cos_theta - p.c_n * q[1] - p.b_n * q[4]) / p.m_n
+    x_dd = (S / p.cos_alpha - p.F_res) / p.m
     return ca.vertcat(q[3], q[4], q[5], beta_dd, u_dd, x_dd)
 
 
@@ -85,7 +85,7 @@ def power_flows(p: Parameters, q, M) -> dict:
         "motor_work_J": M * q[3],
         "rope_dissipation_J": p.b * delta_dot ** 2,
         "resistance_work_J": p.F0 * q[5],
-        "boom_input_work_J": p.c * delta * ca.cos(p.theta) * q[4],
+        "boom_input_work_J": p.c * delta * p.cos_theta * q[4],
         "boom_dissipation_J": p.b_n * q[4] ** 2,
     }
 

@@ -45,6 +45,8 @@ SYMBOLS: dict[str, tuple[str, str, str, str]] = {
 #: order of the physical parameters in the vector form (``Parameters.vector``); S_k0 is the tension used
 VECTOR = ("m", "f0", "g", "lam", "alpha", "c", "b", "theta", "m_n", "c_n", "b_n", "J", "r", "i_w", "eta",
           "omega_0", "omega_n", "M_n", "M_p", "S_k0")
+#: derived values appended to the vector, so that a CasADi graph on it computes none of them
+DERIVED = ("K", "F0", "F_res", "S_st", "cos_alpha", "cos_theta", "char0", "char1", "char2")
 
 
 class Physics:
@@ -71,6 +73,29 @@ class Physics:
     def S_st(self) -> float:
         """Static holding (and steady) rope tension, cos(alpha)*F_res [N]."""
         return ca.cos(self.alpha) * self.F_res
+
+    @property
+    def cos_alpha(self):
+        return ca.cos(self.alpha)
+
+    @property
+    def cos_theta(self):
+        return ca.cos(self.theta)
+
+    @property
+    def char0(self):
+        """Motor characteristic at the drum as char0 + char1*beta_dot + char2*beta_dot^2: char0 [N*m]."""
+        return self.M_p * self.i_w * self.eta
+
+    @property
+    def char1(self):
+        """... char1 [N*m*s/rad]."""
+        return (self.K * self.omega_0 - self.M_p / self.omega_0) * self.i_w * self.i_w * self.eta
+
+    @property
+    def char2(self):
+        """... char2 [N*m*s^2/rad^2]."""
+        return -self.K * self.i_w ** 3 * self.eta
 
     def motor_drum_torque(self, beta_dot):
         """Motor characteristic reduced to the drum, eqs. (14)-(15) [N*m].
@@ -163,20 +188,28 @@ class Parameters(Physics):
         return [S0 / (self.c * self.r), S0 * math.cos(self.theta) / self.c_n, 0.0, 0.0, 0.0, 0.0]
 
     def vector(self) -> np.ndarray:
-        """The physical parameters in ``VECTOR`` order, S_k0 as used (the holding tension if None)."""
-        return np.array([self.S_initial if n == "S_k0" else getattr(self, n) for n in VECTOR], dtype=float)
+        """The parameters in ``VECTOR`` order (S_k0 as used: the holding tension if None), then ``DERIVED``."""
+        return np.array([self.S_initial if n == "S_k0" else getattr(self, n) for n in VECTOR + DERIVED],
+                        dtype=float)
 
     def as_dict(self) -> dict[str, float | None]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-class SymbolicParameters(Physics):
-    """The parameters as entries of a CasADi vector ``P`` in ``VECTOR`` order: one graph serves every value."""
+class SymbolicParameters:
+    """The parameters as entries of a CasADi vector ``P`` (``VECTOR + DERIVED``): one graph serves every value.
+
+    The derived values are entries too, so each RK4 stage of a graph computes none of them.
+    """
 
     def __init__(self, P):
-        for i, name in enumerate(VECTOR):
+        for i, name in enumerate(VECTOR + DERIVED):
             setattr(self, name, P[i])
         self.S_initial = self.S_k0
+
+    def motor_drum_torque(self, beta_dot):
+        """The motor characteristic at the drum [N*m], as a polynomial in beta_dot [rad/s]."""
+        return self.char0 + beta_dot * (self.char1 + beta_dot * self.char2)
 
 
 def boom_from_geometry(L: float, a: float, m_c: float, EI: float) -> tuple[float, float]:

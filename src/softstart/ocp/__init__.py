@@ -89,7 +89,7 @@ def select_knots(torque: np.ndarray, K: int) -> tuple[int, ...]:
     return tuple(chosen)
 
 
-def structure_of(p: Parameters, st: StartSettings, T_ref: float, knots=None) -> Structure:
+def structure_of(p: Parameters, st: StartSettings, T_ref: float, knots=None, compiled: bool = False) -> Structure:
     """The NLP structure for these settings; a breakpoint table's window after T depends on T_ref."""
     free_T = st.objective == "shortest"
     weighted = () if free_T else tuple(n for n in LOADS if st.weights.get(n, 0) > 0)
@@ -101,7 +101,7 @@ def structure_of(p: Parameters, st: StartSettings, T_ref: float, knots=None) -> 
         h = T_ref / (st.N * st.M)
         sub = max(1, math.ceil(h * model.fastest_mode(p, closed_loop=True) / POST_STEP))
     return Structure(N=st.N, M=st.M, free_T=free_T, knots=knots, n_post=n_post, post_substeps=sub,
-                     weighted=weighted, capped=capped)
+                     weighted=weighted, capped=capped, compiled=compiled)
 
 
 def _bounds(p: Parameters, st: StartSettings, s: Structure, D, rate_scale, T_ref):
@@ -162,12 +162,13 @@ def _guess(p: Parameters, s: Structure, D, rate_scale, T_ref, warm: OptimalStart
 
 
 def solve(p: Parameters, st: StartSettings, T: float | None = None, knots=None,
-          warm: OptimalStart | None = None) -> OptimalStart:
+          warm: OptimalStart | None = None, compiled: bool = False) -> OptimalStart:
     """Solve for duration ``T`` [s] (min-max), or the shortest ``T`` (objective 'shortest').
 
     ``warm``: a solution of the same structure (a neighbouring T or parameter
     set) whose primal and dual values start Ipopt; of another structure, only
-    its nodes serve as the initial guess.
+    its nodes serve as the initial guess. ``compiled``: the blocks as compiled C, for
+    studies that solve one structure many times (a first build compiles for about 2 s).
     """
     T = st.T if T is None else T
     T_ref = T
@@ -177,7 +178,7 @@ def solve(p: Parameters, st: StartSettings, T: float | None = None, knots=None,
             raise StartInfeasible(f"the caps {st.caps} need a start longer than {MAX_START_S:g} s by the "
                                   "lower bound alone")
     t0 = time.perf_counter()
-    s = structure_of(p, st, T_ref, knots)
+    s = structure_of(p, st, T_ref, knots, compiled)
     tr = cached_transcription(s)
     P, D, rate_scale = nlp_parameters(p, T_ref, st.weights)
     lbx, ubx = _bounds(p, st, s, D, rate_scale, T_ref)
@@ -222,7 +223,8 @@ def shortest_feasible(p: Parameters, st: StartSettings) -> float:
 
 
 def solve_verified(p: Parameters, st: StartSettings, T: float | None = None, knots: int | None = None,
-                   warm: OptimalStart | None = None) -> tuple[OptimalStart, Trajectory, list[str], bool]:
+                   warm: OptimalStart | None = None,
+                   compiled: bool = False) -> tuple[OptimalStart, Trajectory, list[str], bool]:
     """Solve, re-simulate and refine until verified: (solution, trajectory, refinement notes, within).
 
     If a verified peak exceeds the optimiser's own by more than 0.5 %, the
@@ -232,7 +234,7 @@ def solve_verified(p: Parameters, st: StartSettings, T: float | None = None, kno
     torque bends most (``select_knots``), their torques optimised again.
     """
     idx = select_knots(warm.torque, knots) if knots is not None else None
-    sol = solve(p, st, T, knots=idx, warm=warm)
+    sol = solve(p, st, T, knots=idx, warm=warm, compiled=compiled)
     notes = []
     for _ in range(MAX_REFINEMENTS + 1):
         tr = sol.verify()
@@ -251,7 +253,7 @@ def solve_verified(p: Parameters, st: StartSettings, T: float | None = None, kno
                      f"M = {st.M}; refined to M = {2 * st.M}")
         st = replace(st, M=2 * st.M)
         try:
-            sol = solve(p, st, sol.T, knots=idx, warm=sol)
+            sol = solve(p, st, sol.T, knots=idx, warm=sol, compiled=compiled)
         except (StartInfeasible, SolverFailed):
-            sol = solve(p, st, sol.T, knots=idx)  # the warm start can mislead Ipopt: once more from the smooth guess
+            sol = solve(p, st, sol.T, knots=idx, compiled=compiled)  # the warm start can mislead Ipopt: once more from the smooth guess
     return sol, tr, notes, within

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .compiled import compiled
+
 
 @dataclass
 class Block:
@@ -40,14 +42,16 @@ class Block:
         return self.phi.size1_out(0)
 
 
-def _local_derivatives(phi: ca.Function):
+def _local_derivatives(phi: ca.Function, compile_blocks: bool):
     v = ca.SX.sym("v", phi.size1_in(0))
     p = ca.SX.sym("p", phi.size1_in(1))
     lam = ca.SX.sym("lam", phi.size1_out(0))
     g = phi(v, p)
     jac = ca.Function("jac_" + phi.name(), [v, p], [ca.jacobian(g, v)])
     hess = ca.Function("hess_" + phi.name(), [v, p, lam], [ca.triu(ca.hessian(ca.dot(lam, g), v)[0])])
-    return jac, hess
+    if not compile_blocks:
+        return phi, jac, hess
+    return compiled(phi), compiled(jac), compiled(hess)
 
 
 def _scatter(rows, cols, shape):
@@ -60,22 +64,25 @@ def _scatter(rows, cols, shape):
     return sp, A
 
 
-def structured_nlp(nw: int, p: ca.MX, blocks: list[Block], f_fun: ca.Function, name: str = "nlp"):
+def structured_nlp(nw: int, p: ca.MX, blocks: list[Block], f_fun: ca.Function, name: str = "nlp",
+                   compile_blocks: bool = False):
     """NLP dict and the ``jac_g``/``hess_lag`` functions for ``nlpsol`` options.
 
-    ``f_fun(w, p) -> f`` is the (cheap, SX) objective on the whole decision vector.
+    ``f_fun(w, p) -> f`` is the (cheap, SX) objective on the whole decision vector;
+    ``compile_blocks``: evaluate the blocks and their derivatives as compiled C.
     """
     w = ca.MX.sym("w", nw)
     lam_f = ca.MX.sym("lam_f")
     ng = sum(b.n * b.ng for b in blocks)
     lam_g = ca.MX.sym("lam_g", ng)
-    g_parts, j_vals, j_rows, j_cols, h_vals, h_rows, h_cols = [], [], [], [], [], [], []
+    g_parts, g_fast, j_vals, j_rows, j_cols, h_vals, h_rows, h_cols = [], [], [], [], [], [], [], []
     row0 = 0
     for b in blocks:
-        jac, hess = _local_derivatives(b.phi)
+        phi, jac, hess = _local_derivatives(b.phi, compile_blocks)
         idx = b.var_index
         V = ca.reshape(w[idx.ravel(order="F").tolist()], idx.shape[0], b.n)
-        g_parts.append(ca.vec(b.phi.map(b.n)(V, p)))
+        g_parts.append(ca.vec(b.phi.map(b.n)(V, p)))  # differentiable, for CasADi's own use
+        g_fast.append(ca.vec(phi.map(b.n)(V, p)))
         L = ca.reshape(lam_g[row0:row0 + b.n * b.ng], b.ng, b.n)
         j_sp, h_sp = jac.sparsity_out(0), hess.sparsity_out(0)
         jr, jc = j_sp.get_triplet()
@@ -102,7 +109,7 @@ def structured_nlp(nw: int, p: ca.MX, blocks: list[Block], f_fun: ca.Function, n
     J = ca.MX(j_sp, ca.mtimes(J_sum, ca.vertcat(*j_vals)))
     H = ca.MX(h_sp, ca.mtimes(H_sum, ca.vertcat(*h_vals)))
     f = f_fun(w, p)
-    jac_g = ca.Function(f"{name}_jac_g", [w, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+    jac_g = ca.Function(f"{name}_jac_g", [w, p], [ca.vertcat(*g_fast), J], ["x", "p"], ["g", "jac_g_x"])
     hess_lag = ca.Function(f"{name}_hess_l", [w, p, lam_f, lam_g], [H],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     return {"x": w, "p": p, "f": f, "g": g}, {"jac_g": jac_g, "hess_lag": hess_lag}

@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from .. import model
-from ..parameters import VECTOR, Parameters, SymbolicParameters
+from ..parameters import DERIVED, VECTOR, Parameters, SymbolicParameters
 from ..simulation import LOADS
 from .blocks import Block, structured_nlp
 
@@ -39,14 +39,17 @@ CAP_MARGIN = 1e-3  # caps are imposed 0.1 % tighter, so that verified peaks meet
 # MUMPS, sequential, fixed options and a fixed initial guess: the same input gives the same iterates
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 500,
                  "ipopt.tol": 1e-8, "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "adaptive"}
-# a warm start from a neighbouring solution: primal and dual values, a small barrier
-WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
+# a warm start from a neighbouring solution: primal and dual values, and a looser tolerance. Measured
+# along the paper's front (benchmarks/bench_pareto.py): the warm start alone saves no iterations
+# (22 a point against 21 cold); with tol 1e-6 it takes about 12, the objective within 3e-4 (relative)
+# of a cold solve to 1e-8.
+WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.tol": 1e-6,
                 "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_bound_frac": 1e-6,
                 "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_slack_bound_frac": 1e-6,
                 "ipopt.warm_start_mult_bound_push": 1e-6}
 
 # layout of the NLP parameter vector
-NP_PHYS = len(VECTOR)
+NP_PHYS = len(VECTOR) + len(DERIVED)
 I_T = NP_PHYS                          # T [s] (min-max) or T_ref [s] (shortest)
 I_W = I_T + 1                          # weights, in LOADS order
 I_SS = I_W + len(LOADS)                # steady drive torque, rope tension, boom force, log speed
@@ -67,6 +70,7 @@ class Structure:
     post_substeps: int = 1             # RK4 sub-steps per step there (the characteristic's fast pole)
     weighted: tuple = ("rope_tension_N", "boom_force_N")  # loads in the min-max (none for the shortest start)
     capped: tuple = ()
+    compiled: bool = False             # blocks compiled to C (``compiled.py``): for studies that solve many times
 
     @property
     def groups(self) -> list[list[int]]:
@@ -127,7 +131,8 @@ class Transcription:
         w, p = ca.SX.sym("w", self.nw), ca.SX.sym("p", NP)
         U, z = w[nX:nX + self.n_u], w[-1]
         f_fun = ca.Function("f", [w, p], [z + REG * ca.sumsqr(U) / self.n_u])
-        nlp, derivs = structured_nlp(self.nw, ca.MX.sym("p", NP), blocks, f_fun, "softstart_ocp")
+        nlp, derivs = structured_nlp(self.nw, ca.MX.sym("p", NP), blocks, f_fun, "softstart_ocp",
+                                     compile_blocks=s.compiled)
         self.ng = nlp["g"].numel()
         self.lbg, self.ubg = self._g_bounds()
         self.cold = ca.nlpsol("softstart_ocp", "ipopt", nlp, dict(IPOPT_OPTIONS, **derivs))

@@ -134,7 +134,7 @@ def pareto(problem, T_grid=None) -> ParetoResult:
     points, warm = [], None
     for T in np.sort(T_grid):
         t0 = time.perf_counter()
-        v = optimise(minmax, T=float(T), warm=warm)
+        v = optimise(minmax, T=float(T), warm=warm, compiled=True)
         ramp = valve_ramp(minmax, float(T)).trajectory
         points.append(ParetoPoint(T=float(T), overload={n: v.trajectory.overload(n) for n in LOADS},
                                   lower_bound=ocp.lower_bound(problem.params, float(T)),

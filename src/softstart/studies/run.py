@@ -142,13 +142,17 @@ class VerifiedStart:
         return Path(folder)
 
 
-def optimise(problem, T: float | None = None, warm: ocp.OptimalStart | None = None) -> VerifiedStart:
-    """The verified optimal start of ``problem`` (at ``T`` [s] if given); failures as one-line errors."""
+def optimise(problem, T: float | None = None, warm: ocp.OptimalStart | None = None,
+             compiled: bool = False) -> VerifiedStart:
+    """The verified optimal start of ``problem`` (at ``T`` [s] if given); failures as one-line errors.
+
+    ``warm``: a neighbouring solution to start from; ``compiled``: see ``ocp.solve``.
+    """
     p, st = problem.params, problem.start
     if T is not None:
         st = replace(st, T=T)
     try:
-        sol, tr, notes, within = ocp.solve_verified(p, st, warm=warm)
+        sol, tr, notes, within = ocp.solve_verified(p, st, warm=warm, compiled=compiled)
     except ocp.StartInfeasible:
         try:
             shortest = ocp.shortest_feasible(p, st)

@@ -1,0 +1,56 @@
+"""Small SX functions compiled to C once and kept on disk, keyed by their generated code.
+
+The blocks of a transcription (one shooting interval, its Jacobian and its
+Lagrangian Hessian) are evaluated thousands of times per solve; compiled, they
+run about three times faster than CasADi's virtual machine. The C code is
+generated, hashed, compiled with ``gcc -O1 -ffp-contract=off`` (no fused
+multiply-add, so results do not depend on the processor) into
+``$SOFTSTART_CACHE`` (default ``~/.cache/softstart``) and loaded with
+``casadi.external``. A second process with the same structure loads the
+library in milliseconds. Without a C compiler, or with ``SOFTSTART_JIT=0``,
+the functions run in the virtual machine: the same results to rounding.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+FLAGS = ("-O1", "-ffp-contract=off", "-fPIC", "-shared")
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("SOFTSTART_CACHE") or Path.home() / ".cache" / "softstart")
+
+
+def enabled() -> bool:
+    return os.environ.get("SOFTSTART_JIT", "1") != "0" and shutil.which("gcc") is not None
+
+
+def compiled(f: ca.Function) -> ca.Function:
+    """``f`` compiled and loaded from the disk cache (built on first use); ``f`` itself if disabled."""
+    if not enabled():
+        return f
+    cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+    cg.add(f)
+    code = cg.dump().encode()
+    key = hashlib.sha256(code + " ".join(FLAGS).encode() + ca.__version__.encode()).hexdigest()[:24]
+    lib = cache_dir() / f"{f.name()}_{key}.so"
+    if not lib.exists():
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            c_file, part = Path(tmp) / f"{f.name()}.c", Path(tmp) / "lib.so"
+            c_file.write_bytes(code)
+            r = subprocess.run(["gcc", *FLAGS, str(c_file), "-o", str(part)], capture_output=True, text=True)
+            if r.returncode != 0:
+                return f
+            tmp_lib = lib.parent / f".{lib.name}.{os.getpid()}"
+            shutil.copyfile(part, tmp_lib)
+            os.replace(tmp_lib, lib)  # atomic: concurrent builders of one structure never see half a file
+    return ca.external(f.name(), str(lib))
