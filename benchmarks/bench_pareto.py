@@ -1,0 +1,79 @@
+"""The Pareto front: softstart's warm-started front against point-by-point cold solves, in one process.
+
+The front is the paper's: 40 min-max starts from 0.5 to 3 s (N = 100, M = 4),
+each verified by re-simulation. softstart builds one transcription (T is an
+NLP parameter; its blocks compiled to C and cached on disk) and starts each
+point from its neighbour's primal and dual solution. The peer solves every
+point cold as a point solver does: a fresh transcription per point (no
+cache), the default initial guess, Ipopt to tol 1e-8, the same verification.
+Printed: times, the ratio, median iterations, and each front's gap to the
+lower bound; the warm front's objective against the cold one's.
+Usage: python benchmarks/bench_pareto.py [--cold-disk]   (--cold-disk: empty compile cache first)
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import softstart
+from softstart import ocp
+from softstart.ocp.transcription import clear_cache
+from softstart.studies.run import optimise
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def peer(problem, T_grid):
+    """Point by point, cold: a fresh transcription for every T."""
+    t0 = time.perf_counter()
+    rows = []
+    for T in T_grid:
+        clear_cache()
+        v = optimise(problem, T=float(T))
+        lb = ocp.lower_bound(problem.params, float(T))["rope_tension_N"]
+        rows.append((max(v.trajectory.overload("rope_tension_N"), v.trajectory.overload("boom_force_N")),
+                     v.solution.iterations,
+                     100 * (v.trajectory.overload("rope_tension_N") / lb - 1)))
+    return time.perf_counter() - t0, np.array(rows)
+
+
+def main() -> int:
+    if "--cold-disk" in sys.argv:
+        os.environ["SOFTSTART_CACHE"] = tempfile.mkdtemp(prefix="softstart-cache-")
+    problem = softstart.Problem.from_yaml(ROOT / "problems" / "paper.yaml")
+    ps = problem.pareto
+    T_grid = np.linspace(ps.T_min, ps.T_max, ps.points)
+    clear_cache()
+    t0 = time.perf_counter()
+    front = softstart.pareto(problem)
+    t_front = time.perf_counter() - t0
+    tab = front.table()
+    t_peer, rows = peer(problem, T_grid)
+    warm_max = np.array([max(pt.overload["rope_tension_N"], pt.overload["boom_force_N"]) for pt in front.points])
+    print(f"Pareto front of problems/paper.yaml: {ps.points} min-max starts, T = {ps.T_min:g} to {ps.T_max:g} s, "
+          f"N = {problem.start.N}, M = {problem.start.M}, each verified by re-simulation; compile cache "
+          f"{'empty at start' if '--cold-disk' in sys.argv else 'as found on disk'}")
+    print(f"  softstart front (one transcription, warm starts): {t_front:7.3f} s  "
+          f"median {np.median(tab['iterations'][1:]):g} iterations a warm point (target <= 12)")
+    print(f"  point by point, cold (rebuilt each point):        {t_peer:7.3f} s  "
+          f"median {np.median(rows[:, 1]):g} iterations a point")
+    print(f"  ratio: {t_peer / t_front:.1f}x; front {t_front:.3f} s (target < 3 s)")
+    for label, T, gap in (("warm front", tab["start_time_s"], tab["rope_gap_percent"]),
+                          ("cold points", T_grid, rows[:, 2])):
+        print(f"  {label}: largest rope gap to the lower bound {gap[T >= 1.0].max():+.3f}% for T >= 1 s "
+              f"(target 2 %), {gap[T >= 1.5].max():+.3f}% for T >= 1.5 s (target 1 %); below the bound: "
+              f"{int(np.sum(gap < 0))}")
+    dev = np.max(np.abs(warm_max / rows[:, 0] - 1))
+    print(f"  verified min-max overload, warm front against cold points: largest relative difference {dev:.1e} "
+          "(warm solves stop at Ipopt tol 1e-6, cold ones at 1e-8)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
