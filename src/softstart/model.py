@@ -99,21 +99,3 @@ def stored_energy(p: Parameters, q) -> dict:
         "boom_kinetic_J": 0.5 * p.m_n * q[4] ** 2,
         "boom_potential_J": 0.5 * p.c_n * q[1] ** 2,
     }
-
-
-def fastest_mode(p: Parameters, closed_loop: bool) -> float:
-    """Largest |eigenvalue| [1/s] of the dynamics linearised at the steady state.
-
-    ``closed_loop=False``: the torque is an input (as during a profile);
-    ``True``: the motor characteristic drives the drum (after the handover), which
-    adds the fast real pole of its slope.
-    """
-    import numpy as np
-
-    ss = p.steady
-    q = ca.SX.sym("q", 6)
-    M = p.motor_drum_torque(q[3]) if closed_loop else ss["drive_torque_Nm"]
-    A = ca.Function("A", [q], [ca.jacobian(ode(p, q, M), q)])
-    q_ss = [ss["rope_stretch_m"] / p.r, ss["boom_deflection_m"], 0.0, ss["drum_speed_rad_s"], 0.0,
-            ss["log_speed_m_s"]]
-    return float(np.max(np.abs(np.linalg.eigvals(np.array(A(q_ss))))))

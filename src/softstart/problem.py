@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .model import fastest_mode
+from .modes import fastest_mode
 from .ocp import MAX_START_S
 from .parameters import Parameters, boom_from_geometry, rope_stiffness
 from .settings import ParetoSettings, StartSettings

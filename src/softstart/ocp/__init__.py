@@ -14,7 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .. import model
+from ..modes import fastest_mode
 from ..parameters import Parameters
 from ..settings import StartSettings
 from ..simulation import LOADS, Trajectory
@@ -99,7 +99,7 @@ def structure_of(p: Parameters, st: StartSettings, T_ref: float, knots=None, com
         knots = tuple(sorted(set(int(k) for k in knots) | {0, st.N}))
         n_post = int(round(min(st.settle_window, POST_WINDOW) / (T_ref / st.N)))
         h = T_ref / (st.N * st.M)
-        sub = max(1, math.ceil(h * model.fastest_mode(p, closed_loop=True) / POST_STEP))
+        sub = max(1, math.ceil(h * fastest_mode(p, closed_loop=True) / POST_STEP))
     return Structure(N=st.N, M=st.M, free_T=free_T, knots=knots, n_post=n_post, post_substeps=sub,
                      weighted=weighted, capped=capped, compiled=compiled)
 
