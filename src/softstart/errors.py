@@ -3,6 +3,18 @@
 from __future__ import annotations
 
 EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_SOLVER = 2, 3, 4
+REQUIRED = object()
+
+
+class ProblemError(ValueError):
+    """A problem file that cannot be used; ``str()`` is the one-line message."""
+
+    def __init__(self, file, key: str, expected: str, got=REQUIRED):
+        msg = f"{file}: {key}: expected {expected}"
+        if got is not REQUIRED:
+            shown = repr(got)
+            msg += f", got {shown if len(shown) <= 60 else shown[:57] + '...'}"
+        super().__init__(" ".join(msg.split()))  # always one line
 
 
 class Failure(Exception):

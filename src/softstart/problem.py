@@ -23,7 +23,7 @@ from .parameters import Parameters, boom_from_geometry, rope_stiffness
 from .settings import ParetoSettings, StartSettings
 from .simulation import LOADS, SimulationSettings
 
-REQUIRED = object()
+from .errors import REQUIRED, ProblemError
 
 
 class _DuplicateKey(yaml.MarkedYAMLError):
@@ -52,17 +52,6 @@ _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"""^[-+]?(?:[0-9][0-9_]*\.[0-9_]*|\.[0-9_]+|[0-9][0-9_]*)[eE][-+]?[0-9]+$""", re.X),
     list("-+0123456789."))
-
-
-class ProblemError(ValueError):
-    """A problem file that cannot be used; ``str()`` is the one-line message."""
-
-    def __init__(self, file, key: str, expected: str, got=REQUIRED):
-        msg = f"{file}: {key}: expected {expected}"
-        if got is not REQUIRED:
-            shown = repr(got)
-            msg += f", got {shown if len(shown) <= 60 else shown[:57] + '...'}"
-        super().__init__(" ".join(msg.split()))  # always one line
 
 
 @dataclass(frozen=True)

@@ -1,17 +1,24 @@
-"""Start-up laws for the winch drive, registered by name.
+"""Start-up laws for the winch drive.
 
-A law gives the drum torque [N*m] as a CasADi expression of time, state and a
-per-segment parameter vector ``u``, and the segments on which ``u`` is constant
-(their start times are the law's breakpoints, where the integrator restarts).
+``DRIVES``: the torque-law classes by name (building blocks for ``simulate``);
+``LAWS``: the start-up laws a user names, each made by ``make_law(problem,
+name, T, options)`` (see ``base.py`` for the contract). Every module of this
+package is imported, so a new law is one new file.
 """
 
 from __future__ import annotations
 
-from .base import DriveLaw
+import importlib
+import pkgutil
+
 from .abrupt import AbruptStart
+from .base import LAWS, DriveLaw, law_options, make_law
 from .profile import TorqueProfile
 from .ramps import LinearRamp
 
+for _m in pkgutil.iter_modules(__path__):
+    importlib.import_module(f"{__name__}.{_m.name}")
+
 DRIVES: dict[str, type[DriveLaw]] = {law.name: law for law in (AbruptStart, LinearRamp, TorqueProfile)}
 
-__all__ = ["DRIVES", "DriveLaw", "AbruptStart", "LinearRamp", "TorqueProfile"]
+__all__ = ["DRIVES", "LAWS", "DriveLaw", "AbruptStart", "LinearRamp", "TorqueProfile", "law_options", "make_law"]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .base import CASADI, DriveLaw
+from .base import CASADI, DriveLaw, register
 
 
 class AbruptStart(DriveLaw):
@@ -15,3 +15,6 @@ class AbruptStart(DriveLaw):
 
     def describe(self) -> str:
         return "abrupt start: motor characteristic from t = 0 (eq. 14)"
+
+
+register("abrupt", lambda problem, T: AbruptStart(), {}, "the paper's start: the motor characteristic from t = 0")

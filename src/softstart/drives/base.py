@@ -1,22 +1,40 @@
-"""Interface every start-up law implements."""
+"""Interface every start-up law implements, and the registry of laws by name.
+
+Two layers. A ``DriveLaw`` gives the drum torque [N*m] as an expression of
+time, state and a piecewise-constant parameter vector ``u``. A *law* of the
+registry (``LAWS``) is what a user names: a factory ``make(problem, T,
+**options)`` that returns a ``DriveLaw`` for a start of T [s], with its
+options declared (``Option``) and validated like a problem file.
+
+Contract for adding a law: one module in ``softstart/drives/`` that defines
+its factory and calls ``register(name, factory, options, description)``; the
+package imports every module in it, so nothing else changes. A factory gets a
+validated ``options`` dict with every default filled in.
+"""
 
 from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass
+from typing import Callable
 
 import casadi as ca
 import numpy as np
 
+from ..errors import ProblemError
 from ..parameters import Parameters
 
 
 class Ops:
     """The few non-arithmetic operations a law may use, for CasADi or for numpy."""
 
-    def __init__(self, if_else, fmin, fmax):
-        self.if_else, self.fmin, self.fmax = if_else, fmin, fmax
+    def __init__(self, if_else, fmin, fmax, exp):
+        self.if_else, self.fmin, self.fmax, self.exp = if_else, fmin, fmax, exp
 
 
-CASADI = Ops(ca.if_else, ca.fmin, ca.fmax)
-NUMPY = Ops(np.where, np.minimum, np.maximum)
+CASADI = Ops(ca.if_else, ca.fmin, ca.fmax, ca.exp)
+NUMPY = Ops(np.where, np.minimum, np.maximum, np.exp)
 
 
 class DriveLaw:
@@ -44,3 +62,62 @@ class DriveLaw:
 
     def describe(self) -> str:
         return self.name
+
+
+@dataclass(frozen=True)
+class Option:
+    """A law's option: a check on a number, the words for what is expected, a default.
+
+    ``default`` is a number or a function of (problem, T) giving one.
+    """
+
+    ok: Callable[[float], bool]
+    words: str
+    default: object
+
+
+@dataclass(frozen=True)
+class Law:
+    name: str
+    make: Callable          # (problem, T [s], **options) -> DriveLaw
+    options: dict           # option name -> Option
+    description: str
+    optimised: bool = False  # made by the optimiser (its T is the start's)
+
+
+LAWS: dict[str, Law] = {}
+
+
+def register(name: str, make, options: dict | None = None, description: str = "", optimised: bool = False):
+    LAWS[name] = Law(name, make, dict(options or {}), description, optimised)
+
+
+def law_options(name: str, given: dict | None, problem, T: float, where: str = "laws") -> dict:
+    """``given`` checked against the law's options, every default filled in; ``ProblemError`` otherwise."""
+    source = getattr(problem, "source", "<problem>")
+    if name not in LAWS:
+        near = difflib.get_close_matches(name, list(LAWS), n=1, cutoff=0.6)
+        raise ProblemError(source, f"{where}.{name}", f"one of the laws {', '.join(LAWS)}"
+                           + (f" (did you mean '{near[0]}'?)" if near else ""), name)
+    law, given = LAWS[name], dict(given or {})
+    if not isinstance(given, dict):
+        raise ProblemError(source, f"{where}.{name}", "a mapping of the law's options", given)
+    out = {}
+    for key in given:
+        if key not in law.options:
+            raise ProblemError(source, f"{where}.{name}.{key}", f"an option of law {name}: "
+                               + (", ".join(law.options) or "it takes none"), key)
+    for key, opt in law.options.items():
+        v = given.get(key)
+        if v is None:
+            out[key] = opt.default(problem, T) if callable(opt.default) else opt.default
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not opt.ok(v):
+            raise ProblemError(source, f"{where}.{name}.{key}", f"{opt.words} (an option of law {name})", v)
+        out[key] = float(v)
+    return out
+
+
+def make_law(problem, name: str, T: float, options: dict | None = None, where: str = "laws") -> DriveLaw:
+    """The law ``name`` for a start of T [s] on ``problem``, its options validated."""
+    return LAWS[name].make(problem, T, **law_options(name, options, problem, T, where))

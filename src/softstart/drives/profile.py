@@ -14,14 +14,17 @@ from .base import CASADI, DriveLaw
 
 
 class TorqueProfile(DriveLaw):
-    """Torque [N*m] linear between (times_s, torques_Nm); characteristic after."""
+    """Torque [N*m] between (times_s, torques_Nm): linear, plus ``curvature_Nm_s2[k]*(t - t_k)*(t - t_k+1)``
+    on segment k (a quadratic through the same points; none by default); the characteristic after."""
 
     name = "profile"
-    n_u = 4  # [use characteristic (0/1), torque at segment start, rate, start time]
+    n_u = 6  # [use characteristic (0/1), torque at segment start, rate, start time, curvature, end time]
 
-    def __init__(self, times_s, torques_Nm):
+    def __init__(self, times_s, torques_Nm, curvature_Nm_s2=None):
         self.times = np.asarray(times_s, dtype=float)
         self.torques = np.asarray(torques_Nm, dtype=float)
+        self.curvature = (np.zeros(max(self.times.size - 1, 0)) if curvature_Nm_s2 is None
+                          else np.asarray(curvature_Nm_s2, dtype=float))
         if self.times.ndim != 1 or self.times.shape != self.torques.shape or self.times.size < 2:
             raise ValueError("a torque profile needs matching 1-D times and torques, at least two")
         if np.any(np.diff(self.times) <= 0):
@@ -33,15 +36,16 @@ class TorqueProfile(DriveLaw):
         return float(self.times[-1] - self.times[0])
 
     def torque(self, p, t, q, u, ops=CASADI):
-        ramp = u[1] + u[2] * (t - u[3])
+        ramp = u[1] + u[2] * (t - u[3]) + u[4] * (t - u[3]) * (t - u[5])
         char = p.motor_drum_torque(q[3])
         return ops.if_else(u[0] > 0.5, char, ops.fmin(ramp, char))
 
     def segments(self):
         rates = np.diff(self.torques) / np.diff(self.times)
-        segs = [(float(t0), [0.0, float(M0), float(k), float(t0)])
-                for t0, M0, k in zip(self.times[:-1], self.torques[:-1], rates)]
-        segs.append((float(self.times[-1]), [1.0, 0.0, 0.0, float(self.times[-1])]))
+        segs = [(float(t0), [0.0, float(M0), float(k), float(t0), float(c), float(t1)])
+                for t0, t1, M0, k, c in zip(self.times[:-1], self.times[1:], self.torques[:-1], rates,
+                                            self.curvature)]
+        segs.append((float(self.times[-1]), [1.0, 0.0, 0.0, float(self.times[-1]), 0.0, 0.0]))
         return segs
 
     def discontinuities(self):
