@@ -41,9 +41,17 @@ def test_interrupt_while_writing_in_process(previous, monkeypatch, capsys):
     assert leftovers(previous) == []
 
 
-def _start(target: Path):
-    return subprocess.Popen([sys.executable, "-m", "softstart.cli", "simulate", str(PAPER), "--out", str(target)],
+def _start(target: Path, problem: Path = PAPER):
+    return subprocess.Popen([sys.executable, "-m", "softstart.cli", "simulate", str(problem), "--out", str(target)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.fixture
+def slow_writer(tmp_path):
+    """The paper's problem with a 0.1 ms output period: writing takes long enough to be interrupted."""
+    path = tmp_path / "slow.yaml"
+    path.write_text(PAPER.read_text().replace("dt_out_s: 0.001 ", "dt_out_s: 0.0001"))
+    return path
 
 
 def _wait_for_partial(proc, target: Path, timeout=60.0):
@@ -58,8 +66,8 @@ def _wait_for_partial(proc, target: Path, timeout=60.0):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_signal_during_a_real_run(previous, sig):
-    proc = _start(previous)
+def test_signal_during_a_real_run(previous, sig, slow_writer):
+    proc = _start(previous, slow_writer)
     assert _wait_for_partial(proc, previous), "the run never started writing"
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)

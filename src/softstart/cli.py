@@ -41,12 +41,40 @@ def _overloads(block: dict, names=("drive_torque_Nm", "rope_tension_N", "boom_fo
     return ", ".join(f"{n} {block['overload'][n]:.4f}" for n in names)
 
 
-def cmd_simulate(problem, out: Path) -> None:
+def cmd_simulate(problem, out: Path, law: str = "abrupt", T: float | None = None) -> None:
     with quiet_numerics():
-        result = problem.simulate("abrupt")
+        result = problem.simulate(law, T=T)
     result.write(out)
-    print(f"baseline (abrupt start): overload {_overloads(result.summary())} (peak over exact steady); "
-          f"results in {out}")
+    what = "baseline (abrupt start)" if law == "abrupt" else f"law {law} ({result.law.describe()})"
+    print(f"{what}: overload {_overloads(result.summary())} (peak over exact steady); results in {out}")
+
+
+def cmd_compare(problem, out: Path) -> None:
+    from .studies.compare import compare
+    with quiet_numerics():
+        result = compare(problem)
+    result.write(out)
+    for r in result.rows():
+        ttc = "never within 30 s" if r["time_to_cap_s"] is None else f"{r['time_to_cap_s']:.4g} s to the caps"
+        print(f"{r['law']:12s} rope {r['rope_overload']:.4f}  boom {r['boom_overload']:.4f}  "
+              f"torque {r['torque_overload']:.4f}  {ttc}")
+    print(f"results in {out}")
+
+
+def cmd_modes(problem, out: Path | None) -> None:
+    from .modes import modes
+    block = modes(problem.params)
+    for which in ("torque_held", "characteristic"):
+        print(f"linearised with the {which.replace('_', ' ')}:")
+        for m in block[which]:
+            if m["kind"] == "oscillatory":
+                print(f"  {m['dominant']:28s} omega_n {m['omega_n_rad_s']:9.4f} rad/s  f_n {m['f_n_Hz']:8.4f} Hz  "
+                      f"zeta {m['damping_ratio']:.4f}")
+            elif m["kind"] == "real":
+                print(f"  {m['dominant']:28s} real pole {m['pole_per_s']:.4g} 1/s (time constant "
+                      f"{m['time_constant_s']:.4g} s)")
+            else:
+                print(f"  {m['dominant']:28s} rigid-body mode")
 
 
 def cmd_run(problem, out: Path) -> None:
@@ -82,11 +110,21 @@ def cmd_pareto(problem, out: Path) -> None:
           f"{float(np.median(tab['iterations'])):g} Ipopt iterations a point")
 
 
-COMMANDS = {"simulate": (cmd_simulate, "abrupt-start baseline and the paper's Table 1 beside ours"),
-            "run": (cmd_run, "baseline, optimal start, verification, export and comparison"),
-            "pareto": (cmd_pareto, "the Pareto front: verified min-max overload against start time")}
-#: default results folder below results/<problem name>/ (run and simulate keep it when they rewrite)
-SUBFOLDER = {"pareto": "pareto"}
+COMMANDS = {"simulate": (cmd_simulate, "abrupt-start baseline and Table 1, or any law with --law"),
+            "run": (cmd_run, "baseline, optimal start, verification, export and comparison of every law"),
+            "pareto": (cmd_pareto, "the Pareto front: verified min-max overload against start time"),
+            "compare": (cmd_compare, "every start-up law at the same T, and the start time each needs for the caps"),
+            "modes": (cmd_modes, "natural frequencies, damping and mode shapes about the steady state")}
+#: default results folder below results/<problem name>/ (run and simulate keep them when they rewrite)
+SUBFOLDER = {"pareto": "pareto", "compare": "compare"}
+
+
+def check_start_time(problem, T):
+    """``--T``: a positive start time within the optimiser's range, else a one-line error."""
+    from .ocp import MAX_START_S
+    if T is not None and not (0 < T <= MAX_START_S):
+        raise ProblemError(problem.source, "--T", f"a start time in (0, {MAX_START_S:g}] s", T)
+    return T
 
 
 def main(argv=None) -> int:
@@ -96,15 +134,28 @@ def main(argv=None) -> int:
     for name, (_, text) in COMMANDS.items():
         sp = sub.add_parser(name, help=text)
         sp.add_argument("problem", help="problem file (YAML)")
-        sp.add_argument("--out", help="results folder (default: results/<problem name>)")
+        if name != "modes":
+            sp.add_argument("--out", help="results folder (default: results/<problem name>)")
+        if name == "simulate":
+            sp.add_argument("--law", default="abrupt", help="a start-up law of the registry (default: abrupt)")
+            sp.add_argument("--T", type=float, default=None, dest="T",
+                            help="start time for the law [s] (default: start.T_s)")
     args = parser.parse_args(argv)
     import matplotlib
     matplotlib.use("Agg")  # the CLI only writes files
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         problem = load(args.problem)
+        if args.command == "modes":
+            cmd_modes(problem, None)
+            return 0
         out = Path(args.out) if args.out else Path("results") / problem.name / SUBFOLDER.get(args.command, "")
-        COMMANDS[args.command][0](problem, out)
+        if args.command == "simulate":
+            if args.law != "abrupt" and not args.out:
+                out = Path("results") / problem.name / f"law_{args.law}"
+            cmd_simulate(problem, out, args.law, check_start_time(problem, args.T))
+        else:
+            COMMANDS[args.command][0](problem, out)
     except ProblemError as e:
         print(f"softstart: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT

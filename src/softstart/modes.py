@@ -14,6 +14,8 @@ coordinates.
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 
 import casadi as ca
@@ -94,7 +96,12 @@ def analyse(A: np.ndarray, p: Parameters) -> list[dict]:
 
 
 def modes(p: Parameters) -> dict:
-    """The ``"modes"`` block: both linearisations, each a list of modes."""
+    """The ``"modes"`` block: both linearisations, each a list of modes (computed once per parameter set)."""
+    return copy.deepcopy(_modes(p))
+
+
+@functools.lru_cache(maxsize=64)
+def _modes(p: Parameters) -> dict:
     return {"about": "linearised about the exact steady state; omega_n = |lambda|, "
                      "zeta = -Re(lambda)/|lambda|; shapes in metres (r*beta, u, x), largest = 1",
             "torque_held": analyse(jacobian(p, closed_loop=False), p),

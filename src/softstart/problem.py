@@ -88,6 +88,7 @@ class Field:
 
 SCHEMA: dict[str, dict[str, Field] | Field] = {
     "name": Field("str", default=None),
+    "laws": Field("laws", default=None),
     "description": Field("str", default=""),
     "log": {"m_kg": Field(check=POS), "f0": Field(check=NONNEG)},
     "site": {"g_m_s2": Field(check=POS, default=9.81), "lambda_rad": Field(check=TERRAIN)},
@@ -125,7 +126,7 @@ SCHEMA: dict[str, dict[str, Field] | Field] = {
 RK4_STEP_RESOLUTION = 1.0  # largest RK4 step times the fastest mode's |eigenvalue|
 MAX_SAMPLES = 2_000_000   # output samples of one time series
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
-SECTIONS_OPTIONAL = {"name", "description", "site", "initial", "simulation", "start", "pareto"}
+SECTIONS_OPTIONAL = {"name", "description", "site", "initial", "simulation", "start", "pareto", "laws"}
 ROPE_GEOMETRY = ("E_k_Pa", "d_m", "L_k_m")
 BOOM_REDUCED = ("m_n_kg", "c_n_N_per_m")
 BOOM_GEOMETRY = ("L_m", "a_m", "m_c_kg", "EI_N_m2")
@@ -146,6 +147,7 @@ class Problem:
     simulation: SimulationSettings
     start: StartSettings
     pareto: ParetoSettings = field(default_factory=ParetoSettings)
+    laws: dict = field(default_factory=dict)  # law name -> options, the set that compare and run show
     data: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -174,10 +176,17 @@ class Problem:
             section[keys[1]] = value
         return parse(data, self.source)
 
-    def simulate(self, law: str = "abrupt", **options):
-        """Simulate a start-up law of the registry over the problem's window: a ``SimulationResult``."""
+    def simulate(self, law: str = "abrupt", T: float | None = None, **options):
+        """Simulate a start-up law of the registry for a start of T [s] (default ``start.T_s``): a
+        ``SimulationResult``. Options as in the ``laws:`` section; the abrupt start over the problem's
+        window, any other law over its end plus ``start.settle_window_s``."""
         from .studies.run import simulate_law
-        return simulate_law(self, law, **options)
+        return simulate_law(self, law, T, **options)
+
+    def modes(self) -> dict:
+        """Natural frequencies [rad/s, Hz], damping ratios and mode shapes about the steady state."""
+        from .modes import modes
+        return modes(self.params)
 
     def optimise(self, T: float | None = None):
         """The verified optimal start (at ``T`` [s], else ``start.T_s``): a ``VerifiedStart``."""
@@ -238,6 +247,20 @@ def _number(file, key, check: Check, v, expected=None):
     return v
 
 
+def _laws(file, data) -> dict:
+    """The ``laws:`` section: law names, each with its options (or nothing); every law if absent."""
+    from .drives import LAWS, check_options
+    if data is None:
+        return {name: {} for name in LAWS}
+    if not isinstance(data, (dict, list)) or not data:
+        raise ProblemError(file, "laws", "a mapping of law names to their options, or a list of law names", data)
+    items = data.items() if isinstance(data, dict) else ((name, None) for name in data)
+    out = {}
+    for name, options in items:
+        out[str(name)] = check_options(str(name), options, file)
+    return out
+
+
 def _section(file, name, spec: dict, data) -> dict:
     if data is None:
         data = {}
@@ -291,6 +314,7 @@ def parse(data, file="<problem>") -> Problem:
             raise ProblemError(file, k, f"this section, with keys {', '.join(SCHEMA[k])}")
     top = {k: _value(file, k, SCHEMA[k], data[k]) if data.get(k) is not None else SCHEMA[k].default
            for k in ("name", "description")}
+    laws = _laws(file, data.get("laws"))
     sec = {k: _section(file, k, SCHEMA[k], data.get(k)) for k in SCHEMA if isinstance(SCHEMA[k], dict)}
 
     rope, boom, drive = sec["rope"], sec["boom"], sec["drive"]
@@ -389,7 +413,7 @@ def parse(data, file="<problem>") -> Problem:
     return Problem(name=name, source=str(file), description=top["description"], params=p,
                    simulation=SimulationSettings(t_end=sim["t_end_s"], dt_out=sim["dt_out_s"],
                                                  rtol=sim["rtol"], atol=sim["atol"]),
-                   start=start, pareto=ParetoSettings(T_min=par["T_min_s"], T_max=par["T_max_s"],
+                   start=start, laws=laws, pareto=ParetoSettings(T_min=par["T_min_s"], T_max=par["T_max_s"],
                                                       points=par["points"]),
                    data=data)
 

@@ -210,12 +210,12 @@ def _profile_rows(p: Parameters, t, drum_torque, drum_speed, log_speed):
 
 
 def csv_text(cols: dict) -> str:
-    """CSV text of equal-length columns, 10 significant digits; NaN (no value) as an empty cell."""
+    """CSV text of equal-length columns, 10 significant digits; NaN (no value) as an empty cell, text as is."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols.keys())
     for row in zip(*cols.values()):
-        w.writerow(["" if v != v else f"{v:.10g}" for v in row])
+        w.writerow([v if isinstance(v, str) else "" if v != v else f"{v:.10g}" for v in row])
     return buf.getvalue()
 
 

@@ -129,22 +129,27 @@ class Simulator:
         return Trajectory(self, tg, Q, U_left, W)
 
     def _diagnose(self, tg, U_left, q0, chunk: int = 50) -> str:
-        """Why CVODES gave up: integrate ``chunk`` samples at a time up to the failure."""
+        """Why CVODES gave up: integrate ``chunk`` samples at a time up to the failure, then sample by sample."""
         q = np.array(q0, dtype=float)
         t_ok, slowest = tg[0], (np.inf, tg[0])
-        for a in range(0, tg.size - 1, chunk):
+        a = 0
+        while a < tg.size - 1:
             b = min(a + chunk, tg.size - 1)
             Q = np.zeros((b - a + 1, 6))
             Q[0] = q
             try:
                 self._integrate(tg[a:b + 1], U_left[:, a:b], Q, None)
+                failed = not np.all(np.isfinite(Q))
             except RuntimeError:
-                break
-            if not np.all(np.isfinite(Q)):
-                break
+                failed = True
+            if failed:
+                if chunk == 1:
+                    break
+                chunk = 1  # close in on the failure
+                continue
             i = int(np.argmin(Q[:, 3]))
             slowest = min(slowest, (Q[i, 3], tg[a + i]))
-            q, t_ok = Q[-1], tg[b]
+            q, t_ok, a = Q[-1], tg[b], b
         where = f"CVODES gave up after t = {t_ok:.4g} s"
         if slowest[0] < 0:
             return (f"the drum runs backwards (down to {slowest[0]:.3g} rad/s at t = {slowest[1]:.4g} s), where "

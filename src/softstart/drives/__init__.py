@@ -12,7 +12,7 @@ import importlib
 import pkgutil
 
 from .abrupt import AbruptStart
-from .base import LAWS, DriveLaw, law_options, make_law
+from .base import LAWS, DriveLaw, check_options, law_options, make_law
 from .profile import TorqueProfile
 from .ramps import LinearRamp
 
@@ -21,4 +21,4 @@ for _m in pkgutil.iter_modules(__path__):
 
 DRIVES: dict[str, type[DriveLaw]] = {law.name: law for law in (AbruptStart, LinearRamp, TorqueProfile)}
 
-__all__ = ["DRIVES", "LAWS", "DriveLaw", "AbruptStart", "LinearRamp", "TorqueProfile", "law_options", "make_law"]
+__all__ = ["DRIVES", "LAWS", "DriveLaw", "AbruptStart", "LinearRamp", "TorqueProfile", "check_options", "law_options", "make_law"]

@@ -92,25 +92,25 @@ def register(name: str, make, options: dict | None = None, description: str = ""
     LAWS[name] = Law(name, make, dict(options or {}), description, optimised)
 
 
-def law_options(name: str, given: dict | None, problem, T: float, where: str = "laws") -> dict:
-    """``given`` checked against the law's options, every default filled in; ``ProblemError`` otherwise."""
-    source = getattr(problem, "source", "<problem>")
+def check_options(name: str, given, source, where: str = "laws") -> dict:
+    """``given`` (a mapping, or None) checked against the law's options; ``ProblemError`` otherwise."""
     if name not in LAWS:
         near = difflib.get_close_matches(name, list(LAWS), n=1, cutoff=0.6)
-        raise ProblemError(source, f"{where}.{name}", f"one of the laws {', '.join(LAWS)}"
+        raise ProblemError(source, where if where.startswith("--") else f"{where}.{name}",
+                           f"one of the laws {', '.join(LAWS)}"
                            + (f" (did you mean '{near[0]}'?)" if near else ""), name)
-    law, given = LAWS[name], dict(given or {})
+    law = LAWS[name]
+    if given is None:
+        given = {}
     if not isinstance(given, dict):
-        raise ProblemError(source, f"{where}.{name}", "a mapping of the law's options", given)
+        raise ProblemError(source, f"{where}.{name}", f"a mapping of law {name}'s options, or nothing", given)
     out = {}
-    for key in given:
+    for key, v in given.items():
         if key not in law.options:
             raise ProblemError(source, f"{where}.{name}.{key}", f"an option of law {name}: "
                                + (", ".join(law.options) or "it takes none"), key)
-    for key, opt in law.options.items():
-        v = given.get(key)
+        opt = law.options[key]
         if v is None:
-            out[key] = opt.default(problem, T) if callable(opt.default) else opt.default
             continue
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not opt.ok(v):
             raise ProblemError(source, f"{where}.{name}.{key}", f"{opt.words} (an option of law {name})", v)
@@ -118,6 +118,16 @@ def law_options(name: str, given: dict | None, problem, T: float, where: str = "
     return out
 
 
+def law_options(name: str, given: dict | None, problem, T: float, where: str = "laws") -> dict:
+    """``given`` checked against the law's options, every default filled in; ``ProblemError`` otherwise."""
+    out = check_options(name, given, getattr(problem, "source", "<problem>"), where)
+    for key, opt in LAWS[name].options.items():
+        if key not in out:
+            out[key] = opt.default(problem, T) if callable(opt.default) else opt.default
+    return out
+
+
 def make_law(problem, name: str, T: float, options: dict | None = None, where: str = "laws") -> DriveLaw:
     """The law ``name`` for a start of T [s] on ``problem``, its options validated."""
-    return LAWS[name].make(problem, T, **law_options(name, options, problem, T, where))
+    options = law_options(name, options, problem, T, where)
+    return LAWS[name].make(problem, T, **options)

@@ -19,7 +19,7 @@ from ..parameters import Parameters
 from ..settings import StartSettings
 from ..simulation import LOADS, Trajectory
 from .solution import OptimalStart, verify_settings
-from .transcription import I_T, NX, Structure, augmented_rhs, nlp_parameters, rk4_steps, cached_transcription
+from .transcription import I_T, NX, Structure, cached_transcription, nlp_parameters
 
 __all__ = ["OptimalStart", "SolverFailed", "StartInfeasible", "lower_bound", "select_knots", "solve",
            "solve_verified", "shortest_bound", "shortest_feasible", "verify_settings", "MAX_START_S",
@@ -150,14 +150,8 @@ def _guess(p: Parameters, s: Structure, D, rate_scale, T_ref, warm: OptimalStart
         U = np.diff(M)[[ks[0] for ks in s.groups]] / (T / N)
         z = 1.0 if s.free_T else 1.0 + 2 * (lower_bound(p, T)["rope_tension_N"] - 1)
     if s.n_post:  # after the handover: roll the characteristic forward with RK4
-        sub = s.M * s.post_substeps
-        h = T / N / sub
-        f = augmented_rhs(p)
-        cols, x = [], X[:, -1]
-        for _ in range(s.n_post):
-            x = np.array(rk4_steps(lambda xx, r: f(xx, r, 1.0), x, 0.0, h, sub)[-1]).ravel()
-            cols.append(x)
-        X = np.hstack([X, np.array(cols).T])
+        P_T = nlp_parameters(p, T, {})[0]
+        X = np.hstack([X, np.array(cached_transcription(s).post_roll()(X[:, -1], P_T))])
     return np.concatenate([(X / D[:, None]).ravel(order="F"), U / rate_scale, [z]])
 
 

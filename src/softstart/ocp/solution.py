@@ -37,6 +37,7 @@ class OptimalStart:
     w: np.ndarray = field(repr=False)   # primal and dual values, for warm starts
     lam_x: np.ndarray = field(repr=False)
     lam_g: np.ndarray = field(repr=False)
+    _planned: dict = field(default_factory=dict, repr=False, compare=False)  # planned_overload, once
 
     @property
     def N(self) -> int:
@@ -88,9 +89,11 @@ class OptimalStart:
 
     def planned_overload(self) -> dict[str, float]:
         """Overload factors of the optimiser's own trajectory at its RK4 steps."""
-        _, y = self.sample("integrator")
-        ss = self.p.steady
-        return {n: float(np.max(y[n]) / ss[n]) for n in LOADS}
+        if not self._planned:
+            _, y = self.sample("integrator")
+            ss = self.p.steady
+            self._planned.update({n: float(np.max(y[n]) / ss[n]) for n in LOADS})
+        return dict(self._planned)
 
     def verify(self, settings: SimulationSettings | None = None) -> Trajectory:
         """Re-simulate the profile with CVODES over [0, T + settle window]."""

@@ -162,6 +162,18 @@ class Transcription:
             self._functions[key] = ca.Function("sample", [X, R, Pm], [ca.horzcat(*out)])
         return self._functions[key]
 
+    def post_roll(self) -> ca.Function:
+        """(node state at T [7], P) -> the n_post nodes after it under the characteristic (RK4), SI."""
+        if "post_roll" not in self._functions:
+            s, P = self.s, self._p_sym
+            f = augmented_rhs(SymbolicParameters(P[:NP_PHYS]))
+            x = ca.SX.sym("x", NX)
+            h = P[I_T] / (s.N * s.M * s.post_substeps)
+            step = rk4_steps(lambda q, u: f(q, u, 1.0), x, 0.0, h, s.M * s.post_substeps)[-1]
+            one = ca.Function("post_step", [x, P], [step])
+            self._functions["post_roll"] = one.mapaccum(s.n_post)
+        return self._functions["post_roll"]
+
     # --- blocks -----------------------------------------------------------------
     def _path_terms(self, p, P, x, z, flag):
         """[envelope margin, log speed, epigraph terms, capped overloads] at one RK4 step."""

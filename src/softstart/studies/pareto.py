@@ -15,6 +15,7 @@ import numpy as np
 
 from .. import __version__, ocp
 from ..atomic import atomic_dir
+from ..modes import modes
 from ..plots import new_figure, save
 from ..reports import csv_text, problem_block, to_json
 from ..settings import ParetoSettings
@@ -111,6 +112,7 @@ class ParetoResult:
 
     def write(self, folder) -> Path:
         """Atomically: ``pareto.csv``, ``pareto.png``, ``pareto.json`` (the summary)."""
+        modes(self.problem.params)  # CasADi first: it would catch a Ctrl-C while writing
         with atomic_dir(Path(folder)) as tmp:
             tab = self.table()
             tab["seconds"] = np.full_like(tab["seconds"], np.nan)  # timings stay out of committed files
@@ -118,6 +120,7 @@ class ParetoResult:
             save({"pareto.png": self.plot()[0]}, tmp)
             (tmp / "pareto.json").write_text(to_json({"softstart_version": __version__,
                                                       "problem": problem_block(self.problem),
+                                                      "modes": modes(self.problem.params),
                                                       "pareto": self.summary()}), encoding="utf-8")
         return Path(folder)
 

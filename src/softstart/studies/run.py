@@ -13,8 +13,9 @@ from pathlib import Path
 
 from .. import __version__, ocp
 from ..atomic import atomic_dir
-from ..drives import DriveLaw, LinearRamp
+from ..drives import DriveLaw, LinearRamp, make_law
 from ..errors import Infeasible, NumericalFailure
+from ..modes import modes
 from ..plots import overlay_figures, paper_figures, save
 from ..reports import breakpoints_csv, comparison, problem_block, profile_csv, table1, timeseries_csv, to_json
 from ..simulation import LOADS, Trajectory, simulate
@@ -36,6 +37,10 @@ class SimulationResult:
     law: DriveLaw
     trajectory: Trajectory
 
+    @property
+    def is_baseline(self) -> bool:
+        return self.law.name == "abrupt"
+
     def summary(self) -> dict:
         """The law's block: peak, steady, overload, settle time, the law's description."""
         return dict(self.trajectory.summary(), drive=self.law.describe())
@@ -47,27 +52,38 @@ class SimulationResult:
     def write_files(self, out: Path) -> dict:
         """Time series, Table 1 and figures into ``out``; the summary block with the figure names."""
         (out / "timeseries.csv").write_text(timeseries_csv(self.trajectory), encoding="utf-8")
-        (out / "table1.md").write_text(table1(self.trajectory), encoding="utf-8")
+        if self.is_baseline:  # the paper's Table 1 is of its abrupt start
+            (out / "table1.md").write_text(table1(self.trajectory), encoding="utf-8")
         block = self.summary()
         block["figures"] = save(paper_figures(self.trajectory), out)
         return block
 
     def write(self, folder) -> Path:
-        """Atomically: ``summary.json``, ``timeseries.csv``, ``table1.md`` and the figures."""
+        """Atomically: ``summary.json`` (``"modes"``, ``"baseline"`` or ``"law"``), ``timeseries.csv``,
+        ``table1.md`` (the abrupt start only) and the figures."""
+        self.summary(), modes(self.problem.params)  # CasADi first: it would catch a Ctrl-C while writing
         with atomic_dir(Path(folder), keep=KEEP) as tmp:
             summary = {"softstart_version": __version__, "problem": problem_block(self.problem),
-                       "baseline": self.write_files(tmp)}
+                       "modes": modes(self.problem.params),
+                       ("baseline" if self.is_baseline else "law"): self.write_files(tmp)}
             write_json(tmp / "summary.json", summary)
         return Path(folder)
 
 
-def simulate_law(problem, law: str | DriveLaw = "abrupt", **options) -> SimulationResult:
-    """Simulate a law of the registry (or a ``DriveLaw``) on ``problem``'s window and tolerances."""
+def simulate_law(problem, law: str | DriveLaw = "abrupt", T: float | None = None, **options) -> SimulationResult:
+    """Simulate a law of the registry (or a ``DriveLaw``) for a start of T [s] (default ``start.T_s``).
+
+    The abrupt start runs over the problem's window and tolerances (the paper's figures);
+    any other law over its end plus ``start.settle_window_s``, sampled as a verification.
+    """
+    T = problem.start.T if T is None else T
     if isinstance(law, str):
-        from ..drives import DRIVES
-        if law not in DRIVES:
-            raise ValueError(f"unknown drive law {law!r}; known: {', '.join(DRIVES)}")
-        law = DRIVES[law](**options)
+        if law == "abrupt":
+            law = make_law(problem, "abrupt", T, options, where="--law")
+        else:
+            law = make_law(problem, law, T, options, where="--law")
+            return SimulationResult(problem, law, simulate(problem.params, law, ocp.verify_settings(
+                problem.start, max(T, float(getattr(law, "T", T))))))
     return SimulationResult(problem, law, simulate(problem.params, law, problem.simulation))
 
 
@@ -134,11 +150,13 @@ class VerifiedStart:
 
     def write(self, folder) -> Path:
         """Atomically: ``summary.json`` (``"optimal"``), ``profile.csv``, ``optimal_timeseries.csv``."""
+        self.summary(), modes(self.problem.params)  # CasADi first: it would catch a Ctrl-C while writing
         with atomic_dir(Path(folder)) as tmp:
             (tmp / "profile.csv").write_text(self.profile_csv(), encoding="utf-8")
             (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(self.trajectory), encoding="utf-8")
             write_json(tmp / "summary.json", {"softstart_version": __version__,
-                                              "problem": problem_block(self.problem), "optimal": self.summary()})
+                                              "problem": problem_block(self.problem),
+                                              "modes": modes(self.problem.params), "optimal": self.summary()})
         return Path(folder)
 
 
@@ -189,19 +207,21 @@ def valve_ramp(problem, T: float) -> SimulationResult:
 
 @dataclass(frozen=True)
 class RunResult:
-    """Everything ``softstart run`` reports: baseline, optimal start, its table, the valve ramp."""
+    """Everything ``softstart run`` reports: baseline, optimal start, its table, the valve ramp, every law."""
 
     problem: object
     baseline: SimulationResult
     optimal: VerifiedStart
     table: VerifiedStart
     ramp: SimulationResult
+    laws: object  # a studies.compare.Comparison
 
     def summary(self) -> dict:
+        laws = self.laws.summary()
         return {"softstart_version": __version__, "problem": problem_block(self.problem),
-                "baseline": self.baseline.summary(),
+                "modes": laws.pop("modes"), "baseline": self.baseline.summary(),
                 "optimal": self.optimal.summary(), "breakpoints": self.table.breakpoint_block(),
-                "ramp": self.ramp.summary()}
+                "ramp": self.ramp.summary(), "comparison": laws}
 
     def _overlays(self) -> dict:
         o, T = self.optimal, self.optimal.T
@@ -221,8 +241,10 @@ class RunResult:
 
     def write(self, folder) -> Path:
         """Atomically: every file of ``softstart run``."""
+        self.summary(), modes(self.problem.params)  # CasADi first: it would catch a Ctrl-C while writing
         with atomic_dir(Path(folder), keep=KEEP) as tmp:
             summary = {"softstart_version": __version__, "problem": problem_block(self.problem),
+                       "modes": modes(self.problem.params),
                        "baseline": self.baseline.write_files(tmp), "optimal": self.optimal.summary()}
             summary["breakpoints"] = k = self.table.breakpoint_block()
             summary["ramp"] = self.ramp.summary()
@@ -231,7 +253,13 @@ class RunResult:
                 breakpoints_csv(self.problem.params, k["t_s"], k["drum_torque_Nm"]), encoding="utf-8")
             (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(self.optimal.trajectory), encoding="utf-8")
             summary["optimal"]["figures"] = save(self._overlays(), tmp)
-            (tmp / "comparison.md").write_text(comparison(summary), encoding="utf-8")
+            laws = self.laws.summary()
+            laws.pop("modes")
+            laws["figures"] = save(self.laws.figures(), tmp)
+            summary["comparison"] = laws
+            (tmp / "comparison.csv").write_text(self.laws.csv(), encoding="utf-8")
+            (tmp / "comparison.md").write_text(comparison(summary) + "\n" + self.laws.markdown().replace(
+                "# Start-up laws side by side", "## Start-up laws side by side"), encoding="utf-8")
             write_json(tmp / "summary.json", summary)
         return Path(folder)
 
@@ -239,6 +267,7 @@ class RunResult:
 def run(problem) -> RunResult:
     """Baseline, verified optimal start, its breakpoint table and the valve ramp of the same T."""
     base = simulate_law(problem, "abrupt")
+    from .compare import compare
     opt = optimise(problem)
     table = breakpoint_table(problem, opt)
-    return RunResult(problem, base, opt, table, valve_ramp(problem, opt.T))
+    return RunResult(problem, base, opt, table, valve_ramp(problem, opt.T), compare(problem, opt.T, optimal=opt))

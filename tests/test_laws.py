@@ -1,0 +1,141 @@
+"""Modes, the law registry, the shapers, the comparison and its time to the caps."""
+
+import json
+
+import numpy as np
+import pytest
+
+from softstart import model
+from softstart.cli import main
+from softstart.drives import LAWS, make_law
+from softstart.drives.shapers import impulses
+from softstart.modes import dominant_mode, input_vector, jacobian, modes, steady_state_vector
+from softstart.problem import ProblemError
+from softstart.studies.compare import caps_of, compare, run_law
+
+from conftest import PAPER, ROOT
+
+CLASSIC = [n for n in LAWS if not LAWS[n].optimised]
+
+
+def fd_jacobian(p, closed_loop, h=1e-6):
+    """Central finite differences of the ODE, independent of CasADi's derivatives."""
+    q0 = steady_state_vector(p)
+
+    def f(q):
+        M = p.motor_drum_torque(q[3]) if closed_loop else p.steady["drive_torque_Nm"]
+        return np.array(model.ode(p, q, M)).ravel()
+    A = np.zeros((6, 6))
+    for j in range(6):
+        dq = np.zeros(6)
+        dq[j] = h * max(1.0, abs(q0[j]))
+        A[:, j] = (f(q0 + dq) - f(q0 - dq)) / (2 * dq[j])
+    return A
+
+
+@pytest.mark.parametrize("closed_loop", [False, True])
+def test_modes_agree_with_finite_difference_eigenanalysis(paper, closed_loop):
+    lam = np.linalg.eigvals(fd_jacobian(paper.params, closed_loop))
+    which = "characteristic" if closed_loop else "torque_held"
+    for m in modes(paper.params)[which]:
+        if m["kind"] == "oscillatory":
+            target = -m["damping_ratio"] * m["omega_n_rad_s"] + 1j * m["omega_d_rad_s"]
+        elif m["kind"] == "real":
+            target = m["pole_per_s"]
+        else:  # a double zero (Jordan block): finite differences split it by about sqrt(their error)
+            assert np.min(np.abs(lam)) < 1e-4 * np.max(np.abs(lam)), (which, m)
+            continue
+        assert np.min(np.abs(lam - target)) < 1e-5 * abs(target), (which, m)
+
+
+def test_summary_and_api_carry_modes(paper, tmp_path):
+    assert paper.modes() == modes(paper.params)
+    assert main(["simulate", str(PAPER), "--out", str(tmp_path / "s")]) == 0
+    s = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert {"torque_held", "characteristic"} <= s["modes"].keys()
+
+
+@pytest.mark.parametrize("kind, limit", [("zv", 1e-3), ("zvd", 1e-3), ("ei", 0.06)])
+def test_shaper_cancels_its_design_mode_in_the_linearised_system(paper, kind, limit):
+    """A torque step shaped by the shaper leaves (almost) no vibration of the design mode."""
+    p = paper.params
+    mode = dominant_mode(p)
+    A, B = jacobian(p, closed_loop=True), input_vector(p)
+    lam, V = np.linalg.eig(A)
+    k = int(np.argmin(np.abs(lam - (-mode["damping_ratio"] * mode["omega_n_rad_s"] + 1j * mode["omega_d_rad_s"]))))
+    w_left = np.linalg.inv(V)[k]  # the design mode's modal coordinate
+
+    def residual(amplitudes, times):
+        t_end = times[-1]
+        z = 0.0
+        for a, ti in zip(amplitudes, times):  # each impulse: a step of torque a at t_i, response at t_end
+            tau = t_end - ti
+            # response of the mode to a unit step at tau: (exp(lam tau) - 1)/lam * (w_left . B)
+            z += a * (np.exp(lam[k] * tau) - 1) / lam[k] * (w_left @ B)
+        # vibration: the mode's deviation from its forced steady value (-1/lam)*(w.B), after the last impulse
+        return abs(z + (w_left @ B) / lam[k]) / abs((w_left @ B) / lam[k])
+
+    A_i, t_i = impulses(kind, mode["omega_n_rad_s"], mode["damping_ratio"])
+    assert np.sum(A_i) == pytest.approx(1.0)
+    unshaped = residual(np.array([1.0]), np.array([0.0]))
+    assert unshaped > 0.9  # a plain step rings at full amplitude
+    assert residual(A_i, t_i) < limit * unshaped
+
+
+def test_optimal_no_worse_than_any_classic_law(paper):
+    opt = run_law(paper, make_law(paper, "optimal", 1.0), 1.0)
+    best = max(opt.overload("rope_tension_N"), opt.overload("boom_force_N"))
+    for name in CLASSIC:
+        tr = run_law(paper, make_law(paper, name, 1.0), 1.0)
+        assert best <= min(tr.overload("rope_tension_N"), tr.overload("boom_force_N")) * (1 + 1e-9), name
+
+
+@pytest.mark.parametrize("name", ["linear", "zvd"])
+def test_time_to_cap_is_bracketed(paper, name):
+    c = compare(paper.with_overrides({"laws": {name: None}}))
+    T = c.laws[0].time_to_cap
+    caps = caps_of(paper)
+    at = run_law(paper, make_law(paper, name, T), T)
+    below = run_law(paper, make_law(paper, name, 0.98 * T), 0.98 * T)
+    assert all(at.overload(n) <= cap for n, cap in caps.items())
+    assert any(below.overload(n) > cap for n, cap in caps.items())
+
+
+def test_laws_take_options_and_reject_bad_ones(paper):
+    slow = make_law(paper, "exponential", 1.0, {"time_constant_s": 0.5})
+    assert slow.tau == 0.5 and make_law(paper, "exponential", 1.0).tau == pytest.approx(1 / 3)
+    with pytest.raises(ProblemError, match=r"laws.s-curve.rounding: expected a share of T in \(0, 1\]"):
+        make_law(paper, "s-curve", 1.0, {"rounding": 2.0})
+    with pytest.raises(ProblemError, match="laws.linear.slope: expected an option of law linear: it takes none"):
+        make_law(paper, "linear", 1.0, {"slope": 1.0})
+    with pytest.raises(ProblemError, match="did you mean 'zvd'"):
+        make_law(paper, "zvdd", 1.0)
+
+
+def test_amplifier_starts_at_the_holding_torque(paper):
+    tr = run_law(paper, make_law(paper, "amplifier", 1.0), 1.0)
+    p = paper.params
+    assert tr["drive_torque_Nm"][0] == pytest.approx(p.r * p.S_initial, rel=1e-12)
+
+
+def test_simulate_any_law_from_the_cli(tmp_path, capsys):
+    out = tmp_path / "zv"
+    assert main(["simulate", str(PAPER), "--law", "zv", "--T", "1.5", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert "law" in s and "ZV-shaped" in s["law"]["drive"] and not (out / "table1.md").exists()
+    assert main(["simulate", str(PAPER), "--law", "nope", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--law: expected one of the laws" in err and not (tmp_path / "x").exists()
+
+
+def test_compare_command_writes_the_table(tmp_path):
+    problem = tmp_path / "p.yaml"
+    problem.write_text(PAPER.read_text() + "laws:\n  abrupt:\n  linear:\n  ei: {vibration: 0.1}\n")
+    out = tmp_path / "cmp"
+    assert main(["compare", str(problem), "--out", str(out)]) == 0
+    rows = (out / "comparison.csv").read_text().splitlines()
+    assert rows[0] == ("law,start_time_s,rope_overload,boom_overload,torque_overload,settle_time_s,"
+                       "rope_gap_percent,time_to_cap_s")
+    assert [r.split(",")[0] for r in rows[1:]] == ["abrupt", "linear", "ei"]
+    assert rows[1].endswith(",")  # the abrupt start never meets the caps: empty
+    assert "| ei |" in (out / "comparison.md").read_text()
