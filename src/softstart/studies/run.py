@@ -11,9 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
+
 from .. import __version__, ocp
 from ..atomic import atomic_dir
-from ..drives import DriveLaw, LinearRamp, make_law
+from ..drives import DriveLaw, LinearRamp, TorqueProfile, make_law
+from ..exports import TABLE_POINTS, amplifier_settings, structured_text
 from ..errors import Infeasible, NumericalFailure
 from ..modes import modes
 from ..plots import overlay_figures, paper_figures, save
@@ -187,13 +190,14 @@ def optimise(problem, T: float | None = None, warm: ocp.OptimalStart | None = No
     return VerifiedStart(problem, sol, tr, tuple(notes), within)
 
 
-def breakpoint_table(problem, start: VerifiedStart) -> VerifiedStart:
-    """The ``start.breakpoints``-point table for ``start``: min-max at its T, within the same caps."""
+def breakpoint_table(problem, start: VerifiedStart, points: int | None = None) -> VerifiedStart:
+    """The ``points``-point (default ``start.breakpoints``) table for ``start``: min-max at its T, same caps."""
     st = replace(problem.start, objective="minmax", T=start.T)
+    points = min(points or st.breakpoints, st.N + 1)
     try:
-        sol, tr, notes, within = ocp.solve_verified(problem.params, st, knots=st.breakpoints, warm=start.solution)
+        sol, tr, notes, within = ocp.solve_verified(problem.params, st, knots=points, warm=start.solution)
     except (ocp.StartInfeasible, ocp.SolverFailed) as e:
-        raise NumericalFailure(f"{problem.source}: start.breakpoints: no {st.breakpoints}-point table found "
+        raise NumericalFailure(f"{problem.source}: start.breakpoints: no {points}-point table found "
                                f"({e}); try more breakpoints") from None
     return VerifiedStart(problem, sol, tr, tuple(notes), within)
 
@@ -215,13 +219,28 @@ class RunResult:
     table: VerifiedStart
     ramp: SimulationResult
     laws: object  # a studies.compare.Comparison
+    tables: dict  # points -> VerifiedStart: the 11- and 32-point tables for PLC blocks
+    st_table: SimulationResult  # the 11-point table rounded as profile_table.st holds it, played back
+    amplifier: dict  # the amplifier card's best level and ramp
+
+    def exports(self) -> dict:
+        """The ``"exports"`` block: each controller file and the verified overloads it plays back to."""
+        out = {f"profile_table_{k}": dict(v.breakpoint_block(), file=f"profile_table_{k}.csv")
+               for k, v in self.tables.items()}
+        law = self.st_table.law
+        out["profile_table_st"] = {"file": "profile_table.st", "points": int(law.times.size),
+                                   "t_ms": [int(round(1e3 * t)) for t in law.times],
+                                   "drum_torque_Nm": [int(round(M)) for M in law.torques],
+                                   "overload": {n: self.st_table.trajectory.overload(n) for n in LOADS}}
+        out["amplifier"] = self.amplifier
+        return out
 
     def summary(self) -> dict:
         laws = self.laws.summary()
         return {"softstart_version": __version__, "problem": problem_block(self.problem),
                 "modes": laws.pop("modes"), "baseline": self.baseline.summary(),
                 "optimal": self.optimal.summary(), "breakpoints": self.table.breakpoint_block(),
-                "ramp": self.ramp.summary(), "comparison": laws}
+                "ramp": self.ramp.summary(), "comparison": laws, "exports": self.exports()}
 
     def _overlays(self) -> dict:
         o, T = self.optimal, self.optimal.T
@@ -257,6 +276,17 @@ class RunResult:
             laws.pop("modes")
             laws["figures"] = save(self.laws.figures(), tmp)
             summary["comparison"] = laws
+            summary["exports"] = self.exports()
+            for k, v in self.tables.items():
+                b = v.breakpoint_block()
+                (tmp / f"profile_table_{k}.csv").write_text(
+                    breakpoints_csv(self.problem.params, b["t_s"], b["drum_torque_Nm"]), encoding="utf-8")
+            t11 = self.tables[TABLE_POINTS[0]]
+            knots = list(t11.solution.knots)
+            (tmp / "profile_table.st").write_text(structured_text(
+                self.problem, "SOFTSTART", t11.solution.t[knots], t11.solution.torque[knots],
+                np.interp(t11.solution.t[knots], t11.trajectory.t, t11.trajectory["drum_speed_rad_s"])),
+                encoding="utf-8")
             (tmp / "comparison.csv").write_text(self.laws.csv(), encoding="utf-8")
             (tmp / "comparison.md").write_text(comparison(summary) + "\n" + self.laws.markdown().replace(
                 "# Start-up laws side by side", "## Start-up laws side by side"), encoding="utf-8")
@@ -267,7 +297,13 @@ class RunResult:
 def run(problem) -> RunResult:
     """Baseline, verified optimal start, its breakpoint table and the valve ramp of the same T."""
     base = simulate_law(problem, "abrupt")
-    from .compare import compare
+    from .compare import compare, run_law
     opt = optimise(problem)
     table = breakpoint_table(problem, opt)
-    return RunResult(problem, base, opt, table, valve_ramp(problem, opt.T), compare(problem, opt.T, optimal=opt))
+    tables = {k: breakpoint_table(problem, opt, k) for k in TABLE_POINTS}
+    t11 = tables[TABLE_POINTS[0]].solution
+    knots = list(t11.knots)
+    rounded = TorqueProfile(np.rint(1e3 * t11.t[knots]) / 1e3, np.rint(t11.torque[knots]))
+    st_table = SimulationResult(problem, rounded, run_law(problem, rounded, opt.T))
+    return RunResult(problem, base, opt, table, valve_ramp(problem, opt.T), compare(problem, opt.T, optimal=opt),
+                     tables, st_table, amplifier_settings(problem, opt.T, run_law))
