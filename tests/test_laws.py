@@ -90,10 +90,13 @@ def test_optimal_no_worse_than_any_classic_law(paper):
         assert best <= min(tr.overload("rope_tension_N"), tr.overload("boom_force_N")) * (1 + 1e-9), name
 
 
-@pytest.mark.parametrize("name", ["linear", "zvd"])
+@pytest.mark.parametrize("name", ["linear", "s-curve", "zv", "zvd", "ei", "optimal",
+                                  pytest.param("breakpoints", marks=pytest.mark.slow)])
 def test_time_to_cap_is_bracketed(paper, name):
+    """At time_to_cap_s the law meets the caps; at 0.98 of it, it does not (slow for the optimiser's laws)."""
     c = compare(paper.with_overrides({"laws": {name: None}}))
     T = c.laws[0].time_to_cap
+    assert T is not None
     caps = caps_of(paper)
     at = run_law(paper, make_law(paper, name, T), T)
     below = run_law(paper, make_law(paper, name, 0.98 * T), 0.98 * T)
@@ -168,3 +171,12 @@ def test_controller_exports_play_back(tmp_path_factory, paper):
     tr = run_law(paper, make_law(paper, "amplifier", 1.0, {"level": amp["level_share"],
                                                            "ramp_s": amp["ramp_ms"] / 1e3}), 1.0)
     assert tr.overload("boom_force_N") == pytest.approx(amp["overload"]["boom_force_N"], rel=1e-9)
+
+
+@pytest.mark.parametrize("name", ["abrupt", "exponential"])
+def test_laws_that_never_meet_the_caps_are_empty(paper, name):
+    c = compare(paper.with_overrides({"laws": {name: None}}))
+    assert c.laws[0].time_to_cap is None
+    tr = run_law(paper, make_law(paper, name, 30.0), 30.0)  # not even at the longest start searched
+    assert any(tr.overload(n) > cap for n, cap in caps_of(paper).items())
+    assert f"never meet the caps within 30 s: {name}" in c.markdown()

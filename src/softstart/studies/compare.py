@@ -93,16 +93,14 @@ def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list) -> f
 
 
 def _table_time_to_cap(problem, shortest, caps: dict, notes: list) -> float | None:
-    """Bisection for the breakpoint table, its knots placed on the shortest optimal start (as run does)."""
-    st = replace(problem.start, objective="minmax")
-
+    """Bisection for the breakpoint table (the law as the registry makes it: the table of the optimal start
+    of each T), bracketed from the shortest optimal start, which a table cannot miss by much."""
     def ok(T):
         try:
-            tr = ocp.solve_verified(problem.params, st, T=T, knots=st.breakpoints, warm=shortest)[1]
-        except (ocp.StartInfeasible, ocp.SolverFailed) as e:
+            return _within(run_law(problem, make_law(problem, "breakpoints", T), T), caps)
+        except Failure as e:
             notes.append(("breakpoints", T, f"no table ({e})"))
             return False
-        return _within(tr, caps)
 
     lo, hi = TABLE_BRACKET * shortest.T, shortest.T
     while not ok(hi):
@@ -110,6 +108,8 @@ def _table_time_to_cap(problem, shortest, caps: dict, notes: list) -> float | No
         if hi > T_SCAN_MAX:
             return None
     while ok(lo):
+        if lo < T_SCAN_MIN:
+            return lo
         lo, hi = TABLE_BRACKET * lo, lo
     while hi - lo > TABLE_RTOL * hi:
         mid = 0.5 * (lo + hi)
