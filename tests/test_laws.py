@@ -129,6 +129,22 @@ def test_simulate_any_law_from_the_cli(tmp_path, capsys):
     assert main(["simulate", str(PAPER), "--law", "nope", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--law: expected one of the laws" in err and not (tmp_path / "x").exists()
+    assert main(["simulate", str(PAPER), "--law", "linear", "--T", "-1", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--T: expected a start time in (0, 100] s" in err and not (tmp_path / "x").exists()
+
+
+def test_modes_command_prints_both_linearisations(capsys):
+    assert main(["modes", str(PAPER)]) == 0
+    out = capsys.readouterr().out
+    assert "linearised with the torque held:" in out and "linearised with the characteristic:" in out
+    m = dominant_mode(load_paper())
+    assert f"{m['omega_n_rad_s']:9.4f} rad/s" in out
+
+
+def load_paper():
+    from softstart.problem import load
+    return load(PAPER).params
 
 
 def test_compare_command_writes_the_table(tmp_path):

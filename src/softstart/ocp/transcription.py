@@ -150,7 +150,7 @@ class Transcription:
             parts = []
             for flag, k, n in ((0.0, 1, s.N), (1.0, s.post_substeps, s.n_post)):
                 if n:
-                    steps = rk4_steps(lambda q, u: f(q, u, flag), x, r, h / k, s.M * refine * k)
+                    steps = rk4_steps(lambda q, u, flag=flag: f(q, u, flag), x, r, h / k, s.M * refine * k)
                     one = ca.Function("steps", [x, r, P], [ca.horzcat(*steps[k - 1::k])])
                     parts.append((one.map(n), n))
             X, R = ca.MX.sym("X", NX, s.n_nodes), ca.MX.sym("R", 1, s.N + s.n_post)
@@ -230,7 +230,7 @@ class Transcription:
     def _g_bounds(self):
         s = self.s
         per_step_lb = [0.0, 0.0] + [0.0] * len(s.weighted) + [-np.inf] * len(s.capped)
-        lbs, ubs, self._cap_rows = [], [], []
+        lbs, ubs = [], []
         for b in self.blocks:
             name = b.phi.name()
             if name == "handover":
