@@ -19,7 +19,7 @@ import numpy as np
 from . import model
 from .drives import DRIVES, DriveLaw
 from .drives.base import NUMPY
-from .parameters import Parameters
+from .parameters import DERIVED, VECTOR, Parameters, SymbolicParameters
 
 #: the quantities reported in summaries, with their SI units in the names
 REPORTED = ("drive_torque_Nm", "rope_tension_N", "boom_force_N", "drum_speed_rad_s",
@@ -62,21 +62,28 @@ class IntegrationFailed(RuntimeError):
     """CVODES could not integrate the start; the message says where and, if it can, why."""
 
 
+def _symbolic(drive: DriveLaw):
+    """(t, q, u, P, ode, power names, power) of a drive law on a parameter vector P, built once per law."""
+    def build():
+        q, t, u = ca.SX.sym("q", 6), ca.SX.sym("t"), ca.SX.sym("u", drive.n_u)
+        P = ca.SX.sym("P", len(VECTOR) + len(DERIVED))
+        ps = SymbolicParameters(P)
+        M = drive.torque(ps, t, q, u)
+        power = model.power_flows(ps, q, M)
+        return t, q, u, P, model.ode(ps, q, M), tuple(power), ca.vertcat(*power.values())
+    return _cached(("symbolic", drive.cache_key(), drive.n_u), build)
+
+
 class Simulator:
-    """CasADi functions for one parameter set and drive law; integrators are cached."""
+    """CasADi integrators for a drive law, the physical parameters an input: one integrator (per law
+    structure, settings and grid) serves every parameter set; integrators are cached."""
 
     def __init__(self, p: Parameters, drive: DriveLaw, settings: SimulationSettings):
         self.p, self.drive, self.settings = p, drive, settings
-        q = ca.SX.sym("q", 6)
-        t = ca.SX.sym("t")
-        u = ca.SX.sym("u", drive.n_u)
-        M = drive.torque(p, t, q, u)
-        self._ode = model.ode(p, q, M)
-        self._sym = (t, q, u)
-        power = model.power_flows(p, q, M)
-        self.power_names = tuple(power)
-        self._power = ca.vertcat(*power.values())
-        self._key = (p, drive.cache_key(), settings)
+        t, q, u, P, self._ode, self.power_names, self._power = _symbolic(drive)
+        self._sym = (t, q, u, P)
+        self._P = p.vector()
+        self._key = (drive.cache_key(), drive.n_u, settings)
 
     def _opts(self):
         s = self.settings
@@ -160,9 +167,9 @@ class Simulator:
 
     def _integrate(self, tg, U_left, Q, W) -> None:
         """One CVODES run over ``tg`` from ``Q[0]``, writing states (and work) in place."""
-        t, q, u = self._sym
+        t, q, u, P = self._sym
         energy = W is not None
-        dae = {"x": q, "t": t, "u": u, "ode": self._ode}
+        dae = {"x": q, "t": t, "u": u, "p": P, "ode": self._ode}
         if energy:
             dae["quad"] = self._power
         F = _cached(("sim", self._key, energy, tg.tobytes()),
@@ -175,6 +182,7 @@ class Simulator:
         w_out = np.zeros((tg.size, len(self.power_names))) if energy else None
         buf, call = F.buffer()  # zero-copy: CasADi writes straight into the numpy buffers
         buf.set_arg(0, memoryview(x0))
+        buf.set_arg(2, memoryview(self._P))
         buf.set_arg(3, memoryview(U))
         buf.set_res(0, memoryview(q_out))
         if energy:
@@ -187,10 +195,10 @@ class Simulator:
     def refiner(self, n: int):
         """``n`` parallel integrators over one grid interval each, in scaled time, fine output."""
         def build():
-            t, q, u = self._sym
+            t, q, u, P = self._sym
             tau, t0, h = ca.SX.sym("tau"), ca.SX.sym("t0"), ca.SX.sym("h")
             ode = h * ca.substitute(self._ode, t, t0 + tau * h)
-            dae = {"x": q, "t": tau, "p": ca.vertcat(t0, h, u), "ode": ode}
+            dae = {"x": q, "t": tau, "p": ca.vertcat(t0, h, u, P), "ode": ode}
             grid = np.linspace(0.0, 1.0, self.settings.refine + 1)
             return ca.integrator("refine", "cvodes", dae, 0.0, grid, self._opts())
         one = _cached(("refine", self._key), build)
@@ -236,7 +244,8 @@ class Trajectory:
         F = self.sim.refiner(len(ks))
         n = self.sim.settings.refine + 1
         X0 = self.Q[ks].T
-        P = np.vstack([self.t[ks], self.t[[k + 1 for k in ks]] - self.t[ks], self.U[:, ks]])
+        P = np.vstack([self.t[ks], self.t[[k + 1 for k in ks]] - self.t[ks], self.U[:, ks],
+                       np.tile(self.sim._P[:, None], (1, len(ks)))])
         Xf = F(x0=X0, p=P)["xf"].full()  # 6 x (n * len(ks))
         tau = np.linspace(0.0, 1.0, n)
         for j, k in enumerate(ks):
