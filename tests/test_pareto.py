@@ -68,3 +68,12 @@ def test_pareto_command_regenerates_committed_front(tmp_path, monkeypatch, capsy
     assert len(s["points"]) == 40 and s["settings"]["T_min_s"] == 0.5 and s["settings"]["T_max_s"] == 3.0
     assert s["max_gap_percent"]["T_at_least_1.5_s"] <= 1.0 and s["max_gap_percent"]["T_at_least_1_s"] <= 2.0
     assert "timings:" in capsys.readouterr().out
+
+
+def test_points_too_short_for_the_caps_are_empty_rows():
+    shortest = load(ROOT / "problems" / "paper_shortest.yaml")  # rope and boom capped at 1.15
+    front = softstart.pareto(shortest, T_grid=[0.6, 0.8])
+    assert front.summary()["infeasible_start_times_s"] == [0.6]
+    rows = front.csv().splitlines()
+    assert rows[1].startswith("0.6,,,,") and "shortest feasible start" in front.points[0].infeasible
+    assert front.points[1].overload["rope_tension_N"] <= 1.15

@@ -101,13 +101,17 @@ def cmd_pareto(problem, out: Path) -> None:
     result.write(out)
     tab = result.table()
     gaps = result.summary()["max_gap_percent"]
-    print(f"Pareto front: {len(result.points)} verified min-max starts from {tab['start_time_s'][0]:g} to "
-          f"{tab['start_time_s'][-1]:g} s; rope overload {tab['rope_overload'][0]:.4f} to "
-          f"{tab['rope_overload'][-1]:.4f}; largest gap to the lower bound "
+    print(f"Pareto front: {len(result.points)} start times from {tab['start_time_s'][0]:g} to "
+          f"{tab['start_time_s'][-1]:g} s; verified rope overload {np.nanmax(tab['rope_overload']):.4f} to "
+          f"{np.nanmin(tab['rope_overload']):.4f}; largest gap to the lower bound "
           + ", ".join(f"{v:+.2f}% for {k.replace('_', ' ')}" for k, v in gaps.items() if v is not None)
           + f"; results in {out}")
+    bad = result.summary()["infeasible_start_times_s"]
+    if bad:
+        print(f"no start within the caps at {len(bad)} start time(s) from {min(bad):g} to {max(bad):g} s: "
+              "empty rows in pareto.csv")
     print(f"timings: {tab['seconds'].sum():.3f} s for the front (solves and verification), median "
-          f"{float(np.median(tab['iterations'])):g} Ipopt iterations a point")
+          f"{float(np.median(tab['iterations'][tab['iterations'] > 0])):g} Ipopt iterations a point")
 
 
 COMMANDS = {"simulate": (cmd_simulate, "abrupt-start baseline and Table 1, or any law with --law"),

@@ -1,5 +1,8 @@
 """The Pareto front of overload against start time: one verified min-max start per T.
 
+A start time too short for the problem's caps is a row with empty overloads
+(listed in the summary as ``infeasible_start_times_s``), not a failure.
+
 The front is solved from the shortest start time to the longest, each point
 starting Ipopt from its neighbour's solution (one transcription serves every
 T, since T is an NLP parameter). Each point is verified by re-simulation.
@@ -15,6 +18,7 @@ import numpy as np
 
 from .. import __version__, ocp
 from ..atomic import atomic_dir
+from ..errors import Infeasible
 from ..modes import modes
 from ..plots import new_figure, save
 from ..reports import csv_text, problem_block, to_json
@@ -36,12 +40,13 @@ def phi_2(v: float) -> dict[str, float]:
 @dataclass(frozen=True)
 class ParetoPoint:
     T: float
-    overload: dict          # verified, keyed by LOADS
+    overload: dict          # verified, keyed by LOADS (NaN where no start exists within the caps)
     lower_bound: dict
     ramp_overload: dict     # the linear valve ramp of the same T
     iterations: int
     seconds: float          # solve and verification [s] (a timing: not in committed files)
     within_tolerance: bool
+    infeasible: str = ""    # why no start exists at this T (the caps), else empty
 
     def row(self) -> dict:
         return {"start_time_s": self.T, "rope_overload": self.overload["rope_tension_N"],
@@ -74,9 +79,11 @@ class ParetoResult:
                          "weights": self.problem.start.weights},
             "phi_2_at_v_ss": phi_2(v_ss),
             "max_gap_percent": {
-                f"T_at_least_{T_lo:g}_s": max((pt.row()["rope_gap_percent"] for pt in self.points if pt.T >= T_lo),
-                                              default=None) for T_lo in (1.0, 1.5)},
-            "all_verified_within_tolerance": all(pt.within_tolerance for pt in self.points),
+                f"T_at_least_{T_lo:g}_s": max((pt.row()["rope_gap_percent"] for pt in self.points
+                                               if pt.T >= T_lo and not pt.infeasible), default=None)
+                for T_lo in (1.0, 1.5)},
+            "all_verified_within_tolerance": all(pt.within_tolerance for pt in self.points if not pt.infeasible),
+            "infeasible_start_times_s": [pt.T for pt in self.points if pt.infeasible],
             "points": [{"start_time_s": pt.T, "overload": pt.overload, "lower_bound": pt.lower_bound,
                         "valve_ramp_overload": pt.ramp_overload, "iterations": pt.iterations}
                        for pt in self.points],
@@ -137,12 +144,18 @@ def pareto(problem, T_grid=None) -> ParetoResult:
     points, warm = [], None
     for T in np.sort(T_grid):
         t0 = time.perf_counter()
-        v = optimise(minmax, T=float(T), warm=warm, compiled=True)
         ramp = valve_ramp(minmax, float(T)).trajectory
-        points.append(ParetoPoint(T=float(T), overload={n: v.trajectory.overload(n) for n in LOADS},
-                                  lower_bound=ocp.lower_bound(problem.params, float(T)),
-                                  ramp_overload={n: ramp.overload(n) for n in LOADS},
+        common = dict(T=float(T), lower_bound=ocp.lower_bound(problem.params, float(T)),
+                      ramp_overload={n: ramp.overload(n) for n in LOADS})
+        try:
+            v = optimise(minmax, T=float(T), warm=warm, compiled=True)
+        except Infeasible as e:  # too short for the caps: a row of its own, the front goes on
+            points.append(ParetoPoint(overload={n: np.nan for n in LOADS}, iterations=0,
+                                      seconds=time.perf_counter() - t0, within_tolerance=False,
+                                      infeasible=str(e).split(": ", 2)[-1], **common))
+            continue
+        points.append(ParetoPoint(overload={n: v.trajectory.overload(n) for n in LOADS},
                                   iterations=v.solution.iterations, seconds=time.perf_counter() - t0,
-                                  within_tolerance=v.within_tolerance))
+                                  within_tolerance=v.within_tolerance, **common))
         warm = v.solution
     return ParetoResult(problem, ps, tuple(points))
