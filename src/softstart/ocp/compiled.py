@@ -42,15 +42,21 @@ def compiled(f: ca.Function) -> ca.Function:
     code = cg.dump().encode()
     key = hashlib.sha256(code + " ".join(FLAGS).encode() + ca.__version__.encode()).hexdigest()[:24]
     lib = cache_dir() / f"{f.name()}_{key}.so"
-    if not lib.exists():
-        lib.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory() as tmp:
-            c_file, part = Path(tmp) / f"{f.name()}.c", Path(tmp) / "lib.so"
-            c_file.write_bytes(code)
-            r = subprocess.run(["gcc", *FLAGS, str(c_file), "-o", str(part)], capture_output=True, text=True)
-            if r.returncode != 0:
-                return f
-            tmp_lib = lib.parent / f".{lib.name}.{os.getpid()}"
-            shutil.copyfile(part, tmp_lib)
-            os.replace(tmp_lib, lib)  # atomic: concurrent builders of one structure never see half a file
+    try:
+        if not lib.exists():
+            _build(code, lib, f.name())
+    except (OSError, subprocess.SubprocessError):
+        return f  # no writable cache or no working compiler: the virtual machine, same results to rounding
     return ca.external(f.name(), str(lib))
+
+
+def _build(code: bytes, lib: Path, name: str) -> None:
+    """Compile ``code`` into ``lib``, atomically: concurrent builders of one structure never see half a file."""
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        c_file, part = Path(tmp) / f"{name}.c", Path(tmp) / "lib.so"
+        c_file.write_bytes(code)
+        subprocess.run(["gcc", *FLAGS, str(c_file), "-o", str(part)], capture_output=True, check=True)
+        tmp_lib = lib.parent / f".{lib.name}.{os.getpid()}"
+        shutil.copyfile(part, tmp_lib)
+        os.replace(tmp_lib, lib)
