@@ -4,7 +4,9 @@ Every overload is from a verified re-simulation over [0, end of the law +
 settle window]. ``time_to_cap_s`` is found by a root search on the law's T:
 a geometric scan from ``T_SCAN_MIN`` to ``T_SCAN_MAX`` for the first T whose
 rope and boom overloads are both at or under the caps, then bisection to
-``T_RTOL``; for the optimal start, the shortest start under the caps itself.
+``T_RTOL``; for the optimal start, the shortest start under the caps itself;
+for the breakpoint table, bisection below that shortest start (``TABLE_RTOL``).
+A start time whose simulation fails counts as over the caps and is noted.
 """
 
 from __future__ import annotations
