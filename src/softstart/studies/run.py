@@ -81,13 +81,11 @@ def simulate_law(problem, law: str | DriveLaw = "abrupt", T: float | None = None
     """
     T = problem.start.T if T is None else T
     if isinstance(law, str):
-        if law == "abrupt":
-            law = make_law(problem, "abrupt", T, options, where="--law")
-        else:
-            law = make_law(problem, law, T, options, where="--law")
-            return SimulationResult(problem, law, simulate(problem.params, law, ocp.verify_settings(
-                problem.start, max(T, float(getattr(law, "T", T))))))
-    return SimulationResult(problem, law, simulate(problem.params, law, problem.simulation))
+        law = make_law(problem, law, T, options, where="--law")
+    if law.name == "abrupt":
+        return SimulationResult(problem, law, simulate(problem.params, law, problem.simulation))
+    return SimulationResult(problem, law, simulate(problem.params, law, ocp.verify_settings(
+        problem.start, max(T, float(getattr(law, "T", T))))))
 
 
 @dataclass(frozen=True)
@@ -260,26 +258,19 @@ class RunResult:
 
     def write(self, folder) -> Path:
         """Atomically: every file of ``softstart run``."""
-        self.summary(), modes(self.problem.params)  # CasADi first: it would catch a Ctrl-C while writing
+        summary = self.summary()  # every CasADi evaluation first: it would catch a Ctrl-C while writing
         with atomic_dir(Path(folder), keep=KEEP) as tmp:
-            summary = {"softstart_version": __version__, "problem": problem_block(self.problem),
-                       "modes": modes(self.problem.params),
-                       "baseline": self.baseline.write_files(tmp), "optimal": self.optimal.summary()}
-            summary["breakpoints"] = k = self.table.breakpoint_block()
-            summary["ramp"] = self.ramp.summary()
+            summary["baseline"] = self.baseline.write_files(tmp)
+            k = summary["breakpoints"]
             (tmp / "profile.csv").write_text(self.optimal.profile_csv(), encoding="utf-8")
             (tmp / "profile_breakpoints.csv").write_text(
                 breakpoints_csv(self.problem.params, k["t_s"], k["drum_torque_Nm"]), encoding="utf-8")
             (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(self.optimal.trajectory), encoding="utf-8")
             summary["optimal"]["figures"] = save(self._overlays(), tmp)
-            laws = self.laws.summary()
-            laws.pop("modes")
-            laws["figures"] = save(self.laws.figures(), tmp)
-            summary["comparison"] = laws
-            summary["exports"] = self.exports()
-            for k, v in self.tables.items():
-                b = v.breakpoint_block()
-                (tmp / f"profile_table_{k}.csv").write_text(
+            summary["comparison"]["figures"] = save(self.laws.figures(), tmp)
+            for n in self.tables:
+                b = summary["exports"][f"profile_table_{n}"]
+                (tmp / f"profile_table_{n}.csv").write_text(
                     breakpoints_csv(self.problem.params, b["t_s"], b["drum_torque_Nm"]), encoding="utf-8")
             t11 = self.tables[TABLE_POINTS[0]]
             knots = list(t11.solution.knots)
