@@ -1,4 +1,4 @@
-"""Command line: ``softstart simulate|run|pareto PROBLEM.yaml [--out DIR]``.
+"""Command line: ``softstart simulate|run|pareto|compare|modes|robust|map PROBLEM.yaml``, ``softstart sweep SWEEP.yaml``.
 
 The CLI parses, delegates to the studies, maps failures to exit codes and
 handles signals. Exit codes: 0 done, 2 bad input (one line on stderr, nothing
@@ -114,13 +114,31 @@ def cmd_pareto(problem, out: Path) -> None:
           f"{float(np.median(tab['iterations'][tab['iterations'] > 0])):g} Ipopt iterations a point")
 
 
+def cmd_robust(problem, out: Path) -> None:
+    from .studies.robust import robust
+    with quiet_numerics():
+        result = robust(problem)
+    for note in result.refinements:
+        print(f"softstart: WARNING: {note}", file=sys.stderr)
+    result.write(out)
+    s = result.summary()
+    w, pen = s["worst_weighted_overload"], s["nominal_penalty_percent"]
+    print(f"robust start in {s['start_time_s']:.4g} s over {len(s['scenarios'])} scenarios: worst weighted overload "
+          f"{w['robust']:.4f} (nominal optimal profile: {w['optimal']:.4f}); on the nominal problem rope "
+          f"{pen['rope_tension_N']:+.1f} %, boom {pen['boom_force_N']:+.1f} % against its optimum; Ipopt "
+          f"{s['solver']['status']}, {s['solver']['iterations']} iterations; results in {out}")
+    t = result.timings()
+    print(f"timings: robust start {t['robust_build_s']:.3f} s build + {t['robust_solve_s']:.3f} s Ipopt")
+
+
 COMMANDS = {"simulate": (cmd_simulate, "abrupt-start baseline and Table 1, or any law with --law"),
             "run": (cmd_run, "baseline, optimal start, verification, export and comparison of every law"),
             "pareto": (cmd_pareto, "the Pareto front: verified min-max overload against start time"),
             "compare": (cmd_compare, "every start-up law at the same T, and the start time each needs for the caps"),
-            "modes": (cmd_modes, "natural frequencies, damping and mode shapes about the steady state")}
+            "modes": (cmd_modes, "natural frequencies, damping and mode shapes about the steady state"),
+            "robust": (cmd_robust, "one profile for every scenario: min-max of the worst weighted overload")}
 #: default results folder below results/<problem name>/ (run and simulate keep them when they rewrite)
-SUBFOLDER = {"pareto": "pareto", "compare": "compare"}
+SUBFOLDER = {"pareto": "pareto", "compare": "compare", "robust": "robust"}
 
 
 def check_start_time(problem, T):

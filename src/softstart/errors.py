@@ -15,6 +15,7 @@ class ProblemError(ValueError):
             shown = repr(got)
             msg += f", got {shown if len(shown) <= 60 else shown[:57] + '...'}"
         super().__init__(" ".join(msg.split()))  # always one line
+        self.key, self.expected, self.value = key, expected, got
 
 
 class Failure(Exception):

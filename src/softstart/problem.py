@@ -11,7 +11,7 @@ import copy
 import difflib
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +24,7 @@ from .settings import ParetoSettings, StartSettings
 from .simulation import LOADS, SimulationSettings
 
 from .errors import REQUIRED, ProblemError
+from .scenarios import parse_scenarios
 
 
 class _DuplicateKey(yaml.MarkedYAMLError):
@@ -89,6 +90,7 @@ class Field:
 SCHEMA: dict[str, dict[str, Field] | Field] = {
     "name": Field("str", default=None),
     "laws": Field("laws", default=None),
+    "scenarios": Field("scenarios", default=None),
     "description": Field("str", default=""),
     "log": {"m_kg": Field(check=POS), "f0": Field(check=NONNEG)},
     "site": {"g_m_s2": Field(check=POS, default=9.81), "lambda_rad": Field(check=TERRAIN)},
@@ -126,7 +128,7 @@ SCHEMA: dict[str, dict[str, Field] | Field] = {
 RK4_STEP_RESOLUTION = 1.0  # largest RK4 step times the fastest mode's |eigenvalue|
 MAX_SAMPLES = 2_000_000   # output samples of one time series
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
-SECTIONS_OPTIONAL = {"name", "description", "site", "initial", "simulation", "start", "pareto", "laws"}
+SECTIONS_OPTIONAL = {"name", "description", "site", "initial", "simulation", "start", "pareto", "laws", "scenarios"}
 ROPE_GEOMETRY = ("E_k_Pa", "d_m", "L_k_m")
 BOOM_REDUCED = ("m_n_kg", "c_n_N_per_m")
 BOOM_GEOMETRY = ("L_m", "a_m", "m_c_kg", "EI_N_m2")
@@ -148,6 +150,7 @@ class Problem:
     start: StartSettings
     pareto: ParetoSettings = field(default_factory=ParetoSettings)
     laws: dict = field(default_factory=dict)  # law name -> options, the set that compare and run show
+    scenarios: tuple = ()  # scenarios.Scenario, nominal first (the robust start, maps)
     data: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -410,12 +413,15 @@ def parse(data, file="<problem>") -> Problem:
     if not SAFE_NAME.fullmatch(name):
         raise ProblemError(file, "name", "a plain name for the results folder (letters, digits, '.', '_', '-', "
                            "not starting with '.')", name)
-    return Problem(name=name, source=str(file), description=top["description"], params=p,
-                   simulation=SimulationSettings(t_end=sim["t_end_s"], dt_out=sim["dt_out_s"],
-                                                 rtol=sim["rtol"], atol=sim["atol"]),
-                   start=start, laws=laws, pareto=ParetoSettings(T_min=par["T_min_s"], T_max=par["T_max_s"],
-                                                      points=par["points"]),
-                   data=data)
+    problem = Problem(name=name, source=str(file), description=top["description"], params=p,
+                      simulation=SimulationSettings(t_end=sim["t_end_s"], dt_out=sim["dt_out_s"],
+                                                    rtol=sim["rtol"], atol=sim["atol"]),
+                      start=start, laws=laws, pareto=ParetoSettings(T_min=par["T_min_s"], T_max=par["T_max_s"],
+                                                                    points=par["points"]),
+                      data=data)
+    if data.get("scenarios") is None:
+        return problem
+    return replace(problem, scenarios=parse_scenarios(file, data["scenarios"], problem, SCHEMA))
 
 
 def load(path) -> Problem:

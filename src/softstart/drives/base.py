@@ -63,6 +63,11 @@ class DriveLaw:
     def describe(self) -> str:
         return self.name
 
+    def increment_of(self, p: Parameters) -> "DriveLaw":
+        """The law as played on another system: torques set in N*m become increments over its holding
+        torque r*S_k0 (set as on ``p``). A law given as a share of the characteristic plays as it is."""
+        return self
+
 
 @dataclass(frozen=True)
 class Option:

@@ -4,6 +4,10 @@ Used for optimal profiles and for breakpoint tables exported to PLC ramp
 blocks. The profile is what the drive is asked for; the hydraulic motor can
 never give more than its characteristic at the current speed, so the torque
 applied is ``min(profile(t), M(beta_dot))``.
+
+``increment=True`` plays the profile as an increment over the holding torque
+r*S_k0 of whatever system it drives: the convention of the robust start, and
+of every profile evaluated off its nominal problem (maps, sweeps).
 """
 
 from __future__ import annotations
@@ -20,7 +24,8 @@ class TorqueProfile(DriveLaw):
     name = "profile"
     n_u = 6  # [use characteristic (0/1), torque at segment start, rate, start time, curvature, end time]
 
-    def __init__(self, times_s, torques_Nm, curvature_Nm_s2=None):
+    def __init__(self, times_s, torques_Nm, curvature_Nm_s2=None, increment: bool = False):
+        self.increment = bool(increment)
         self.times = np.asarray(times_s, dtype=float)
         self.torques = np.asarray(torques_Nm, dtype=float)
         self.curvature = (np.zeros(max(self.times.size - 1, 0)) if curvature_Nm_s2 is None
@@ -37,6 +42,8 @@ class TorqueProfile(DriveLaw):
 
     def torque(self, p, t, q, u, ops=CASADI):
         ramp = u[1] + u[2] * (t - u[3]) + u[4] * (t - u[3]) * (t - u[5])
+        if self.increment:
+            ramp = ramp + p.r * p.S_initial
         char = p.motor_drum_torque(q[3])
         return ops.if_else(u[0] > 0.5, char, ops.fmin(ramp, char))
 
@@ -52,5 +59,17 @@ class TorqueProfile(DriveLaw):
         # at the handover the characteristic replaces the profile, which need not match it
         return [float(self.times[-1])]
 
+    def cache_key(self) -> tuple:
+        return super().cache_key() + (self.increment,)
+
+    def increment_of(self, p) -> "TorqueProfile":
+        """The same torques as an increment over ``p``'s holding torque r*S_k0 [N*m]."""
+        if self.increment:
+            return self
+        return TorqueProfile(self.times, self.torques - p.r * p.S_initial, self.curvature, increment=True)
+
     def describe(self) -> str:
+        if self.increment:
+            return (f"torque increment over the holding torque r*S_k0, {self.times.size} points over {self.T:g} s, "
+                    "then motor characteristic")
         return f"torque profile of {self.times.size} points over {self.T:g} s, then motor characteristic"

@@ -61,15 +61,21 @@ class ExponentialLag(DriveLaw):
 
     name = "exponential"
 
-    def __init__(self, start_Nm: float, end_Nm: float, tau_s: float):
+    def __init__(self, start_Nm: float, end_Nm: float, tau_s: float, over_Nm: float | None = None):
         self.start, self.end, self.tau = float(start_Nm), float(end_Nm), float(tau_s)
+        self.over = over_Nm  # None: absolute; else the torques are increments over r*S_k0 minus this
 
     def torque(self, p, t, q, u, ops=CASADI):
         limit = self.end + (self.start - self.end) * ops.exp(-t / self.tau)
+        if self.over is not None:
+            limit = limit + p.r * p.S_initial - self.over
         return ops.fmin(limit, p.motor_drum_torque(q[3]))
 
     def cache_key(self) -> tuple:
-        return super().cache_key() + (self.start, self.end, self.tau)
+        return super().cache_key() + (self.start, self.end, self.tau, self.over)
+
+    def increment_of(self, p):
+        return self if self.over is not None else ExponentialLag(self.start, self.end, self.tau, p.r * p.S_initial)
 
     def describe(self) -> str:
         return (f"first-order lag of the torque limit from {self.start:.6g} to {self.end:.6g} N*m, "

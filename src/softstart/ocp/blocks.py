@@ -15,7 +15,9 @@ variables and the NLP parameters, with ``var_index`` (nv x instances) the
 global indices of each instance's variables, listed in increasing order (so
 that the upper triangle of a local Hessian is the upper triangle of the
 global one). The constraints of the NLP are the blocks' outputs in order,
-instance by instance.
+instance by instance. In a multi-scenario NLP the parameters are a matrix
+(``p_rows`` x scenarios, stored column by column) and ``p_cols`` says which
+column each instance reads.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from .compiled import compiled
 class Block:
     phi: ca.Function          # (v[nv], p) -> g[ng]
     var_index: np.ndarray     # nv x n global indices of each instance's variables
+    p_cols: np.ndarray | None = None  # per instance, its column of the parameter matrix (None: all of p)
 
     @property
     def n(self) -> int:
@@ -65,12 +68,14 @@ def _scatter(rows, cols, shape):
 
 
 def structured_nlp(nw: int, p: ca.MX, blocks: list[Block], f_fun: ca.Function, name: str = "nlp",
-                   compile_blocks: bool = False):
+                   compile_blocks: bool = False, p_rows: int | None = None):
     """NLP dict and the ``jac_g``/``hess_lag`` functions for ``nlpsol`` options.
 
     ``f_fun(w, p) -> f`` is the (cheap, SX) objective on the whole decision vector;
-    ``compile_blocks``: evaluate the blocks and their derivatives as compiled C.
+    ``compile_blocks``: evaluate the blocks and their derivatives as compiled C;
+    ``p_rows``: rows of the parameter matrix that blocks with ``p_cols`` read.
     """
+    P_mat = ca.reshape(p, p_rows, p.numel() // p_rows) if p_rows else None
     w = ca.MX.sym("w", nw)
     lam_f = ca.MX.sym("lam_f")
     ng = sum(b.n * b.ng for b in blocks)
@@ -81,14 +86,15 @@ def structured_nlp(nw: int, p: ca.MX, blocks: list[Block], f_fun: ca.Function, n
         phi, jac, hess = _local_derivatives(b.phi, compile_blocks)
         idx = b.var_index
         V = ca.reshape(w[idx.ravel(order="F").tolist()], idx.shape[0], b.n)
-        g_parts.append(ca.vec(b.phi.map(b.n)(V, p)))  # differentiable, for CasADi's own use
-        g_fast.append(ca.vec(phi.map(b.n)(V, p)))
+        pb = p if b.p_cols is None else P_mat[:, [int(c) for c in b.p_cols]]
+        g_parts.append(ca.vec(b.phi.map(b.n)(V, pb)))  # differentiable, for CasADi's own use
+        g_fast.append(ca.vec(phi.map(b.n)(V, pb)))
         L = ca.reshape(lam_g[row0:row0 + b.n * b.ng], b.ng, b.n)
         j_sp, h_sp = jac.sparsity_out(0), hess.sparsity_out(0)
         jr, jc = j_sp.get_triplet()
         hr, hc = h_sp.get_triplet()
-        j_vals.append(ca.vec(jac.map(b.n)(V, p).nz[:]))
-        h_vals.append(ca.vec(hess.map(b.n)(V, p, L).nz[:]))
+        j_vals.append(ca.vec(jac.map(b.n)(V, pb).nz[:]))
+        h_vals.append(ca.vec(hess.map(b.n)(V, pb, L).nz[:]))
         inst = np.arange(b.n)
         j_rows.append((row0 + inst[:, None] * b.ng + np.asarray(jr)[None, :]).ravel())
         j_cols.append(idx[np.asarray(jc, dtype=int)[None, :].repeat(b.n, 0), inst[:, None]].ravel())

@@ -83,7 +83,8 @@ class OptimalStart:
         else:
             raise ValueError("grid must be 'control' or 'integrator'")
         p = self.p
-        M_eff = (1 - flag) * X[:, 6] + flag * p.motor_drum_torque(X[:, 3])
+        char = p.motor_drum_torque(X[:, 3])
+        M_eff = (1 - flag) * (np.minimum(X[:, 6], char) if s.saturating else X[:, 6]) + flag * char
         y = model.outputs(p, X[:, :6].T, M_eff)
         return t, {k: np.asarray(v, dtype=float) * np.ones_like(t) for k, v in y.items()}
 

@@ -18,6 +18,13 @@ it with new values.
 A breakpoint table (``knots``) shares one rate between consecutive knots and,
 instead of the steady state at T, hands over with a continuous torque and keeps
 the min-max for ``n_post`` intervals after T under the characteristic.
+
+A robust start (``scenarios`` > 1) copies the states once per scenario, each
+with its own parameter vector (the NLP's ``p`` is NP x scenarios, column by
+column), and shares the torque rates and the epigraph variable: the torque
+increment over each scenario's holding torque is common. It hands over to each
+scenario's characteristic at T with whatever jump that takes
+(``free_handover``) and keeps the min-max over the window after T.
 """
 
 from __future__ import annotations
@@ -48,6 +55,12 @@ WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.tol": 1e-6,
                 "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_slack_bound_frac": 1e-6,
                 "ipopt.warm_start_mult_bound_push": 1e-6}
 
+# a robust start (several scenarios): AMD ordering with quasi-dense row detection factors its KKT
+# systems about twice as fast as MUMPS's automatic choice; tol 1e-6 takes 42 iterations instead of
+# 61 for the paper's 9 scenarios, the objective within 2e-5 (relative) of tol 1e-8
+# (benchmarks/bench_robust.py)
+ROBUST_OPTIONS = {"ipopt.mumps_pivot_order": 6, "ipopt.tol": 1e-6}
+
 # layout of the NLP parameter vector
 NP_PHYS = len(VECTOR) + len(DERIVED)
 I_T = NP_PHYS                          # T [s] (min-max) or T_ref [s] (shortest)
@@ -71,6 +84,15 @@ class Structure:
     weighted: tuple = ("rope_tension_N", "boom_force_N")  # loads in the min-max (none for the shortest start)
     capped: tuple = ()
     compiled: bool = False             # blocks compiled to C (``compiled.py``): for studies that solve many times
+    scenarios: int = 1                 # state copies sharing the rates and z (robust start)
+    free_handover: bool = False        # no steady state and no torque continuity at T (robust start)
+    drum_forward: bool = False         # the drum never runs backwards (where eq. 14 fails): robust starts
+    saturating: bool = False           # the motor gives min(command, characteristic), the command may exceed it
+
+    @property
+    def n_lead(self) -> int:
+        """Path terms before the epigraph terms: envelope (unless saturating), log speed, drum speed."""
+        return (not self.saturating) + 1 + self.drum_forward
 
     @property
     def groups(self) -> list[list[int]]:
@@ -82,6 +104,11 @@ class Structure:
     @property
     def n_nodes(self) -> int:
         return self.N + self.n_post + 1
+
+    @property
+    def n_states(self) -> int:
+        """State variables of the NLP: every scenario's nodes."""
+        return NX * self.n_nodes * self.scenarios
 
 
 def rk4_steps(f, x, u, h, n):
@@ -97,10 +124,12 @@ def rk4_steps(f, x, u, h, n):
     return out
 
 
-def augmented_rhs(p):
-    """(q[7], rate, handover) -> dq/dt: the torque is the state q[6], or the characteristic after T."""
+def augmented_rhs(p, saturating: bool = False):
+    """(q[7], rate, handover) -> dq/dt: the torque is the state q[6] (at most the characteristic if
+    ``saturating``), or the characteristic after T."""
     def f(q, rate, flag):
-        M_eff = (1 - flag) * q[6] + flag * p.motor_drum_torque(q[3])
+        char = p.motor_drum_torque(q[3])
+        M_eff = (1 - flag) * (ca.fmin(q[6], char) if saturating else q[6]) + flag * char
         return ca.vertcat(model.ode(p, q[:6], M_eff), (1 - flag) * rate)
     return f
 
@@ -119,7 +148,7 @@ class Transcription:
         P = ca.SX.sym("P", NP)
         self._p_sym = P
         self._functions: dict = {}
-        nX = NX * s.n_nodes
+        nX = s.n_states
         self.n_u = len(s.groups)
         self.nw = nX + self.n_u + 1
         blocks = [self._interval_block(P, handover=False)]
@@ -128,14 +157,15 @@ class Transcription:
         if s.knots is not None:
             blocks.append(self._handover_block(P))
         self.blocks = blocks
-        w, p = ca.SX.sym("w", self.nw), ca.SX.sym("p", NP)
+        w, p = ca.SX.sym("w", self.nw), ca.SX.sym("p", NP * s.scenarios)
         U, z = w[nX:nX + self.n_u], w[-1]
         f_fun = ca.Function("f", [w, p], [z + REG * ca.sumsqr(U) / self.n_u])
-        nlp, derivs = structured_nlp(self.nw, ca.MX.sym("p", NP), blocks, f_fun, "softstart_ocp",
-                                     compile_blocks=s.compiled)
+        nlp, derivs = structured_nlp(self.nw, ca.MX.sym("p", NP * s.scenarios), blocks, f_fun, "softstart_ocp",
+                                     compile_blocks=s.compiled, p_rows=NP if s.scenarios > 1 else None)
         self.ng = nlp["g"].numel()
         self.lbg, self.ubg = self._g_bounds()
-        self.cold = ca.nlpsol("softstart_ocp", "ipopt", nlp, dict(IPOPT_OPTIONS, **derivs))
+        cold = dict(IPOPT_OPTIONS, **(ROBUST_OPTIONS if s.scenarios > 1 else {}))
+        self.cold = ca.nlpsol("softstart_ocp", "ipopt", nlp, dict(cold, **derivs))
         self.warm = ca.nlpsol("softstart_ocp_warm", "ipopt", nlp, dict(IPOPT_OPTIONS, **WARM_OPTIONS, **derivs))
 
     def sampler(self, refine: int = 1) -> ca.Function:
@@ -144,7 +174,7 @@ class Transcription:
         if key not in self._functions:
             s, P = self.s, self._p_sym
             p = SymbolicParameters(P[:NP_PHYS])
-            f = augmented_rhs(p)
+            f = augmented_rhs(p, s.saturating)
             x, r = ca.SX.sym("x", NX), ca.SX.sym("r")
             h = P[I_T] / (s.N * s.M * refine)
             parts = []
@@ -166,7 +196,7 @@ class Transcription:
         """(node state at T [7], P) -> the n_post nodes after it under the characteristic (RK4), SI."""
         if "post_roll" not in self._functions:
             s, P = self.s, self._p_sym
-            f = augmented_rhs(SymbolicParameters(P[:NP_PHYS]))
+            f = augmented_rhs(SymbolicParameters(P[:NP_PHYS]), s.saturating)
             x = ca.SX.sym("x", NX)
             h = P[I_T] / (s.N * s.M * s.post_substeps)
             step = rk4_steps(lambda q, u: f(q, u, 1.0), x, 0.0, h, s.M * s.post_substeps)[-1]
@@ -176,13 +206,17 @@ class Transcription:
 
     # --- blocks -----------------------------------------------------------------
     def _path_terms(self, p, P, x, z, flag):
-        """[envelope margin, log speed, epigraph terms, capped overloads] at one RK4 step."""
+        """[envelope margin, log speed, (drum speed,) epigraph terms, capped overloads] at one RK4 step."""
         s = self.s
         ss = {"drive_torque_Nm": P[I_SS], "rope_tension_N": P[I_SS + 1], "boom_force_N": P[I_SS + 2]}
         char = p.motor_drum_torque(x[3])
-        x = ca.vertcat(x[:6], (1 - flag) * x[6] + flag * char)
+        applied = ca.fmin(x[6], char) if s.saturating else x[6]
+        x = ca.vertcat(x[:6], (1 - flag) * applied + flag * char)
         loads = load_of(p, x)
-        terms = [(char - x[6]) / ss["drive_torque_Nm"], x[5] / P[I_SS + 3]]
+        terms = [] if s.saturating else [(char - x[6]) / ss["drive_torque_Nm"]]
+        terms.append(x[5] / P[I_SS + 3])
+        if s.drum_forward:
+            terms.append(x[3] / P[I_D + 3])
         terms += [z - P[I_W + LOADS.index(n)] * loads[n] / ss[n] for n in s.weighted]
         terms += [loads[n] / ss[n] for n in s.capped]
         return terms
@@ -197,15 +231,15 @@ class Transcription:
         h = (z * P[I_T] if s.free_T else P[I_T]) / (s.N * s.M)
         flag = 1.0 if handover else 0.0
         k = s.post_substeps if handover else 1
-        f = augmented_rhs(p)
+        f = augmented_rhs(p, s.saturating)
         steps = rk4_steps(lambda x, r: f(x, r, flag), D * xk, u * P[I_RATE], h / k, s.M * k)
         path = []
         for xj in steps[k - 1:-1:k] + [D * xn]:  # every profile RK4 step; the last is the next node
             path += self._path_terms(p, P, xj, z, flag)
         v = ca.vertcat(xk, xn, z) if handover else ca.vertcat(xk, xn, u, z)
         phi = ca.Function("post" if handover else "interval", [v, P], [ca.vertcat(xn - steps[-1] / D, *path)])
-        # global indices of each instance's variables
-        nX, first = NX * s.n_nodes, (s.N if handover else 0)
+        # global indices of each instance's variables, scenario by scenario
+        nX, first = s.n_states, (s.N if handover else 0)
         count = s.n_post if handover else s.N
         ks = np.arange(first, first + count)
         cols = [NX * ks + i for i in range(NX)] + [NX * (ks + 1) + i for i in range(NX)]
@@ -215,7 +249,19 @@ class Transcription:
                 group_of[members] = g
             cols.append(nX + group_of)
         cols.append(np.full(count, self.nw - 1))
-        return Block(phi, np.vstack(cols))
+        shift = np.array([NX * s.n_nodes] * (2 * NX) + ([] if handover else [0]) + [0])
+        return self._per_scenario(phi, np.vstack(cols), shift)
+
+    def _per_scenario(self, phi, idx: np.ndarray, shift: np.ndarray) -> Block:
+        """The block's instances for every scenario: row i of the indices moves by ``shift[i]`` from one
+        scenario to the next (states by a scenario's nodes; rates and z are shared);
+        each scenario reads its own parameter column."""
+        S = self.s.scenarios
+        if S == 1:
+            return Block(phi, idx)
+        return Block(phi, np.hstack([idx + k * shift[:, None] for k in range(S)]),
+                     np.repeat(np.arange(S), idx.shape[1]))
+
 
     def _handover_block(self, P) -> Block:
         """The profile ends on the characteristic: the torque is continuous at T."""
@@ -225,11 +271,11 @@ class Transcription:
         D = P[I_D:I_D + NX]
         g = (p.motor_drum_torque(D[3] * v[0]) - D[6] * v[1]) / P[I_SS]
         idx = np.array([[NX * s.N + 3], [NX * s.N + 6]])
-        return Block(ca.Function("handover", [v, P], [g]), idx)
+        return self._per_scenario(ca.Function("handover", [v, P], [g]), idx, np.array([NX * s.n_nodes] * 2))
 
     def _g_bounds(self):
         s = self.s
-        per_step_lb = [0.0, 0.0] + [0.0] * len(s.weighted) + [-np.inf] * len(s.capped)
+        per_step_lb = [0.0] * s.n_lead + [0.0] * len(s.weighted) + [-np.inf] * len(s.capped)
         lbs, ubs = [], []
         for b in self.blocks:
             name = b.phi.name()
@@ -248,11 +294,12 @@ class Transcription:
         s = self.s
         ubg = self.ubg.copy()
         row = 0
-        n_step = 2 + len(s.weighted) + len(s.capped)
+        n_lead = s.n_lead
+        n_step = n_lead + len(s.weighted) + len(s.capped)
         for b in self.blocks:
             if b.phi.name() != "handover":
                 for j, n in enumerate(s.capped):
-                    col = 2 + len(s.weighted) + j
+                    col = n_lead + len(s.weighted) + j
                     for i in range(b.n):
                         base = row + i * b.ng + NX + col
                         ubg[base:base + s.M * n_step:n_step] = caps[n] * (1 - CAP_MARGIN)

@@ -25,7 +25,7 @@ from ..simulation import LOADS, Trajectory, simulate
 
 
 #: subfolders of a results folder that other commands write, kept when run or simulate rewrite it
-KEEP = ("pareto",)
+KEEP = ("pareto", "compare", "robust", "map")
 
 
 def write_json(path: Path, obj) -> None:

@@ -1,0 +1,196 @@
+"""The robust start: one torque increment shared by every scenario, min-max of the worst weighted overload.
+
+Each scenario keeps its own dynamics and starts at rest in its own holding
+state, so the drum torque of scenario k is r*S_k0,k + dM(t) with dM common
+(the drive knows its holding pressure before the start). At T each scenario
+hands over to its own motor characteristic, with whatever torque jump that
+takes, and the min-max runs on over ``POST_WINDOW`` after T so that the jump
+is paid for. The NLP is ``Transcription`` with ``scenarios`` state copies.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import casadi as ca
+import numpy as np
+
+from .. import model
+from ..drives import TorqueProfile
+from ..modes import fastest_mode
+from ..parameters import Parameters, SymbolicParameters
+from ..settings import StartSettings
+from ..simulation import LOADS, Simulator, Trajectory
+from .solution import OptimalStart, verify_settings
+from .transcription import (I_RATE, I_T, NP, NP_PHYS, NX, Structure, augmented_rhs, cached_transcription,
+                            nlp_parameters, rk4_steps)
+
+POST_WINDOW = 0.5  # [s] after the handover kept in the min-max
+POST_STEP = 1.5    # RK4 step times the fastest closed-loop |eigenvalue| after the handover
+
+
+@dataclass(frozen=True)
+class RobustStart:
+    """Solution of one robust NLP: the shared increment and every scenario's own start (nominal first)."""
+
+    starts: tuple          # one OptimalStart per scenario: its nodes, sampled like any start
+    weights: tuple         # scenario weights
+    T: float
+    objective: float       # the worst weighted overload the optimiser planned
+    status: str
+    iterations: int
+    solve_seconds: float
+    build_seconds: float
+    w: np.ndarray = field(repr=False)
+
+    @property
+    def structure(self) -> Structure:
+        return self.starts[0].structure
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.starts[0].t
+
+    @property
+    def increment(self) -> np.ndarray:
+        """Torque over the holding torque at the profile's nodes [N*m], common to every scenario."""
+        s = self.starts[0]
+        return s.torque - s.p.r * s.p.S_initial
+
+    def profile(self) -> TorqueProfile:
+        """The shared profile as a drive law: the increment over any system's holding torque."""
+        return TorqueProfile(self.t, self.increment, increment=True)
+
+    def verify(self) -> list[Trajectory]:
+        """Every scenario re-simulated with CVODES over [0, T + settle window]."""
+        law, st = self.profile(), self.starts[0].settings
+        return [Simulator(s.p, law, verify_settings(st, self.T)).run() for s in self.starts]
+
+
+def robust_structure(ps: list[Parameters], st: StartSettings, T: float, compiled: bool = False) -> Structure:
+    """The robust NLP's structure for the scenarios ``ps`` and a start of T [s]."""
+    weighted = tuple(n for n in LOADS if st.weights.get(n, 0) > 0)
+    capped = tuple(n for n in LOADS if n in st.caps)
+    n_post = int(round(min(st.settle_window, POST_WINDOW) / (T / st.N)))
+    h = T / (st.N * st.M)
+    sub = max(1, math.ceil(h * max(fastest_mode(p, closed_loop=True) for p in ps) / POST_STEP))
+    return Structure(N=st.N, M=st.M, free_T=False, n_post=n_post, post_substeps=sub, weighted=weighted,
+                     capped=capped, compiled=compiled, scenarios=len(ps), free_handover=True,
+                     drum_forward=True, saturating=True)
+
+
+_ROLL: dict = {}
+
+
+def _profile_roll(N: int, M: int) -> ca.Function:
+    """(x0 [7], rates [1 x N], P) -> the N nodes after x0 under the torque rates (RK4, M steps each)."""
+    if (N, M) not in _ROLL:
+        P, x, r = ca.SX.sym("P", NP), ca.SX.sym("x", NX), ca.SX.sym("r")
+        f = augmented_rhs(SymbolicParameters(P[:NP_PHYS]), saturating=True)
+        step = rk4_steps(lambda q, u: f(q, u, 0.0), x, r, P[I_T] / (N * M), M)[-1]
+        _ROLL[(N, M)] = ca.Function("roll", [x, r, P], [step]).mapaccum(N)  # as the saturating NLP
+    return _ROLL[(N, M)]
+
+
+def _nodes(p, s: Structure, tr, P, rates) -> np.ndarray:
+    """Node states (n_nodes x 7, SI) of scenario ``p`` under the torque rates, handed over at T."""
+    x0 = np.array(p.initial_state() + [p.r * p.S_initial])
+    X = np.array(_profile_roll(s.N, s.M)(x0, rates[None, :], P))
+    X = np.hstack([x0[:, None], X])
+    X = np.hstack([X, np.array(tr.post_roll()(X[:, -1], P))])
+    return X.T
+
+
+def _worst(p, s: Structure, X, weight: float, weights: dict) -> float:
+    """The weighted overload at the nodes of one scenario (a guess of the epigraph variable)."""
+    flag = np.arange(X.shape[0]) > s.N
+    char = p.motor_drum_torque(X[:, 3])
+    M_eff = np.where(flag, char, np.minimum(X[:, 6], char))
+    y = model.outputs(p, X[:, :6].T, M_eff)
+    ss = p.steady
+    return max(weight * weights.get(n, 0.0) * float(np.max(y[n])) / ss[n] for n in s.weighted)
+
+
+def solve_robust(ps: list[Parameters], weights: list[float], st: StartSettings, T: float,
+                 rates: np.ndarray, X_guess: list | None = None, compiled: bool = False) -> RobustStart:
+    """Solve the robust start of T [s] over the scenarios ``ps`` (nominal first) with scenario ``weights``.
+
+    ``rates`` [N*m/s], one per interval: the initial guess of the shared torque rate (the nominal
+    optimum's); each scenario's nodes start from its own roll-out of them, or from ``X_guess``.
+    """
+    from . import INFEASIBLE, SolverFailed, StartInfeasible
+    t0 = time.perf_counter()
+    s = robust_structure(ps, st, T, compiled)
+    tr = cached_transcription(s)
+    rate_scale = ps[0].steady["drive_torque_Nm"] / T
+    Ps, Ds, x0s, lbs, ubs = [], [], [], [], []
+    for k, (p, wk) in enumerate(zip(ps, weights)):
+        P, D, _ = nlp_parameters(p, T, {n: wk * v for n, v in st.weights.items()})
+        P[I_RATE] = rate_scale  # one scale for the shared rates
+        X = X_guess[k] if X_guess is not None else _nodes(p, s, tr, P, rates)
+        lb = np.full((s.n_nodes, NX), -np.inf)
+        ub = np.full((s.n_nodes, NX), np.inf)
+        lb[:s.N + 1, 6] = st.torque_min
+        lb[0] = ub[0] = X[0]
+        Ps.append(P), Ds.append(D), x0s.append((X / D).ravel()), lbs.append((lb / D).ravel())
+        ubs.append((ub / D).ravel())
+    z0 = max(_worst(p, s, x0.reshape(s.n_nodes, NX) * D, wk, st.weights)
+             for p, wk, x0, D in zip(ps, weights, x0s, Ds))
+    r = st.torque_rate_max / rate_scale
+    lbx = np.concatenate(lbs + [np.full(s.N, -r), [0.0]])
+    ubx = np.concatenate(ubs + [np.full(s.N, r), [np.inf]])
+    x0 = np.concatenate(x0s + [np.clip(rates / rate_scale, -r, r), [z0]])
+    lbg, ubg = tr.g_bounds(st.caps)
+    P_all = np.concatenate(Ps)
+    build = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol = tr.cold(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=P_all)
+    seconds = time.perf_counter() - t0
+    stats = tr.cold.stats()
+    status = stats["return_status"]
+    if status in INFEASIBLE:
+        raise StartInfeasible(f"Ipopt: {status}")
+    if not stats["success"]:
+        raise SolverFailed(f"Ipopt stopped with status {status} after {stats['iter_count']} iterations", status)
+    w = np.array(sol["x"]).ravel()
+    n1 = NX * s.n_nodes
+    U = w[s.n_states:s.n_states + s.N] * rate_scale
+    rate = np.concatenate([U, np.zeros(s.n_post)])
+    z = float(w[-1])
+    starts = tuple(OptimalStart(p=p, settings=st, structure=s, P=P, T=T,
+                                X=w[k * n1:(k + 1) * n1].reshape(s.n_nodes, NX) * D, rate=rate, objective=z,
+                                status=status, iterations=int(stats["iter_count"]), solve_seconds=seconds,
+                                build_seconds=build, w=np.empty(0), lam_x=np.empty(0), lam_g=np.empty(0))
+                   for k, (p, P, D) in enumerate(zip(ps, Ps, Ds)))
+    return RobustStart(starts=starts, weights=tuple(weights), T=T, objective=z, status=status,
+                       iterations=int(stats["iter_count"]), solve_seconds=seconds, build_seconds=build, w=w)
+
+
+def solve_robust_verified(ps, weights, st: StartSettings, T: float, rates: np.ndarray, compiled: bool = False,
+                          max_refinements: int = 3, tol: float = 0.005):
+    """Solve, re-simulate every scenario and refine the RK4 steps until verified.
+
+    Returns (solution, trajectories, refinement notes, within tolerance).
+    """
+    sol = solve_robust(ps, weights, st, T, rates, compiled=compiled)
+    notes = []
+    while True:
+        trs = sol.verify()
+        worst = (-np.inf, "", 0)
+        for k, (start, tr) in enumerate(zip(sol.starts, trs)):
+            planned = start.planned_overload()
+            for n in sol.structure.weighted + sol.structure.capped:
+                worst = max(worst, (tr.overload(n) / planned[n] - 1.0, n, k))
+        within = worst[0] <= tol
+        if within or len(notes) == max_refinements:
+            if not within:
+                notes.append(f"verified {worst[1]} peak of scenario {worst[2]} still {100 * worst[0]:.2f}% above "
+                             f"the optimiser's after {max_refinements} refinements: the verified overloads stand")
+            return sol, trs, notes, within
+        notes.append(f"verified {worst[1]} peak of scenario {worst[2]} {100 * worst[0]:.2f}% above the "
+                     f"optimiser's with M = {st.M}; refined to M = {2 * st.M}")
+        st = replace(st, M=2 * st.M)
+        sol = solve_robust(ps, weights, st, T, sol.starts[0].rate[:st.N],
+                           X_guess=[s.X for s in sol.starts], compiled=compiled)

@@ -1,0 +1,239 @@
+"""The robust study: one profile for every scenario, against the nominal optimal profile played off nominal.
+
+Both profiles are played as an increment over each scenario's holding torque
+r*S_k0 (``TorqueProfile(increment=True)``) and verified by CVODES over
+[0, T + settle window] for every scenario. The report gives the worst case
+of each and the robust profile's penalty on the nominal problem.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__, ocp
+from ..atomic import atomic_dir
+from ..errors import Infeasible, NumericalFailure, ProblemError
+from ..modes import modes
+from ..ocp.robust import solve_robust_verified
+from ..plots import new_figure, save
+from ..reports import csv_text, problem_block, profile_csv, to_json
+from ..simulation import IntegrationFailed, LOADS, Simulator, Trajectory
+from .run import VerifiedStart, optimise
+
+SHORT = {"rope_tension_N": "rope", "boom_force_N": "boom", "drive_torque_Nm": "torque"}
+PROFILES = ("robust", "optimal")
+
+
+def play(problem, law, T: float) -> list[Trajectory]:
+    """``law`` simulated on every scenario of ``problem`` over [0, T + settle window]."""
+    s = ocp.verify_settings(problem.start, T)
+    out = []
+    for k, sc in enumerate(problem.scenarios):
+        try:
+            out.append(Simulator(sc.params, law, s).run())
+        except IntegrationFailed as e:
+            raise NumericalFailure(f"{problem.source}: scenarios: scenario {k} ({_label(sc)}): {e}") from None
+    return out
+
+
+def _label(sc) -> str:
+    return ", ".join(f"{k} = {v:g}" for k, v in sc.values)
+
+
+@dataclass(frozen=True)
+class RobustResult:
+    """The robust start of a problem's scenarios, beside its nominal optimal start."""
+
+    problem: object
+    solution: ocp.robust.RobustStart
+    trajectories: tuple     # the robust profile on each scenario (verified)
+    nominal: VerifiedStart  # the nominal optimal start
+    nominal_played: tuple   # the nominal optimal profile on each scenario (verified)
+    refinements: tuple
+    within_tolerance: bool
+
+    @property
+    def T(self) -> float:
+        return self.solution.T
+
+    def overloads(self) -> dict:
+        """{profile: {load: [overload of each scenario]}}, verified."""
+        return {name: {n: [tr.overload(n) for tr in trs] for n in LOADS}
+                for name, trs in (("robust", self.trajectories), ("optimal", self.nominal_played))}
+
+    def table(self) -> dict:
+        """``robust.csv`` columns: the scenario's key values, its weight, then each profile's overloads."""
+        scs = self.problem.scenarios
+        cols = {"scenario": [str(i) for i in range(len(scs))]}
+        for j, (key, _) in enumerate(scs[0].values):
+            cols[key.replace(".", "_")] = [sc.values[j][1] for sc in scs]
+        cols["weight"] = [sc.weight for sc in scs]
+        for name, loads in self.overloads().items():
+            for n in LOADS:
+                cols[f"{name}_{SHORT[n]}_overload"] = loads[n]
+        return cols
+
+    def summary(self) -> dict:
+        """The ``"robust"`` block: worst cases, nominal penalty, per-scenario overloads, solver record."""
+        sol, over = self.solution, self.overloads()
+        w = [sc.weight for sc in self.problem.scenarios]
+        worst = {name: {n: max(v) for n, v in loads.items()} for name, loads in over.items()}
+        worst_weighted = {name: max(wk * max(loads[n][k] for n in sol.structure.weighted)
+                                    for k, wk in enumerate(w)) for name, loads in over.items()}
+        nominal = {name: {n: v[0] for n, v in loads.items()} for name, loads in over.items()}
+        planned = [s.planned_overload() for s in sol.starts]
+        return {
+            "start_time_s": self.T,
+            "drive": self.solution.profile().describe(),
+            "scenarios": [{"values": dict(sc.values), "weight": sc.weight} for sc in self.problem.scenarios],
+            "weighted_loads": list(sol.structure.weighted),
+            "worst_overload": worst,
+            "worst_weighted_overload": worst_weighted,
+            "nominal_overload": nominal,
+            "nominal_penalty_percent": {n: 100.0 * (nominal["robust"][n] / nominal["optimal"][n] - 1.0)
+                                        for n in LOADS},
+            "overload": over,
+            "planned_worst_weighted_overload": sol.objective,
+            "verification": {
+                "max_excess_percent": max(100.0 * (over["robust"][n][k] / planned[k][n] - 1.0)
+                                          for k in range(len(planned))
+                                          for n in sol.structure.weighted + sol.structure.capped),
+                "loads": list(sol.structure.weighted + sol.structure.capped),
+                "within_tolerance": self.within_tolerance, "tolerance_percent": 100.0 * ocp.VERIFY_TOL,
+                "refinements": list(self.refinements)},
+            "handover": {"window_after_T_s": sol.structure.n_post * self.T / sol.structure.N,
+                         "torque_jump_Nm": [float(tr.p.motor_drum_torque(np.interp(self.T, tr.t, tr["drum_speed_rad_s"]))
+                                                  - (tr.p.r * tr.p.S_initial + sol.increment[-1]))
+                                            for tr in self.trajectories]},
+            "solver": {"status": sol.status, "iterations": sol.iterations},
+            "settings": {"N": sol.structure.N, "M": sol.structure.M, "weights": sol.starts[0].settings.weights,
+                         "caps": sol.starts[0].settings.caps},
+        }
+
+    def csv(self) -> str:
+        return csv_text(self.table())
+
+    def profile_csv(self) -> str:
+        """``profile.csv``: today's columns for the nominal log, plus ``drum_torque_increment_Nm``."""
+        tr = self.trajectories[0]
+        text = profile_csv(tr, self.T, self.solution.starts[0].settings.export_period)
+        hold = tr.p.r * tr.p.S_initial
+        lines = text.splitlines()
+        head = lines[0].split(",")
+        i = head.index("drum_torque_Nm")
+        out = [lines[0] + ",drum_torque_increment_Nm"]
+        for line in lines[1:]:
+            cells = line.split(",")
+            out.append(line + "," + f"{float(cells[i]) - hold:.10g}")
+        return "\n".join(out) + "\n"
+
+    def markdown(self) -> str:
+        s = self.summary()
+        scs = self.problem.scenarios
+        keys = [k for k, _ in scs[0].values]
+        lines = ["# Robust start: one profile for every scenario", "",
+                 f"Start of T = {self.T:.4g} s over {len(scs)} scenarios ({', '.join(keys)}), the first the nominal "
+                 "problem. Both profiles are played as an increment over each scenario's holding torque r*S_k0 "
+                 "and hand over to the scenario's motor characteristic at T; overload = verified peak over the "
+                 f"scenario's exact steady value (CVODES over [0, T + {self.problem.start.settle_window:g} s]).", "",
+                 "| | robust | nominal optimal |", "|---|---|---|"]
+        for n in LOADS:
+            lines.append(f"| worst {n} | {s['worst_overload']['robust'][n]:.4f} | "
+                         f"{s['worst_overload']['optimal'][n]:.4f} |")
+        for n in LOADS:
+            lines.append(f"| nominal {n} | {s['nominal_overload']['robust'][n]:.4f} | "
+                         f"{s['nominal_overload']['optimal'][n]:.4f} |")
+        wr, wo = s["worst_weighted_overload"]["robust"], s["worst_weighted_overload"]["optimal"]
+        pen = s["nominal_penalty_percent"]
+        lines += ["", f"Worst weighted overload ({', '.join(s['weighted_loads'])}): robust {wr:.4f}, nominal optimal "
+                  f"{wo:.4f} ({100 * (wr / wo - 1):+.1f} %). The price on the nominal problem: rope "
+                  f"{pen['rope_tension_N']:+.1f} %, boom {pen['boom_force_N']:+.1f} % against its own optimum.", "",
+                  "## Every scenario", "",
+                  "| scenario | " + " | ".join(keys) + " | weight | robust rope | robust boom | optimal rope | "
+                  "optimal boom |", "|---" * (len(keys) + 6) + "|"]
+        over = s["overload"]
+        for k, sc in enumerate(scs):
+            lines.append(f"| {k} | " + " | ".join(f"{v:g}" for _, v in sc.values) + f" | {sc.weight:g} | "
+                         + " | ".join(f"{over[name][n][k]:.4f}" for name in PROFILES
+                                      for n in ("rope_tension_N", "boom_force_N")) + " |")
+        return "\n".join(lines) + "\n"
+
+    def figures(self) -> dict:
+        """robust_profile.png (torque increments), robust_overloads.png (per scenario), robust_rope.png."""
+        figs = {}
+        fig, ax = new_figure((7, 4))
+        nom = self.nominal.solution
+        ax.plot(self.solution.t, self.solution.increment * 1e-3, label="robust")
+        ax.plot(nom.t, (nom.torque - nom.p.r * nom.p.S_initial) * 1e-3, "--", label="nominal optimal")
+        ax.set_xlabel("t [s]"), ax.set_ylabel("torque over holding r*S_k0 [kN*m]")
+        ax.set_title("Torque increment of the start"), ax.grid(True), ax.legend()
+        figs["robust_profile.png"] = fig
+        fig, ax = new_figure((8, 4))
+        over, k = self.overloads(), np.arange(len(self.problem.scenarios))
+        for j, name in enumerate(PROFILES):
+            worst = np.maximum(over[name]["rope_tension_N"], over[name]["boom_force_N"])
+            ax.bar(k + (j - 0.5) * 0.4, worst, 0.4, label=name if name == "robust" else "nominal optimal")
+        ax.set_xticks(k, [str(i) for i in k])
+        ax.set_xlabel("scenario (0: nominal)"), ax.set_ylabel("worse of rope and boom overload [-]")
+        ax.set_title("Overload in each scenario"), ax.grid(True, axis="y"), ax.legend()
+        figs["robust_overloads.png"] = fig
+        fig, ax = new_figure((8, 4.5))
+        for k, (tr, sc) in enumerate(zip(self.trajectories, self.problem.scenarios)):
+            ax.plot(tr.t, tr["rope_tension_N"] / tr.steady["rope_tension_N"], lw=1.2 if k == 0 else 0.7,
+                    label=_label(sc) if k < 10 else None)
+        ax.axvline(self.T, color="k", lw=0.6, ls=":")
+        ax.set_xlabel("t [s]"), ax.set_ylabel("rope tension / steady [-]")
+        ax.set_title("Robust profile: rope tension in every scenario"), ax.grid(True), ax.legend(fontsize=6)
+        figs["robust_rope.png"] = fig
+        return figs
+
+    def plot(self, ax=None) -> list:
+        return list(self.figures().values())
+
+    def timings(self) -> dict:
+        return {"robust_solve_s": self.solution.solve_seconds, "robust_build_s": self.solution.build_seconds,
+                "nominal_solve_s": self.nominal.solution.solve_seconds}
+
+    def write(self, folder) -> Path:
+        """Atomically: ``profile.csv``, ``robust.csv``, ``robust.md``, figures and ``summary.json``."""
+        summary = self.summary()
+        mode_block = modes(self.problem.params)  # CasADi first: it would catch a Ctrl-C while writing
+        with atomic_dir(Path(folder)) as tmp:
+            (tmp / "profile.csv").write_text(self.profile_csv(), encoding="utf-8")
+            (tmp / "robust.csv").write_text(self.csv(), encoding="utf-8")
+            (tmp / "robust.md").write_text(self.markdown(), encoding="utf-8")
+            summary["figures"] = save(self.figures(), tmp)
+            (tmp / "summary.json").write_text(to_json({"softstart_version": __version__,
+                                                       "problem": problem_block(self.problem),
+                                                       "modes": mode_block, "robust": summary}),
+                                              encoding="utf-8")
+        return Path(folder)
+
+
+def robust(problem, T: float | None = None, compiled: bool = True) -> RobustResult:
+    """The verified robust start of the problem's scenarios (at ``T`` [s], else ``start.T_s``)."""
+    if not problem.scenarios:
+        raise ProblemError(problem.source, "scenarios", "a scenarios section for the robust start (values per "
+                           "key path, nominal first, or a list of cases)")
+    T = problem.start.T if T is None else T
+    nominal = optimise(replace(problem, start=replace(problem.start, objective="minmax")), T)
+    st = replace(problem.start, objective="minmax", T=T)
+    ps = [sc.params for sc in problem.scenarios]
+    weights = [sc.weight for sc in problem.scenarios]
+    try:
+        sol, trs, notes, within = solve_robust_verified(ps, weights, st, T, nominal.solution.rate[:st.N],
+                                                        compiled=compiled)
+    except ocp.StartInfeasible:
+        raise Infeasible(f"{problem.source}: scenarios: infeasible: no one torque increment keeps every scenario "
+                         f"within the motor envelope{' and caps' if st.caps else ''} over T_s = {T:g} s; try a "
+                         "longer start (start.T_s), fewer or closer scenarios, or relax start.caps") from None
+    except ocp.SolverFailed as e:
+        raise NumericalFailure(f"{problem.source}: scenarios: Ipopt failed ({e.status}) on the robust start; try "
+                               "more intervals (start.N), a longer start (start.T_s) or closer scenarios") from None
+    except IntegrationFailed as e:
+        raise NumericalFailure(f"{problem.source}: scenarios: the robust profile's re-simulation failed: {e}") from None
+    played = play(problem, nominal.solution.profile().increment_of(problem.params), T)
+    return RobustResult(problem, sol, tuple(trs), nominal, tuple(played), tuple(notes), within)
