@@ -43,7 +43,8 @@ def test_corpus_is_large_and_distinct():
 
 @pytest.mark.parametrize("path", CORPUS, ids=[p.stem for p in CORPUS])
 def test_corpus_file_rejected_with_one_line(path, tmp_path, capsys):
-    line = assert_rejected(capsys, tmp_path, path, 2)
+    # sweep_*.yaml are sweep files (softstart sweep); the rest problem files (softstart run)
+    line = assert_rejected(capsys, tmp_path, path, 2, command="sweep" if path.stem.startswith("sweep_") else "run")
     assert line.startswith(f"softstart: error: {path}: ")
     assert expected_key(path) in line
     assert "expected" in line and "Traceback" not in line

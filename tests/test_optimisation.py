@@ -10,6 +10,7 @@ import pytest
 
 from softstart import ocp
 from softstart.cli import main
+from softstart.studies.run import KEEP
 from softstart.ocp import StartInfeasible, lower_bound
 from softstart.simulation import LOADS
 
@@ -26,7 +27,10 @@ def optimal_1s(paper):
     return solve_start(paper.params, replace(paper.start, T=1.0))
 
 
-PROBLEMS = sorted((Path(__file__).resolve().parents[1] / "problems").glob("*.yaml"))
+ROOT_DIR = Path(__file__).resolve().parents[1]
+# the problems whose ``softstart run`` results are committed (paper_robust commits its robust/ and map/ only)
+PROBLEMS = [p for p in sorted((ROOT_DIR / "problems").glob("*.yaml"))
+            if (ROOT_DIR / "results" / p.stem / "summary.json").exists()]
 _RUNS = {}
 
 
@@ -147,7 +151,7 @@ def test_run_regenerates_committed_results(tmp_path_factory, path):
     out = run_problem(tmp_path_factory, path)
     committed_dir = ROOT / "results" / path.stem
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed_dir.iterdir()
-                                                            if p.name != "pareto" and not p.name.startswith("."))
+                                                            if p.name not in KEEP and not p.name.startswith("."))
     for f in sorted(out.iterdir()):
         assert f.read_bytes() == (committed_dir / f.name).read_bytes(), f.name
 

@@ -31,7 +31,8 @@ class Batch:
         self._sim = None
 
     def _segments(self, p: Parameters):
-        """[(grid, law parameters on it, mapped-ready Function (x0, P) -> (x_end, loads 3 x m))]."""
+        """[(grid, Function (x0, P, U_in, U_out) -> (x_end, loads 3 x m), U_in, U_out, cache key)]: the
+        law's parameters are inputs, so one Function serves every law of the same structure and grid."""
         sim = Simulator(p, self.law, self.settings)
         tg = sim.grid()
         U_left = sim.u_on(tg)
@@ -47,15 +48,16 @@ class Batch:
             g = tg[a:b + 1]
             key = ("batch", sim._key, g.tobytes())
 
-            def build(g=g, a=a, b=b):
+            def build(g=g):
                 F = ca.integrator("batch_sim", "cvodes", dae, float(g[0]), g, sim._opts())
                 x0, Ps = ca.MX.sym("x0", 6), ca.MX.sym("P", P.numel())
-                Uc = np.zeros((self.law.n_u, g.size))
-                Uc[:, 1:] = U_left[:, a:b]  # CasADi applies column k on (t_k-1, t_k]
-                X = F(x0=x0, p=Ps, u=ca.DM(Uc))["xf"]
-                Y = out_fun.map(g.size)(X, ca.DM(g[None, :]), ca.DM(U_left[:, a:b + 1]), ca.repmat(Ps, 1, g.size))
-                return ca.Function("segment", [x0, Ps], [X[:, -1], Y])
-            segs.append((g, _cached(key, build)))
+                Ui, Uo = ca.MX.sym("Ui", self.law.n_u, g.size), ca.MX.sym("Uo", self.law.n_u, g.size)
+                X = F(x0=x0, p=Ps, u=Ui)["xf"]
+                Y = out_fun.map(g.size)(X, ca.DM(g[None, :]), Uo, ca.repmat(Ps, 1, g.size))
+                return ca.Function("segment", [x0, Ps, Ui, Uo], [X[:, -1], Y])
+            Ui = np.zeros((self.law.n_u, g.size))
+            Ui[:, 1:] = U_left[:, a:b]  # CasADi applies column k on (t_k-1, t_k]
+            segs.append((g, _cached(key, build), Ui, U_left[:, a:b + 1], key))
         return segs
 
     def overloads(self, ps: list[Parameters]) -> tuple[dict, list]:
@@ -93,10 +95,10 @@ class Batch:
         x = np.array([p.initial_state() for p in ps]).T
         P = np.array([p.vector() for p in ps]).T
         best = [dict.fromkeys(LOADS, (-np.inf, None)) for _ in ps]
-        for g, seg in segs:
-            F = seg if m == 1 else _cached(("batch_map", id(seg), m, self.threads),
+        for g, seg, Ui, Uo, key in segs:
+            F = seg if m == 1 else _cached(("batch_map", key, m, self.threads),
                                             lambda seg=seg: seg.map(m, "thread", self.threads))
-            xe, Y = F(x, P)
+            xe, Y = F(x, P, Ui, Uo)
             x, Y = np.array(xe), np.array(Y)
             for k in range(m):
                 Yk = Y[:, k * g.size:(k + 1) * g.size]

@@ -131,14 +131,55 @@ def cmd_robust(problem, out: Path) -> None:
     print(f"timings: robust start {t['robust_build_s']:.3f} s build + {t['robust_solve_s']:.3f} s Ipopt")
 
 
+def cmd_map(problem, out: Path, x: str, y: str, laws: str | None) -> None:
+    from .studies.maps import parse_axis, robustness_map
+    ax, ay = parse_axis(problem.source, "--x", x), parse_axis(problem.source, "--y", y)
+    names = None if laws is None else [n.strip() for n in laws.split(",") if n.strip()]
+    import time
+    t0 = time.perf_counter()
+    with quiet_numerics():
+        result = robustness_map(problem, ax, ay, names)
+    seconds = time.perf_counter() - t0
+    result.write(out)
+    s = result.summary()
+    for name, w in s["worst_overload"].items():
+        print(f"{name:12s} worst over the map: rope {w['rope_tension_N']:.4f}  boom {w['boom_force_N']:.4f}  "
+              f"torque {w['drive_torque_Nm']:.4f}")
+    if s["failed_points"]:
+        print(f"{s['failed_points']} point(s) could not be evaluated: see the error column of map.csv")
+    print(f"{len(ax.values) * len(ay.values)} points; results in {out}")
+    print(f"timings: {seconds:.3f} s for the map (profiles included)")
+
+
+def cmd_sweep(path: str, out: str | None, dask: str | None, workers: int) -> None:
+    from .studies.sweep import load_sweep, run_sweep
+    import time
+    sweep = load_sweep(path)
+    out = Path(out) if out else Path("results") / "sweeps" / sweep.name
+    t0 = time.perf_counter()
+    result = run_sweep(sweep, out, workers=workers, dask=dask)
+    seconds = time.perf_counter() - t0
+    result.write(out)
+    s = result.summary()
+    print(f"sweep of {s['points']} points ({sweep.study}{' ' + sweep.law if sweep.study == 'simulate' else ''}): "
+          f"{result.computed} computed, {s['points'] - result.computed} from the journal, {s['failed_points']} "
+          f"failed; results in {out}")
+    print(f"timings: {seconds:.3f} s for the sweep")
+
+
 COMMANDS = {"simulate": (cmd_simulate, "abrupt-start baseline and Table 1, or any law with --law"),
             "run": (cmd_run, "baseline, optimal start, verification, export and comparison of every law"),
             "pareto": (cmd_pareto, "the Pareto front: verified min-max overload against start time"),
             "compare": (cmd_compare, "every start-up law at the same T, and the start time each needs for the caps"),
             "modes": (cmd_modes, "natural frequencies, damping and mode shapes about the steady state"),
-            "robust": (cmd_robust, "one profile for every scenario: min-max of the worst weighted overload")}
+            "robust": (cmd_robust, "one profile for every scenario: min-max of the worst weighted overload"),
+            "map": (cmd_map, "overloads of profiles over a 2-D grid of two key paths (--x, --y)")}
 #: default results folder below results/<problem name>/ (run and simulate keep them when they rewrite)
-SUBFOLDER = {"pareto": "pareto", "compare": "compare", "robust": "robust"}
+SUBFOLDER = {"pareto": "pareto", "compare": "compare", "robust": "robust", "map": "map"}
+
+
+def _source(args) -> str:
+    return getattr(args, "problem", None) or args.sweep
 
 
 def check_start_time(problem, T):
@@ -162,11 +203,26 @@ def main(argv=None) -> int:
             sp.add_argument("--law", default="abrupt", help="a start-up law of the registry (default: abrupt)")
             sp.add_argument("--T", type=float, default=None, dest="T",
                             help="start time for the law [s] (default: start.T_s)")
+        if name == "map":
+            sp.add_argument("--x", required=True, help="KEY:LO:HI:N, e.g. log.m_kg:300:2500:20")
+            sp.add_argument("--y", required=True, help="KEY:LO:HI:N, e.g. log.f0:0.3:0.9:20")
+            sp.add_argument("--laws", default=None,
+                            help="comma-separated laws (default: optimal, and robust with scenarios)")
+    sp = sub.add_parser("sweep", help="a grid or list of overrides of a base problem, simulated or optimised")
+    sp.add_argument("sweep", help="sweep file (YAML)")
+    sp.add_argument("--out", help="results folder (default: results/sweeps/<sweep name>)")
+    sp.add_argument("--dask", default=None, help="address of a Dask scheduler (default: local processes)")
+    sp.add_argument("--workers", type=int, default=2, help="local worker processes (default: 2)")
     args = parser.parse_args(argv)
     import matplotlib
     matplotlib.use("Agg")  # the CLI only writes files
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
+        if args.command == "sweep":
+            if args.workers < 1:
+                raise ProblemError(args.sweep, "--workers", "a positive number of processes", args.workers)
+            cmd_sweep(args.sweep, args.out, args.dask, args.workers)
+            return 0
         problem = load(args.problem)
         if args.command == "modes":
             cmd_modes(problem, None)
@@ -176,6 +232,8 @@ def main(argv=None) -> int:
             if args.law != "abrupt" and not args.out:
                 out = Path("results") / problem.name / f"law_{args.law}"
             cmd_simulate(problem, out, args.law, check_start_time(problem, args.T))
+        elif args.command == "map":
+            cmd_map(problem, out, args.x, args.y, args.laws)
         else:
             COMMANDS[args.command][0](problem, out)
     except ProblemError as e:
@@ -188,13 +246,13 @@ def main(argv=None) -> int:
         print("softstart: interrupted; previous results left untouched", file=sys.stderr)
         return 130
     except IntegrationFailed as e:
-        print(f"softstart: error: {args.problem}: the simulation failed: {e}", file=sys.stderr)
+        print(f"softstart: error: {_source(args)}: the simulation failed: {e}", file=sys.stderr)
         return EXIT_SOLVER
     except RuntimeError as e:  # CasADi: an integrator or solver that gave up
         if os.environ.get("SOFTSTART_DEBUG"):
             raise
         first = " ".join(str(e).split())[:300]
-        print(f"softstart: error: {args.problem}: the numerical solution failed ({first}); check the "
+        print(f"softstart: error: {_source(args)}: the numerical solution failed ({first}); check the "
               "problem's parameters and simulation tolerances", file=sys.stderr)
         return EXIT_SOLVER
     except OSError as e:

@@ -1,0 +1,4 @@
+# softstart bad sweep: neither grid nor points
+# expect-key: grid
+problem: ../../problems/paper.yaml
+study: simulate

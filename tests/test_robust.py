@@ -1,0 +1,209 @@
+"""Scenarios, the robust start, robustness maps and sweeps (issue 9)."""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import softstart
+from softstart.batch import Batch
+from softstart.cli import main
+from softstart.ocp import VERIFY_TOL, verify_settings
+from softstart.problem import ProblemError
+from softstart.simulation import LOADS, Simulator
+from softstart.studies.maps import Axis, parse_axis, robustness_map, settings
+from softstart.studies.robust import robust
+from softstart.studies.sweep import journal_path, load_sweep, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBUST = ROOT / "problems" / "paper_robust.yaml"
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return softstart.Problem.from_yaml(ROBUST)
+
+
+@pytest.fixture(scope="module")
+def result(problem):
+    return robust(problem)
+
+
+def test_scenarios_every_combination_nominal_first(problem):
+    scs = problem.scenarios
+    assert len(scs) == 9
+    assert scs[0].params == problem.params
+    assert [dict(s.values)["log.m_kg"] for s in scs[:3]] == [1280.0] * 3  # the first key varies slowest
+    assert {dict(s.values)["log.f0"] for s in scs} == {0.5, 0.7, 0.9}
+    assert all(s.weight == 1.0 for s in scs)
+    assert scs[4].params.m == 600.0 and scs[4].params.f0 == 0.5
+
+
+def test_scenario_cases_and_weights(problem):
+    p = problem.with_overrides({"scenarios": {"cases": [{"log.m_kg": 1280}, {"log.m_kg": 2000, "log.f0": 0.9}],
+                                              "weights": [1, 0.5]}})
+    assert [s.weight for s in p.scenarios] == [1.0, 0.5]
+    assert dict(p.scenarios[0].values) == {"log.m_kg": 1280.0, "log.f0": 0.7}  # a key left out keeps the nominal
+    with pytest.raises(ProblemError, match=r"scenarios.cases\[0\].log.m_kg: expected the problem's own value"):
+        problem.with_overrides({"scenarios": {"cases": [{"log.m_kg": 900}]}})
+
+
+def test_robust_beats_nominal_profile_over_the_scenarios(result):
+    s = result.summary()
+    for n in ("rope_tension_N", "boom_force_N"):
+        assert s["worst_overload"]["robust"][n] < s["worst_overload"]["optimal"][n]
+    # the price: the nominal problem is served worse than by its own optimum, and the report says by how much
+    assert s["nominal_penalty_percent"]["rope_tension_N"] > 0
+    assert s["nominal_overload"]["optimal"]["rope_tension_N"] == pytest.approx(
+        result.nominal.trajectory.overload("rope_tension_N"))
+
+
+def test_every_scenario_verified(result):
+    assert result.within_tolerance
+    for start, tr in zip(result.solution.starts, result.trajectories):
+        planned = start.planned_overload()
+        for n in ("rope_tension_N", "boom_force_N"):
+            assert tr.overload(n) <= planned[n] * (1 + VERIFY_TOL)
+        # the motor never runs the drum backwards, the log never slides back
+        assert np.min(tr["drum_speed_rad_s"]) >= -1e-6 and np.min(tr["log_speed_m_s"]) >= -1e-6
+
+
+def test_profile_csv_increment_column(result):
+    lines = result.profile_csv().splitlines()
+    head = lines[0].split(",")
+    assert head[-1] == "drum_torque_increment_Nm" and "drum_torque_Nm" in head
+    p = result.problem.params
+    for line in lines[1:]:
+        cells = dict(zip(head, map(float, line.split(","))))
+        assert cells["drum_torque_increment_Nm"] == pytest.approx(cells["drum_torque_Nm"] - p.r * p.S_initial,
+                                                                  abs=1e-6)
+
+
+def test_increment_profile_plays_the_same_torque_over_each_holding_torque(result):
+    law = result.solution.profile()
+    for start, tr in zip(result.solution.starts[:3], result.trajectories[:3]):
+        i = tr.t <= result.T
+        expect = np.minimum(np.interp(tr.t[i], law.times, law.torques) + start.p.r * start.p.S_initial,
+                            start.p.motor_drum_torque(tr["drum_speed_rad_s"][i]))
+        assert np.max(np.abs(tr["drive_torque_Nm"][i] - expect)) < 1e-6
+
+
+def test_batch_agrees_with_a_verification(problem, result):
+    law = result.nominal.solution.profile().increment_of(problem.params)
+    ps = [sc.params for sc in problem.scenarios]
+    values, errors = Batch(law, settings(problem, result.T)).overloads(ps)
+    assert errors == [None] * len(ps)
+    for k, p in enumerate(ps):
+        tr = Simulator(p, law, verify_settings(problem.start, result.T)).run()
+        for n in LOADS:
+            assert values[n][k] == pytest.approx(tr.overload(n), rel=1e-4)
+
+
+def test_robust_no_worse_on_a_finer_grid(problem, result):
+    x = Axis("log.m_kg", tuple(np.linspace(600, 2000, 7)))
+    y = Axis("log.f0", tuple(np.linspace(0.5, 0.9, 7)))
+    m = robustness_map(problem, x, y, laws=["optimal"])
+    law = result.solution.profile()
+    ps = [problem.with_overrides({"scenarios": None, x.key: a, y.key: b}).params for b in y.values for a in x.values]
+    rob, _ = Batch(law, settings(problem, result.T)).overloads(ps)
+    for n in ("rope_tension_N", "boom_force_N"):
+        assert np.max(rob[n]) <= np.nanmax(m.overload["optimal"][n])
+
+
+def test_axis_errors(problem):
+    assert parse_axis("f", "--x", "log.m_kg:300:2500:5").values[-1] == 2500.0
+    for bad in ("log.m_kg:300:2500", "log.m_kg:2500:300:5", "start.T_s:1:2:3", "log.m_kg:a:b:3", "log.m_kg:1:2:1"):
+        with pytest.raises(ProblemError, match="--x: expected KEY:LO:HI:N"):
+            parse_axis("f", "--x", bad)
+
+
+def test_map_cli_bad_axis_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "m"
+    assert main(["map", str(ROBUST), "--x", "log.m_kg:300", "--y", "log.f0:0.3:0.9:3", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "--x: expected KEY:LO:HI:N" in err[0] and not out.exists()
+    assert main(["map", str(ROBUST), "--x", "log.m_kg:300:900:2", "--y", "log.f0:0.3:0.9:2", "--laws", "optimum",
+                 "--out", str(out)]) == 2
+    assert "--laws: expected one of the laws" in capsys.readouterr().err and not out.exists()
+
+
+def test_robust_without_scenarios_is_bad_input(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["robust", str(ROOT / "problems" / "paper.yaml"), "--out", str(out)]) == 2
+    assert "scenarios: expected a scenarios section" in capsys.readouterr().err and not out.exists()
+
+
+def _regenerate(tmp_path, args, sub):
+    cwd = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        assert main(args + ["--out", str(tmp_path / sub)]) == 0
+    finally:
+        os.chdir(cwd)
+    committed = ROOT / "results" / "paper_robust" / sub
+    names = sorted(p.name for p in committed.iterdir())
+    assert names == sorted(p.name for p in (tmp_path / sub).iterdir())
+    for name in names:
+        assert (tmp_path / sub / name).read_bytes() == (committed / name).read_bytes(), name
+
+
+def test_robust_regenerates_committed_results(tmp_path):
+    _regenerate(tmp_path, ["robust", "problems/paper_robust.yaml"], "robust")
+
+
+def test_map_regenerates_committed_results(tmp_path):
+    _regenerate(tmp_path, ["map", "problems/paper_robust.yaml", "--x", "log.m_kg:300:2500:20",
+                           "--y", "log.f0:0.3:0.9:20"], "map")
+
+
+def _sweep_file(tmp_path, body):
+    f = tmp_path / "s.yaml"
+    f.write_text(f"problem: {ROOT / 'problems' / 'paper.yaml'}\n" + body, encoding="utf-8")
+    return f
+
+
+def test_sweep_local_processes_resumable_and_failed_rows(tmp_path):
+    f = _sweep_file(tmp_path, "law: linear\ngrid:\n  log.m_kg: [-5, 600, 1280, 2000]\n  log.f0: [0.5, 0.7]\n")
+    sw = load_sweep(f)
+    out = tmp_path / "out"
+    res = run_sweep(sw, out, workers=2, progress=False)
+    res.write(out)
+    assert res.computed == 8
+    tab = res.table()
+    assert tab["error"][0].startswith("not a valid problem: log.m_kg") and tab["error"][1]
+    assert all(e == "" for e in tab["error"][2:])
+    # a row agrees with the law simulated on that point
+    p = sw_problem = softstart.Problem.from_yaml(ROOT / "problems" / "paper.yaml")
+    law = softstart.drives.make_law(p, "linear", p.start.T).increment_of(p.params)
+    q = sw_problem.with_overrides({"log.m_kg": 2000, "log.f0": 0.7}).params
+    tr = Simulator(q, law, verify_settings(p.start, p.start.T)).run()
+    assert tab["rope_overload"][7] == pytest.approx(tr.overload("rope_tension_N"), rel=1e-4)
+    first = (out / "sweep.csv").read_bytes()
+    again = run_sweep(sw, out, workers=2, progress=False)  # every point from the journal
+    assert again.computed == 0
+    again.write(out)
+    assert (out / "sweep.csv").read_bytes() == first
+    assert journal_path(out).exists()
+
+
+def test_sweep_on_a_dask_local_cluster(tmp_path):
+    from dask.distributed import LocalCluster
+    f = _sweep_file(tmp_path, "law: optimal\ngrid:\n  log.m_kg: [600, 1280]\n  log.f0: [0.5, 0.9]\n")
+    sw = load_sweep(f)
+    serial = run_sweep(sw, tmp_path / "serial", workers=1, progress=False)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        res = run_sweep(sw, tmp_path / "dask", dask=cluster.scheduler_address, progress=False)
+    assert res.computed == 4
+    assert res.table() == serial.table()
+
+
+def test_sweep_optimise_points(tmp_path):
+    f = _sweep_file(tmp_path, "study: optimise\npoints:\n  - {log.m_kg: 900}\n  - {start.T_s: 0.2}\n")
+    res = run_sweep(load_sweep(f), tmp_path / "o", workers=1, progress=False)
+    tab = res.table()
+    assert tab["error"][0] == "" and tab["rope_gap_percent"][0] > 0
+    assert "infeasible" in tab["error"][1]
+    res.write(tmp_path / "o")
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["failed_points"] == 1
