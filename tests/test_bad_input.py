@@ -82,7 +82,7 @@ def _check_outcome(data, file="fuzz.yaml"):
         assert msg.startswith(f"{file}: ") and "\n" not in msg and "expected" in msg
         return None
     for v in prob.params.as_dict().values():
-        assert v is None or math.isfinite(v)
+        assert v is None or isinstance(v, str) or math.isfinite(v)  # rope.model is a word
     return prob
 
 

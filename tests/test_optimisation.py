@@ -28,9 +28,10 @@ def optimal_1s(paper):
 
 
 ROOT_DIR = Path(__file__).resolve().parents[1]
-# the problems whose ``softstart run`` results are committed (paper_robust commits its robust/ and map/ only)
+# the problems whose ``softstart run`` results are committed (paper_robust commits its robust/ and map/,
+# slack_start and paper_unilateral their ``simulate`` baselines only)
 PROBLEMS = [p for p in sorted((ROOT_DIR / "problems").glob("*.yaml"))
-            if (ROOT_DIR / "results" / p.stem / "summary.json").exists()]
+            if (ROOT_DIR / "results" / p.stem / "profile.csv").exists()]
 _RUNS = {}
 
 

@@ -132,6 +132,21 @@ class Parameters(Physics):
     M_p: float
     S_k0: float | None = None  # None: the holding tension S_st
     motor_displacement_m3_rev: float | None = None
+    rope_model: str = "linear"       # 'unilateral': tension only while stretched, never negative
+    f_static: float | None = None    # static resistance coefficient (None: the paper's model, no sticking)
+    slack: float = 0.0               # rope slack to take up before it tightens [m]
+
+    @property
+    def hybrid(self) -> bool:
+        """Whether a model option switches the dynamics (slack rope, sticking log): simulated by ``hybrid``."""
+        return self.rope_model != "linear" or self.f_static is not None or self.slack > 0
+
+    @property
+    def F_static(self) -> float:
+        """Static resistance to log motion: eq. (13) with f_static in place of f0 [N]."""
+        f = self.f0 if self.f_static is None else self.f_static
+        fl, sl, cl = f, math.sin(self.lam), math.cos(self.lam)
+        return f * self.m * self.g * (cl - (fl * cl + sl) / (fl * sl + cl) * math.sin(self.alpha))
 
     @property
     def S_initial(self) -> float:
@@ -184,6 +199,8 @@ class Parameters(Physics):
     def initial_state(self) -> list[float]:
         """[beta, u, x, beta_dot, u_dot, x_dot] at t = 0 (eq. 21, corrected)."""
         S0 = self.S_initial
+        if self.slack > 0:  # the rope's stretch starts at -slack: beta*r - x/cos(alpha) = -slack
+            return [-self.slack / self.r, 0.0, 0.0, 0.0, 0.0, 0.0]
         # The paper prints u(0) = S_k0*cos(theta); dividing by c_n makes it a length [m].
         return [S0 / (self.c * self.r), S0 * math.cos(self.theta) / self.c_n, 0.0, 0.0, 0.0, 0.0]
 

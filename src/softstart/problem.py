@@ -92,9 +92,10 @@ SCHEMA: dict[str, dict[str, Field] | Field] = {
     "laws": Field("laws", default=None),
     "scenarios": Field("scenarios", default=None),
     "description": Field("str", default=""),
-    "log": {"m_kg": Field(check=POS), "f0": Field(check=NONNEG)},
+    "log": {"m_kg": Field(check=POS), "f0": Field(check=NONNEG), "f_static": Field(check=NONNEG, default=None)},
     "site": {"g_m_s2": Field(check=POS, default=9.81), "lambda_rad": Field(check=TERRAIN)},
-    "rope": {"alpha_rad": Field(check=ANGLE), "b_N_s_per_m": Field(check=NONNEG),
+    "rope": {"model": Field("choice", default="linear", choices=("linear", "unilateral")),
+             "alpha_rad": Field(check=ANGLE), "b_N_s_per_m": Field(check=NONNEG),
              "c_N_per_m": Field(check=POS, default=None), "E_k_Pa": Field(check=POS, default=None),
              "d_m": Field(check=POS, default=None), "L_k_m": Field(check=POS, default=None)},
     "boom": {"theta_rad": Field(check=ANGLE), "b_n_N_s_per_m": Field(check=NONNEG),
@@ -105,7 +106,8 @@ SCHEMA: dict[str, dict[str, Field] | Field] = {
               "eta": Field(check=UNIT_OPEN), "omega_0_rad_s": Field(check=POS),
               "omega_n_rad_s": Field(check=POS), "M_n_Nm": Field(check=POS), "M_p_Nm": Field(check=POS),
               "motor_displacement_m3_rev": Field(check=POS, default=None)},
-    "initial": {"S_k0_N": Field("tension", check=NONNEG, default=None)},  # None: holding
+    "initial": {"S_k0_N": Field("tension", check=NONNEG, default=None),  # None: holding
+                "slack_m": Field(check=NONNEG, default=0.0)},
     "simulation": {"t_end_s": Field(check=POS, default=12.0), "dt_out_s": Field(check=POS, default=1e-3),
                    "rtol": Field(check=_interval(0.0, 1e-3, hi_open=False), default=1e-9),
                    "atol": Field(check=POS, default=1e-10)},
@@ -185,6 +187,16 @@ class Problem:
         window, any other law over its end plus ``start.settle_window_s``."""
         from .studies.run import simulate_law
         return simulate_law(self, law, T, **options)
+
+    def require_paper_model(self, what: str) -> None:
+        """``ProblemError`` unless the model options are the paper's: ``what`` does not take them yet."""
+        p = self.params
+        for key, given in (("initial.slack_m", p.slack > 0), ("rope.model", p.rope_model != "linear"),
+                           ("log.f_static", p.f_static is not None)):
+            if given:
+                raise ProblemError(self.source, key, f"the paper's model for {what} (a slack rope, a unilateral "
+                                   "rope and static friction are simulated by 'softstart simulate'; the optimal "
+                                   "start with them is not built yet)")
 
     def modes(self) -> dict:
         """Natural frequencies [rad/s, Hz], damping ratios and mode shapes about the steady state."""
@@ -341,8 +353,18 @@ def parse(data, file="<problem>") -> Problem:
         alpha=rope["alpha_rad"], c=c, b=rope["b_N_s_per_m"], theta=boom["theta_rad"], m_n=m_n, c_n=c_n,
         b_n=boom["b_n_N_s_per_m"], J=drive["J_kg_m2"], r=drive["r_m"], i_w=drive["i_w"], eta=drive["eta"],
         omega_0=drive["omega_0_rad_s"], omega_n=drive["omega_n_rad_s"], M_n=drive["M_n_Nm"],
-        M_p=drive["M_p_Nm"], S_k0=sec["initial"]["S_k0_N"],
+        M_p=drive["M_p_Nm"], S_k0=0.0 if sec["initial"]["slack_m"] > 0 else sec["initial"]["S_k0_N"],
+        rope_model=rope["model"], f_static=sec["log"]["f_static"], slack=sec["initial"]["slack_m"],
         motor_displacement_m3_rev=drive["motor_displacement_m3_rev"])
+    if p.f_static is not None and p.f_static < p.f0:
+        raise ProblemError(file, "log.f_static", f"a static resistance coefficient at least f0 = {p.f0:g}", p.f_static)
+    if p.slack > 0:
+        if p.rope_model != "unilateral":
+            raise ProblemError(file, "initial.slack_m", "no slack with rope.model linear (a linear rope cannot be "
+                               "slack): set rope.model: unilateral", p.slack)
+        if sec["initial"]["S_k0_N"] not in (None, 0.0):
+            raise ProblemError(file, "initial.S_k0_N", "no initial tension with initial.slack_m (a slack rope "
+                               "holds nothing): leave it out or 0", sec["initial"]["S_k0_N"])
     if p.F_res <= 0:
         raise ProblemError(file, "site.lambda_rad", "a slope and resistance that hold the log back "
                            f"(F0 + m*g*sin(lambda) = {p.F_res:.4g} N is not positive)", sec["site"]["lambda_rad"])

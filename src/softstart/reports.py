@@ -170,7 +170,7 @@ def problem_block(problem) -> dict:
     params = {}
     for attr, (_, key, _, _) in SYMBOLS.items():
         params[key] = getattr(p, attr) if attr != "S_k0" else p.S_initial
-    return {
+    block = {
         "name": problem.name,
         "source": str(problem.source),
         "initial_tension": {"S_k0_N": p.S_initial, "choice": p.initial_tension_label},
@@ -180,6 +180,11 @@ def problem_block(problem) -> dict:
                     "motor_peak_drum_speed_rad_s": p.motor_peak[0]},
         "steady_values": "exact: M(beta_dot_ss) = r*S_st with S_st = cos(alpha)*(F0 + m*g*sin(lambda))",
     }
+    if p.hybrid:  # model options beyond the paper's (absent for the paper's model, so its files stay as they were)
+        block["model"] = {"rope.model": p.rope_model, "log.f_static": p.f0 if p.f_static is None else p.f_static,
+                          "initial.slack_m": p.slack, "F_static_N": p.F_static,
+                          "breakaway_rope_tension_N": math.cos(p.alpha) * (p.F_static + p.m * p.g * math.sin(p.lam))}
+    return block
 
 
 def to_json(obj) -> str:

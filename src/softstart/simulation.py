@@ -362,4 +362,7 @@ def simulate(p: Parameters, drive: DriveLaw | str = "abrupt", settings: Simulati
         if drive not in DRIVES:
             raise ValueError(f"unknown drive law {drive!r}; known: {', '.join(DRIVES)}")
         drive = DRIVES[drive](**law_options)
+    if p.hybrid:  # a slack rope or a sticking log: exact switching
+        from .hybrid import HybridSimulator
+        return HybridSimulator(p, drive, settings or SimulationSettings()).run(energy=energy)
     return Simulator(p, drive, settings or SimulationSettings()).run(energy=energy)

@@ -250,6 +250,7 @@ class Comparison:
 
 def compare(problem, T: float | None = None, optimal=None) -> Comparison:
     """Every law of ``problem.laws`` at T [s] (default ``start.T_s``); ``optimal``: a verified start to reuse."""
+    problem.require_paper_model("softstart compare")
     T = problem.start.T if T is None else T
     caps = caps_of(problem)
     results, notes = [], []

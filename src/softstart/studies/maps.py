@@ -162,6 +162,7 @@ def settings(problem, T: float):
 
 def robustness_map(problem, x: Axis, y: Axis, laws=None, T: float | None = None, threads: int = 2) -> MapResult:
     """Every law of ``laws`` (default: optimal, and robust with scenarios) over the grid ``x`` by ``y``."""
+    problem.require_paper_model("softstart map")
     T = problem.start.T if T is None else T
     if laws is None:
         laws = ["optimal"] + (["robust"] if problem.scenarios else [])

@@ -134,6 +134,7 @@ class ParetoResult:
 
 def pareto(problem, T_grid=None) -> ParetoResult:
     """The min-max start at each T of ``T_grid`` [s] (default: the problem's ``pareto:`` section)."""
+    problem.require_paper_model("softstart pareto")
     ps = problem.pareto
     if T_grid is None:
         T_grid = np.linspace(ps.T_min, ps.T_max, ps.points)

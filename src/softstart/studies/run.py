@@ -55,7 +55,7 @@ class SimulationResult:
     def write_files(self, out: Path) -> dict:
         """Time series, Table 1 and figures into ``out``; the summary block with the figure names."""
         (out / "timeseries.csv").write_text(timeseries_csv(self.trajectory), encoding="utf-8")
-        if self.is_baseline:  # the paper's Table 1 is of its abrupt start
+        if self.is_baseline and not self.problem.params.hybrid:  # the paper's Table 1 is of its own model's start
             (out / "table1.md").write_text(table1(self.trajectory), encoding="utf-8")
         block = self.summary()
         block["figures"] = save(paper_figures(self.trajectory), out)
@@ -167,6 +167,7 @@ def optimise(problem, T: float | None = None, warm: ocp.OptimalStart | None = No
 
     ``warm``: a neighbouring solution to start from; ``compiled``: see ``ocp.solve``.
     """
+    problem.require_paper_model("the optimal start")
     p, st = problem.params, problem.start
     if T is not None:
         st = replace(st, T=T)
@@ -287,6 +288,7 @@ class RunResult:
 
 def run(problem) -> RunResult:
     """Baseline, verified optimal start, its breakpoint table and the valve ramp of the same T."""
+    problem.require_paper_model("softstart run")
     base = simulate_law(problem, "abrupt")
     from .compare import compare, run_law
     opt = optimise(problem)

@@ -100,6 +100,7 @@ def load_sweep(path) -> Sweep:
                            data.get("problem"))
     base_path = path.parent / data["problem"]
     base = Problem.from_yaml(base_path)  # its own errors name its file
+    base.require_paper_model("softstart sweep")
     study = data.get("study", "simulate")
     if study not in STUDIES:
         raise ProblemError(path, "study", f"one of {', '.join(STUDIES)}", study)

@@ -1,0 +1,183 @@
+"""Slack rope, unilateral rope and static friction (issue 10): exact switching against an independent scipy model."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import softstart
+from softstart.cli import main
+from softstart.drives import AbruptStart
+from softstart.hybrid import HybridTrajectory
+from softstart.problem import ProblemError
+from softstart.simulation import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def scipy_hybrid(p, t_end, rtol=1e-10):
+    """The abrupt start with a unilateral rope and a sticking log, written again from the issue's words:
+    solve_ivp (Radau) with terminal events, restarted at each switch. Returns peaks and switch times."""
+    ca_, ct, grav = math.cos(p.alpha), math.cos(p.theta), p.m * p.g * math.sin(p.lam)
+    f_st = p.f0 if p.f_static is None else p.f_static
+    F_st = f_st * p.m * p.g * (math.cos(p.lam) - (f_st * math.cos(p.lam) + math.sin(p.lam))
+                               / (f_st * math.sin(p.lam) + math.cos(p.lam)) * math.sin(p.alpha))
+
+    def torque(bd):
+        w = p.i_w * bd
+        K = (p.M_n - p.M_p * (1 - p.omega_n / p.omega_0)) / (p.omega_n * (p.omega_0 - p.omega_n))
+        return (p.M_p + (K * p.omega_0 - p.M_p / p.omega_0) * w - K * w * w) * p.i_w * p.eta
+
+    def tension(y, taut):
+        d, dd = y[0] * p.r - y[2] / ca_, y[3] * p.r - y[5] / ca_
+        return (p.c * d + p.b * dd, p.c * d * ct) if taut else (0.0, 0.0)
+
+    def f(t, y, taut, log):
+        S, boom = tension(y, taut)
+        x_dd = 0.0 if log == 0 else (S / ca_ - grav - log * p.F0) / p.m
+        return [y[3], y[4], 0.0 if log == 0 else y[5], (torque(y[3]) - S * p.r) / p.J,
+                (boom - p.c_n * y[1] - p.b_n * y[4]) / p.m_n, x_dd]
+
+    y = np.array(p.initial_state(), dtype=float)
+    d0 = y[0] * p.r - y[2] / ca_
+    taut = d0 > 0
+    S0 = tension(y, taut)[0]
+    log = 0 if abs(S0 / ca_ - grav) <= F_st + 1e-9 * F_st else 1
+    t, peaks, switches = 0.0, {"rope": 0.0, "boom": 0.0, "torque": 0.0}, []
+    while t < t_end:
+        events = []
+        if taut:
+            e = lambda t, y: tension(y, True)[0]  # noqa: E731 -- tension reaches zero from above
+            e.direction = -1
+        else:
+            e = lambda t, y: min(p.c * (y[0] * p.r - y[2] / ca_), tension(y, True)[0])  # noqa: E731
+            e.direction = 1
+        events.append(e)
+        if log == 0:
+            b = lambda t, y: tension(y, taut)[0] / ca_ - grav - F_st  # noqa: E731
+            b.direction = 1
+        else:
+            b = lambda t, y: y[5]  # noqa: E731
+            b.direction = -1
+        events.append(b)
+        for ev in events:
+            ev.terminal = True
+        sol = solve_ivp(lambda t, y, taut=taut, log=log: f(t, y, taut, log), (t, t_end), y, method="Radau",
+                        events=events, rtol=rtol,
+                        atol=1e-12, max_step=1e-3, dense_output=True)
+        tt = np.linspace(t, sol.t[-1], max(2, int((sol.t[-1] - t) / 1e-5)))
+        Y = sol.sol(tt)
+        S = np.array([tension(Y[:, i], taut)[0] for i in range(tt.size)])
+        peaks["rope"] = max(peaks["rope"], float(np.max(S)))
+        peaks["boom"] = max(peaks["boom"], float(np.max(p.c_n * Y[1])))
+        peaks["torque"] = max(peaks["torque"], float(np.max(torque(Y[3]))))
+        t, y = float(sol.t[-1]), sol.y[:, -1].copy()
+        if sol.status != 1:
+            break
+        if sol.t_events[0].size:
+            taut = not taut
+            switches.append((t, "taut" if taut else "slack"))
+        else:
+            if log == 0:
+                log = 1
+                switches.append((t, "breakaway"))
+            else:
+                y[5] = 0.0
+                log = 0
+                switches.append((t, "stop"))
+    return peaks, switches
+
+
+@pytest.fixture(scope="module")
+def slack():
+    return softstart.Problem.from_yaml(ROOT / "problems" / "slack_start.yaml")
+
+
+@pytest.fixture(scope="module")
+def unilateral():
+    return softstart.Problem.from_yaml(ROOT / "problems" / "paper_unilateral.yaml")
+
+
+@pytest.mark.parametrize("name", ["slack", "unilateral"])
+def test_peaks_agree_with_an_independent_implementation(name, slack, unilateral):
+    prob = slack if name == "slack" else unilateral
+    p = prob.params
+    window = 2.0  # every peak lies in the first second
+    tr = simulate(p, AbruptStart(), softstart.simulation.SimulationSettings(t_end=window, dt_out=1e-3))
+    ref, switches = scipy_hybrid(p, window)
+    ss = p.steady
+    assert tr.peak("rope_tension_N")[1] == pytest.approx(ref["rope"], rel=5e-3)
+    assert tr.peak("boom_force_N")[1] == pytest.approx(ref["boom"], rel=5e-3)
+    assert tr.peak("drive_torque_Nm")[1] == pytest.approx(ref["torque"], rel=5e-3)
+    sw = tr.switching()
+    ours = [te for te, a, b in tr.events]
+    assert len(ours) == len(switches)
+    for a, (b, _) in zip(ours, switches):
+        assert a == pytest.approx(b, abs=1e-5)
+    assert ref["rope"] / ss["rope_tension_N"] > 2  # the slack and tight starts both overload the rope
+    if name == "slack":
+        assert sw["first_taut_s"] > 0 and sw["breakaway_s"] > sw["first_taut_s"]
+        assert sw["snap_after_take_up"]["overload"] == pytest.approx(tr.overload("rope_tension_N"), rel=1e-3)
+
+
+def test_nothing_forbidden_appears(slack, unilateral):
+    for prob in (slack, unilateral):
+        tr = simulate(prob.params, AbruptStart(), prob.simulation)
+        assert isinstance(tr, HybridTrajectory)
+        assert np.min(tr["rope_tension_N"]) >= 0.0
+        assert tr.peak("rope_tension_N", sign=-1)[1] >= 0.0
+        assert np.min(tr["log_speed_m_s"]) >= -1e-9  # no backward motion while the static resistance holds
+        stuck = np.array([m[1] == "stuck" for m in tr.modes])
+        assert np.all(tr["log_speed_m_s"][stuck] == 0.0)
+        slack_rope = np.array([m[0] == "slack" for m in tr.modes])
+        assert np.all(tr["rope_tension_N"][slack_rope] == 0.0)
+
+
+def test_energy_balance_closes(slack, unilateral):
+    for prob in (slack, unilateral):
+        tr = simulate(prob.params, AbruptStart(), prob.simulation, energy=True)
+        e = tr.energy_balance()
+        chain = (e["motor_work_J"] - e["rope_dissipation_J"] - e["resistance_work_J"] - e["delta_chain_kinetic_J"]
+                 - e["delta_chain_potential_J"])
+        boom = e["boom_input_work_J"] - e["boom_dissipation_J"] - e["delta_boom_kinetic_J"] - e["delta_boom_potential_J"]
+        assert abs(chain) < 1e-6 * e["motor_work_J"] and abs(boom) < 1e-6 * e["motor_work_J"]
+
+
+def test_defaults_keep_the_paper_model():
+    paper = softstart.Problem.from_yaml(ROOT / "problems" / "paper.yaml")
+    assert not paper.params.hybrid
+    assert paper.params.F_static == pytest.approx(paper.params.F0)
+
+
+@pytest.mark.parametrize("overrides, key", [
+    ({"initial.slack_m": 0.05}, "initial.slack_m"),                                   # slack with the linear rope
+    ({"rope.model": "unilateral", "initial.slack_m": 0.05, "initial.S_k0_N": 500.0}, "initial.S_k0_N"),
+    ({"log.f_static": 0.5}, "log.f_static"),                                          # below f0 = 0.7
+    ({"rope.model": "unilateral", "initial.slack_m": -0.01}, "initial.slack_m"),
+    ({"rope.model": "elastic"}, "rope.model"),
+])
+def test_bad_combinations(overrides, key):
+    paper = softstart.Problem.from_yaml(ROOT / "problems" / "paper.yaml")
+    with pytest.raises(ProblemError, match=key.replace(".", r"\.")):
+        paper.with_overrides(overrides)
+
+
+def test_optimiser_commands_refuse_the_new_options_for_now(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["run", str(ROOT / "problems" / "slack_start.yaml"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "initial.slack_m: expected the paper's model" in err[0] and not out.exists()
+
+
+@pytest.mark.parametrize("name", ["slack_start", "paper_unilateral"])
+def test_simulate_regenerates_committed_baselines(name, tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    out = tmp_path / name
+    assert main(["simulate", f"problems/{name}.yaml", "--out", str(out)]) == 0
+    committed = ROOT / "results" / name
+    names = sorted(p.name for p in committed.iterdir() if p.is_file())
+    assert names == sorted(p.name for p in out.iterdir())
+    for n in names:
+        assert (out / n).read_bytes() == (committed / n).read_bytes(), n
