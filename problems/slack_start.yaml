@@ -40,7 +40,7 @@ simulation:
   atol: 1.0e-10
 start:
   objective: minmax     # minimise the weighted maximum overload (or: shortest)
-  T_s: 1.0              # start duration
+  T_s: 1.5              # start duration: take-up, tensioning and acceleration together
   N: 100                # shooting intervals
   M: 4                  # integrator steps per interval
   weights:              # weights of the overload factors in the min-max objective
@@ -48,7 +48,8 @@ start:
     boom_force_N: 1.0
     drive_torque_Nm: 0.0
   torque_min_Nm: 0.0
-  torque_rate_max_Nm_s: 2.0e3  # about the full starting torque in 1.5 s: a typical valve ramp
+  torque_rate_max_Nm_s: 4.0e3  # full starting torque in 0.73 s: from a slack rope the tension must rise from 0,
+                              # not from holding, to the breakaway level; at the paper's 2000 N*m/s that rate binds
   settle_window_s: 3.0
   export_period_s: 0.01
   breakpoints: 8

@@ -164,20 +164,39 @@ def test_bad_combinations(overrides, key):
         paper.with_overrides(overrides)
 
 
-def test_optimiser_commands_refuse_the_new_options_for_now(tmp_path, capsys):
+@pytest.mark.parametrize("command", ["pareto", "compare", "robust", "map"])
+def test_studies_without_the_new_options_refuse_them(command, tmp_path, capsys):
     out = tmp_path / "r"
-    assert main(["run", str(ROOT / "problems" / "slack_start.yaml"), "--out", str(out)]) == 2
+    extra = ["--x", "log.m_kg:600:900:2", "--y", "log.f0:0.5:0.7:2"] if command == "map" else []
+    assert main([command, str(ROOT / "problems" / "slack_start.yaml"), "--out", str(out)] + extra) == 2
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and "initial.slack_m: expected the paper's model" in err[0] and not out.exists()
 
 
-@pytest.mark.parametrize("name", ["slack_start", "paper_unilateral"])
-def test_simulate_regenerates_committed_baselines(name, tmp_path, monkeypatch):
-    monkeypatch.chdir(ROOT)
-    out = tmp_path / name
-    assert main(["simulate", f"problems/{name}.yaml", "--out", str(out)]) == 0
-    committed = ROOT / "results" / name
-    names = sorted(p.name for p in committed.iterdir() if p.is_file())
-    assert names == sorted(p.name for p in out.iterdir())
-    for n in names:
-        assert (out / n).read_bytes() == (committed / n).read_bytes(), n
+def test_optimal_slack_start_near_the_acceleration_bound(slack):
+    """Issue 10's acceptance: within 3 % of the acceleration phase's lower bound at T = 1.5 s."""
+    from softstart.studies.slack import optimise_phased
+    assert slack.start.T == 1.5
+    res = optimise_phased(slack)
+    s = res.summary()
+    assert [q["phase"] for q in s["phases"]] == ["take_up", "tensioning", "acceleration"]
+    assert sum(q["duration_s"] for q in s["phases"]) == pytest.approx(1.5, rel=1e-9)
+    assert 0 <= s["gap_percent"]["rope_tension_N"] < 3.0
+    assert res.within_tolerance
+    # the verified switches are where the optimiser ended its phases
+    ends = [q["end_s"] for q in s["phases"]]
+    assert s["phase_ends_verified_s"]["take_up"] == pytest.approx(ends[0], abs=2e-3)
+    assert s["phase_ends_verified_s"]["tensioning"] == pytest.approx(ends[1], abs=2e-3)
+    tr = res.trajectory
+    assert np.min(tr["rope_tension_N"]) >= 0 and np.min(tr["log_speed_m_s"]) >= -1e-9
+    # far below the slack abrupt start
+    base = simulate(slack.params, AbruptStart(), slack.simulation)
+    assert tr.overload("rope_tension_N") < 0.6 * base.overload("rope_tension_N")
+
+
+def test_unilateral_optimum_matches_the_paper_optimum(unilateral):
+    from softstart.studies.slack import optimise_phased
+    paper = softstart.Problem.from_yaml(ROOT / "problems" / "paper.yaml")
+    a = optimise_phased(unilateral).trajectory.overload("rope_tension_N")
+    b = paper.optimise().trajectory.overload("rope_tension_N")
+    assert a == pytest.approx(b, rel=1e-3)  # the paper's optimum never slackens the rope

@@ -77,7 +77,25 @@ def cmd_modes(problem, out: Path | None) -> None:
                 print(f"  {m['dominant']:28s} rigid-body mode")
 
 
+def cmd_run_slack(problem, out: Path) -> None:
+    from .studies.slack import run_slack
+    with quiet_numerics():
+        result = run_slack(problem)
+    for note in result.optimal.refinements:
+        print(f"softstart: WARNING: {note}", file=sys.stderr)
+    result.write(out)
+    o = result.optimal.summary()
+    print(f"baseline (abrupt start, exact switching): overload {_overloads(result.baseline.summary())}; results in {out}")
+    print(f"optimal start in {o['start_time_s']:.4g} s through " + ", ".join(
+        f"{q['phase']} {q['duration_s']:.4g} s" for q in o["phases"]) + f": overload {_overloads(o)} (verified); "
+          f"gap to the acceleration phase's lower bound {o['gap_percent']['rope_tension_N']:+.2f}% (rope); Ipopt "
+          f"{o['solver']['status']}, {o['solver']['iterations']} iterations")
+    print(f"timings: optimal start {result.timings()['optimal']['solve_s']:.3f} s Ipopt")
+
+
 def cmd_run(problem, out: Path) -> None:
+    if problem.params.hybrid:
+        return cmd_run_slack(problem, out)
     from .studies.run import run
     with quiet_numerics():
         result = run(problem)

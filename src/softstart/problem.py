@@ -195,8 +195,8 @@ class Problem:
                            ("log.f_static", p.f_static is not None)):
             if given:
                 raise ProblemError(self.source, key, f"the paper's model for {what} (a slack rope, a unilateral "
-                                   "rope and static friction are simulated by 'softstart simulate'; the optimal "
-                                   "start with them is not built yet)")
+                                   "rope and static friction are simulated by 'softstart simulate' and optimised "
+                                   f"by 'softstart run'; {what} with them is not built yet)")
 
     def modes(self) -> dict:
         """Natural frequencies [rad/s, Hz], damping ratios and mode shapes about the steady state."""

@@ -215,10 +215,10 @@ class RobustResult:
 
 def robust(problem, T: float | None = None, compiled: bool = True) -> RobustResult:
     """The verified robust start of the problem's scenarios (at ``T`` [s], else ``start.T_s``)."""
+    problem.require_paper_model("softstart robust")
     if not problem.scenarios:
         raise ProblemError(problem.source, "scenarios", "a scenarios section for the robust start (values per "
                            "key path, nominal first, or a list of cases)")
-    problem.require_paper_model("softstart robust")
     T = problem.start.T if T is None else T
     nominal = optimise(replace(problem, start=replace(problem.start, objective="minmax")), T)
     st = replace(problem.start, objective="minmax", T=T)

@@ -167,7 +167,7 @@ def optimise(problem, T: float | None = None, warm: ocp.OptimalStart | None = No
 
     ``warm``: a neighbouring solution to start from; ``compiled``: see ``ocp.solve``.
     """
-    problem.require_paper_model("the optimal start")
+    problem.require_paper_model("this optimal start (Problem.optimise)")
     p, st = problem.params, problem.start
     if T is not None:
         st = replace(st, T=T)
@@ -287,8 +287,11 @@ class RunResult:
 
 
 def run(problem) -> RunResult:
-    """Baseline, verified optimal start, its breakpoint table and the valve ramp of the same T."""
-    problem.require_paper_model("softstart run")
+    """Baseline, verified optimal start, its breakpoint table and the valve ramp of the same T; with the
+    model options of issue 10, ``studies.slack.run_slack`` (a ``SlackRunResult``)."""
+    if problem.params.hybrid:
+        from .slack import run_slack
+        return run_slack(problem)
     base = simulate_law(problem, "abrupt")
     from .compare import compare, run_law
     opt = optimise(problem)

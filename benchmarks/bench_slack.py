@@ -1,0 +1,40 @@
+"""The optimal start from a slack rope (problems/slack_start.yaml, T = 1.5 s): its solve and its gap to the
+acceleration phase's lower bound, at the problem's torque-rate limit and at the paper's 2000 N*m/s, against
+the tight start's optimum of the paper's problem in the same process.  Usage: python benchmarks/bench_slack.py
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import softstart
+from softstart.studies.slack import optimise_phased
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> int:
+    slack = softstart.Problem.from_yaml(ROOT / "problems" / "slack_start.yaml")
+    paper = softstart.Problem.from_yaml(ROOT / "problems" / "paper.yaml")
+    t0 = time.perf_counter()
+    paper.optimise()
+    t_tight = time.perf_counter() - t0
+    for rate in (slack.start.torque_rate_max, 2000.0):
+        prob = replace(slack, start=replace(slack.start, torque_rate_max=rate))
+        t0 = time.perf_counter()
+        s = optimise_phased(prob).summary()
+        seconds = time.perf_counter() - t0
+        phases = ", ".join(f"{q['phase']} {q['duration_s']:.3f} s" for q in s["phases"])
+        print(f"slack start, rate limit {rate:g} N*m/s: {seconds:.2f} s end to end ({s['solver']['iterations']} "
+              f"iterations; tight start of the paper {t_tight:.2f} s); {phases}; rope overload "
+              f"{s['overload']['rope_tension_N']:.4f}, bound {s['lower_bound_acceleration']['rope_tension_N']:.4f}, "
+              f"gap {s['gap_percent']['rope_tension_N']:+.2f}% (target < 3 %: "
+              f"{'met' if s['gap_percent']['rope_tension_N'] < 3 else 'MISSED'})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,306 @@
+"""The optimal start from a slack rope: a multi-phase OCP whose phase durations are free.
+
+Phases, in the order the initial state needs them (``phases_of``):
+
+- ``take_up``: the rope slack (no tension, the boom unloaded), the log stuck;
+  it ends when the stretch reaches zero;
+- ``tensioning``: the rope taut, the log held by its static resistance; it
+  ends when the rope's pull along the ground reaches the breakaway force
+  F_static + m*g*sin(lambda);
+- ``acceleration``: the rope taut, the log moving against F0; it ends at the
+  exact steady state, as the single-phase start does.
+
+Each phase is direct multiple shooting of the augmented state [q, M] with the
+torque rate piecewise constant on its own N_i intervals of M RK4 steps, the
+step T_i/(N_i*M) scaled by its duration variable. The durations sum to T. Path
+constraints at every RK4 step: the motor envelope, a drum that never runs
+backwards, the phase's own (a slack rope, a tension that never pushes, a log
+that is held, a log that does not slide back), the min-max epigraph and the
+caps. The dynamics are those of ``hybrid.rhs`` in the phase's mode, so the
+verification by ``hybrid.HybridSimulator`` integrates the same equations.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..hybrid import rhs
+from ..parameters import Parameters
+from ..settings import StartSettings
+from ..simulation import LOADS
+from .blocks import Block, structured_nlp
+from .transcription import CAP_MARGIN, IPOPT_OPTIONS, NX, REG, rk4_steps, scales
+
+MODE = {"take_up": ("slack", "stuck"), "tensioning": ("taut", "stuck"), "acceleration": ("taut", "forward")}
+PHASE_SHARE = {"take_up": 0.25, "tensioning": 0.25, "acceleration": 1.0}  # intervals per phase, times N
+MIN_SHARE = 1e-3  # shortest phase, as a share of T
+
+
+def phases_of(p: Parameters) -> tuple:
+    """The phases the start needs: take-up only with slack, tensioning only if the log is held at rest."""
+    out = []
+    if p.slack > 0:
+        out.append("take_up")
+    S0 = 0.0 if p.slack > 0 else p.S_initial
+    pull = S0 / math.cos(p.alpha) - p.m * p.g * math.sin(p.lam)
+    if p.F_static - pull > 1e-9 * p.F_static:
+        out.append("tensioning")
+    out.append("acceleration")
+    return tuple(out)
+
+
+def breakaway_force(p: Parameters) -> float:
+    """The rope's pull along the ground that breaks the log away, F_static + m*g*sin(lambda) [N]."""
+    return p.F_static + p.m * p.g * math.sin(p.lam)
+
+
+def _loads(p, x, mode):
+    """{load: value} at the augmented state x in a mode."""
+    ca_ = math.cos(p.alpha)
+    delta, delta_dot = x[0] * p.r - x[2] / ca_, x[3] * p.r - x[5] / ca_
+    S = 0 * delta if mode[0] == "slack" else p.c * delta + p.b * delta_dot
+    return {"drive_torque_Nm": x[6], "rope_tension_N": S, "boom_force_N": p.c_n * x[1]}, delta
+
+
+@dataclass(frozen=True)
+class PhasedStart:
+    """Solution of the multi-phase start: nodes, torque rates, phase durations [s]."""
+
+    p: Parameters
+    settings: StartSettings
+    phases: tuple
+    counts: tuple            # intervals of each phase
+    durations: tuple         # [s]
+    X: np.ndarray = field(repr=False)      # nodes x 7, SI
+    rate: np.ndarray = field(repr=False)   # torque rate per interval [N*m/s]
+    objective: float
+    status: str
+    iterations: int
+    solve_seconds: float
+    M: int
+
+    @property
+    def T(self) -> float:
+        return float(sum(self.durations))
+
+    @property
+    def t(self) -> np.ndarray:
+        """Node times [s]: each phase's nodes evenly spaced over its duration."""
+        out = [0.0]
+        for n, d in zip(self.counts, self.durations):
+            out += list(out[-1] + d * np.arange(1, n + 1) / n)
+        return np.array(out)
+
+    @property
+    def torque(self) -> np.ndarray:
+        return self.X[:, 6]
+
+    @property
+    def phase_ends(self) -> list:
+        """End time of each phase [s]."""
+        return list(np.cumsum(self.durations))
+
+    def profile(self):
+        from ..drives import TorqueProfile
+        return TorqueProfile(self.t, self.torque)
+
+    def sample(self) -> tuple[np.ndarray, dict]:
+        """The optimiser's own trajectory at every RK4 step: (t [s], {load: values})."""
+        ts, ys = [0.0], {n: [] for n in LOADS}
+        k0 = 0
+        first = _loads(self.p, self.X[0], MODE[self.phases[0]])[0]
+        for n in LOADS:
+            ys[n].append(float(first[n]))
+        t0 = 0.0
+        for ph, n_i, d in zip(self.phases, self.counts, self.durations):
+            mode = MODE[ph]
+            f = _augmented(self.p, mode)
+            h = d / (n_i * self.M)
+            for k in range(k0, k0 + n_i):
+                x = ca.DM(self.X[k])
+                for j, xs in enumerate(rk4_steps(f, x, self.rate[k], h, self.M)):
+                    xs = np.array(xs).ravel()
+                    loads, _ = _loads(self.p, xs, mode)
+                    ts.append(t0 + (k - k0) * d / n_i + (j + 1) * h)
+                    for nm in LOADS:
+                        ys[nm].append(float(loads[nm]))
+            k0 += n_i
+            t0 += d
+        return np.array(ts), {n: np.array(v) for n, v in ys.items()}
+
+    def planned_overload(self) -> dict:
+        _, y = self.sample()
+        ss = self.p.steady
+        return {n: float(np.max(y[n]) / ss[n]) for n in LOADS}
+
+
+def _augmented(p, mode):
+    def f(x, rate):
+        return ca.vertcat(rhs(p, x[:6], x[6], mode), rate)
+    return f
+
+
+class PhasedTranscription:
+    """The multi-phase NLP of one problem (numbers baked in: it serves one problem and T)."""
+
+    def __init__(self, p: Parameters, st: StartSettings, T: float, phases: tuple, compiled: bool = False):
+        self.p, self.st, self.T, self.phases = p, st, T, phases
+        self.counts = tuple(max(10, int(round(PHASE_SHARE[ph] * st.N))) for ph in phases)
+        n_int = sum(self.counts)
+        self.n_nodes = n_int + 1
+        self.nX = NX * self.n_nodes
+        self.i_U, self.i_T = self.nX, self.nX + n_int
+        self.nw = self.i_T + len(phases) + 1
+        ss = p.steady
+        self.D = scales(p, T)
+        self.rate_scale = ss["drive_torque_Nm"] / T
+        self.ss = ss
+        blocks, lbg, ubg = [], [], []
+        k0 = 0
+        for i, (ph, n_i) in enumerate(zip(phases, self.counts)):
+            phi, lb, ub = self._interval(ph, n_i)
+            ks = np.arange(k0, k0 + n_i)
+            idx = np.vstack([NX * ks + j for j in range(NX)] + [NX * (ks + 1) + j for j in range(NX)]
+                            + [self.i_U + ks, np.full(n_i, self.i_T + i), np.full(n_i, self.nw - 1)])
+            blocks.append(Block(phi, idx))
+            lbg.append(np.tile(lb, n_i)), ubg.append(np.tile(ub, n_i))
+            k0 += n_i
+            if ph != "acceleration":  # the phase ends on its switching surface
+                v = ca.SX.sym("v", NX)
+                x = self.D * v
+                if ph == "take_up":
+                    g = (x[0] * p.r - x[2] / math.cos(p.alpha)) / max(p.slack, 1e-3)
+                else:
+                    loads, _ = _loads(p, x, MODE[ph])
+                    g = (loads["rope_tension_N"] / math.cos(p.alpha) - breakaway_force(p)) / ss["rope_tension_N"]
+                blocks.append(Block(ca.Function(f"end_{ph}", [v, ca.SX.sym("p", 1)], [g]),
+                                    np.array([[NX * k0 + j] for j in range(NX)])))
+                lbg.append([0.0]), ubg.append([0.0])
+        v = ca.SX.sym("v", len(phases))
+        blocks.append(Block(ca.Function("durations", [v, ca.SX.sym("p", 1)], [ca.sum1(v) - 1.0]),
+                            np.arange(self.i_T, self.i_T + len(phases))[:, None]))
+        lbg.append([0.0]), ubg.append([0.0])
+        w, pp = ca.SX.sym("w", self.nw), ca.SX.sym("p", 1)
+        U = w[self.i_U:self.i_T]
+        f_fun = ca.Function("f", [w, pp], [w[-1] + REG * ca.sumsqr(U) / n_int])
+        nlp, derivs = structured_nlp(self.nw, ca.MX.sym("p", 1), blocks, f_fun, "softstart_phases",
+                                     compile_blocks=compiled)
+        self.lbg, self.ubg = np.concatenate([np.asarray(a, float) for a in lbg]), \
+            np.concatenate([np.asarray(a, float) for a in ubg])
+        self.solver = ca.nlpsol("softstart_phases", "ipopt", nlp, dict(IPOPT_OPTIONS, **derivs))
+
+    def _interval(self, ph, n_i):
+        """(block function, lower and upper bounds of its outputs) of one interval of phase ``ph``."""
+        p, st, D, ss, M = self.p, self.st, self.D, self.ss, self.st.M
+        mode = MODE[ph]
+        xk, xn, u, z, Ti = (ca.SX.sym("xk", NX), ca.SX.sym("xn", NX), ca.SX.sym("u"), ca.SX.sym("z"),
+                            ca.SX.sym("Ti"))
+        h = Ti * self.T / (n_i * M)
+        steps = rk4_steps(_augmented(p, mode), D * xk, u * self.rate_scale, h, M)
+        g, lb, ub = [xn - steps[-1] / D], [np.zeros(NX)], [np.zeros(NX)]
+        weighted = [n for n in LOADS if st.weights.get(n, 0) > 0]
+        for x in steps[:-1] + [D * xn]:
+            loads, delta = _loads(p, x, mode)
+            char = p.motor_drum_torque(x[3])
+            terms = [(char - x[6]) / ss["drive_torque_Nm"], x[3] / D[3]]
+            if ph == "take_up":
+                terms.append(-delta / max(p.slack, 1e-3))
+            else:
+                terms.append(loads["rope_tension_N"] / ss["rope_tension_N"])
+            if ph == "tensioning":
+                terms.append((breakaway_force(p) - loads["rope_tension_N"] / math.cos(p.alpha)) / ss["rope_tension_N"])
+            if ph == "acceleration":
+                terms.append(x[5] / ss["log_speed_m_s"])
+            n_lead = len(terms)
+            terms += [z - st.weights[n] * loads[n] / ss[n] for n in weighted]
+            caps = [n for n in LOADS if n in st.caps]
+            terms += [loads[n] / ss[n] for n in caps]
+            g.append(ca.vertcat(*terms))
+            lb.append(np.concatenate([np.zeros(n_lead + len(weighted)), np.full(len(caps), -np.inf)]))
+            ub.append(np.concatenate([np.full(n_lead + len(weighted), np.inf),
+                                      [st.caps[n] * (1 - CAP_MARGIN) for n in caps]]))
+        v = ca.vertcat(xk, xn, u, Ti, z)
+        return (ca.Function(f"phase_{ph}", [v, ca.SX.sym("p", 1)], [ca.vertcat(*g)]),
+                np.concatenate(lb), np.concatenate(ub))
+
+    def bounds(self):
+        p, st, D, ss = self.p, self.st, self.D, self.ss
+        lbX = np.full((self.n_nodes, NX), -np.inf)
+        ubX = np.full((self.n_nodes, NX), np.inf)
+        lbX[:, 6] = st.torque_min
+        x0 = np.array(p.initial_state() + [p.r * p.S_initial])
+        lbX[0] = ubX[0] = x0
+        for i, v in {3: ss["drum_speed_rad_s"], 1: ss["boom_deflection_m"], 4: 0.0, 5: ss["log_speed_m_s"],
+                     6: ss["drive_torque_Nm"]}.items():
+            lbX[-1, i] = ubX[-1, i] = v
+        r = st.torque_rate_max / self.rate_scale
+        n_int = self.n_nodes - 1
+        lbx = np.concatenate([(lbX / D).ravel(), np.full(n_int, -r), np.full(len(self.phases), MIN_SHARE), [0.0]])
+        ubx = np.concatenate([(ubX / D).ravel(), np.full(n_int, r), np.ones(len(self.phases)), [np.inf]])
+        return lbx, ubx
+
+    def guess(self, tr, ends=None) -> np.ndarray:
+        """Nodes from a simulated start ``tr`` (a HybridTrajectory); the phase ends [s] are ``ends``, or its
+        switching times."""
+        T = self.T
+        if ends is None:
+            ends, sw = [], tr.switching()
+            for ph in self.phases[:-1]:
+                e = sw["first_taut_s"] if ph == "take_up" else sw["breakaway_s"]
+                ends.append(e if e is not None and 0 < e < T else None)
+        default = np.cumsum([PHASE_SHARE[ph] for ph in self.phases])
+        default = default / default[-1] * T
+        ends = [e if e is not None else d for e, d in zip(ends, default[:-1])]
+        ends = list(np.maximum.accumulate(np.clip(ends, 0.02 * T, 0.9 * T))) + [T]
+        durations = np.diff([0.0] + ends)
+        durations = np.maximum(durations, MIN_SHARE * T * 2)
+        durations *= T / durations.sum()
+        t = [0.0]
+        for n, d in zip(self.counts, durations):
+            t += list(t[-1] + d * np.arange(1, n + 1) / n)
+        t = np.array(t)
+        X = np.column_stack([np.interp(t, tr.t, tr.Q[:, j]) for j in range(6)]
+                            + [np.interp(t, tr.t, tr["drive_torque_Nm"])])
+        ss = self.ss
+        X[-1, 3], X[-1, 5], X[-1, 6] = ss["drum_speed_rad_s"], ss["log_speed_m_s"], ss["drive_torque_Nm"]
+        U = np.diff(X[:, 6]) / np.diff(t)
+        z = max(1.0, max(tr.overload(n) for n in LOADS if self.st.weights.get(n, 0) > 0))
+        r = self.st.torque_rate_max
+        return np.concatenate([(X / self.D).ravel(), np.clip(U, -r, r) / self.rate_scale, durations / T, [z]])
+
+    def solve(self, x0) -> PhasedStart:
+        from . import INFEASIBLE, SolverFailed, StartInfeasible
+        lbx, ubx = self.bounds()
+        t0 = time.perf_counter()
+        sol = self.solver(x0=np.clip(x0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg, p=0.0)
+        seconds = time.perf_counter() - t0
+        stats = self.solver.stats()
+        status = stats["return_status"]
+        if status in INFEASIBLE:
+            raise StartInfeasible(f"Ipopt: {status}")
+        if not stats["success"]:
+            raise SolverFailed(f"Ipopt stopped with status {status} after {stats['iter_count']} iterations", status)
+        w = np.array(sol["x"]).ravel()
+        X = w[:self.nX].reshape(self.n_nodes, NX) * self.D
+        return PhasedStart(p=self.p, settings=self.st, phases=self.phases, counts=self.counts,
+                           durations=tuple(float(v) * self.T for v in w[self.i_T:self.i_T + len(self.phases)]),
+                           X=X, rate=w[self.i_U:self.i_T] * self.rate_scale, objective=float(w[-1]),
+                           status=status, iterations=int(stats["iter_count"]), solve_seconds=seconds, M=self.st.M)
+
+
+def lower_bound_acceleration(p: Parameters, T3: float) -> dict:
+    """The rope's lower bound over the acceleration phase of T3 [s], as an overload factor.
+
+    From the log's equation over the phase (at rest at breakaway, at v_ss at its end) the mean
+    of S is cos(alpha)*(F_res + m*v_ss/T3); and at breakaway S is already cos(alpha) times the
+    breakaway force. No peak lies below either.
+    """
+    ss = p.steady
+    mean = math.cos(p.alpha) * (p.F_res + p.m * ss["log_speed_m_s"] / T3) / ss["rope_tension_N"]
+    at_breakaway = math.cos(p.alpha) * breakaway_force(p) / ss["rope_tension_N"]
+    return {"mean_over_phase": mean, "at_breakaway": at_breakaway, "rope_tension_N": max(mean, at_breakaway)}
