@@ -194,6 +194,20 @@ def test_optimal_slack_start_near_the_acceleration_bound(slack):
     assert tr.overload("rope_tension_N") < 0.6 * base.overload("rope_tension_N")
 
 
+def test_shortest_slack_start_meets_its_caps(slack):
+    from softstart.studies.slack import optimise_phased
+    caps = {"rope_tension_N": 1.25, "boom_force_N": 1.25}
+    res = optimise_phased(slack.with_overrides({"start.objective": "shortest", "start.caps": caps}))
+    s = res.summary()
+    assert s["objective"] == "shortest" and s["start_time_s"] < slack.start.T
+    for n, cap in caps.items():
+        assert res.trajectory.overload(n) <= cap
+    assert s["start_time_s"] == pytest.approx(sum(q["duration_s"] for q in s["phases"]))
+    # and it is short: the min-max start of 90 % of it cannot keep rope and boom under the caps
+    shorter = optimise_phased(slack, T=0.9 * s["start_time_s"])
+    assert max(shorter.trajectory.overload(n) for n in caps) > 1.25
+
+
 def test_unilateral_optimum_matches_the_paper_optimum(unilateral):
     from softstart.studies.slack import optimise_phased
     paper = softstart.Problem.from_yaml(ROOT / "problems" / "paper.yaml")

@@ -12,7 +12,9 @@ Phases, in the order the initial state needs them (``phases_of``):
 
 Each phase is direct multiple shooting of the augmented state [q, M] with the
 torque rate piecewise constant on its own N_i intervals of M RK4 steps, the
-step T_i/(N_i*M) scaled by its duration variable. The durations sum to T. Path
+step T_i/(N_i*M) scaled by its duration variable. The durations sum to T
+(min-max), or their sum is minimised under the caps (``start.objective:
+shortest``, T then the scale and first guess). Path
 constraints at every RK4 step: the motor envelope, a drum that never runs
 backwards, the phase's own (a slack rope, a tension that never pushes, a log
 that is held, a log that does not slide back), the min-max epigraph and the
@@ -34,6 +36,7 @@ from ..parameters import Parameters
 from ..settings import StartSettings
 from ..simulation import LOADS
 from .blocks import Block, structured_nlp
+from . import MAX_START_S
 from .transcription import CAP_MARGIN, IPOPT_OPTIONS, NX, REG, rk4_steps, scales
 
 MODE = {"take_up": ("slack", "stuck"), "tensioning": ("taut", "stuck"), "acceleration": ("taut", "forward")}
@@ -181,13 +184,18 @@ class PhasedTranscription:
                 blocks.append(Block(ca.Function(f"end_{ph}", [v, ca.SX.sym("p", 1)], [g]),
                                     np.array([[NX * k0 + j] for j in range(NX)])))
                 lbg.append([0.0]), ubg.append([0.0])
-        v = ca.SX.sym("v", len(phases))
-        blocks.append(Block(ca.Function("durations", [v, ca.SX.sym("p", 1)], [ca.sum1(v) - 1.0]),
-                            np.arange(self.i_T, self.i_T + len(phases))[:, None]))
-        lbg.append([0.0]), ubg.append([0.0])
+        self.shortest = st.objective == "shortest"
         w, pp = ca.SX.sym("w", self.nw), ca.SX.sym("p", 1)
         U = w[self.i_U:self.i_T]
-        f_fun = ca.Function("f", [w, pp], [w[-1] + REG * ca.sumsqr(U) / n_int])
+        if self.shortest:  # the total duration (in units of T) is the objective
+            f_fun = ca.Function("f", [w, pp], [ca.sum1(w[self.i_T:self.i_T + len(phases)])
+                                               + REG * ca.sumsqr(U) / n_int])
+        else:  # the durations sum to T; the min-max overload z is the objective
+            v = ca.SX.sym("v", len(phases))
+            blocks.append(Block(ca.Function("durations", [v, ca.SX.sym("p", 1)], [ca.sum1(v) - 1.0]),
+                                np.arange(self.i_T, self.i_T + len(phases))[:, None]))
+            lbg.append([0.0]), ubg.append([0.0])
+            f_fun = ca.Function("f", [w, pp], [w[-1] + REG * ca.sumsqr(U) / n_int])
         nlp, derivs = structured_nlp(self.nw, ca.MX.sym("p", 1), blocks, f_fun, "softstart_phases",
                                      compile_blocks=compiled)
         self.lbg, self.ubg = np.concatenate([np.asarray(a, float) for a in lbg]), \
@@ -203,7 +211,7 @@ class PhasedTranscription:
         h = Ti * self.T / (n_i * M)
         steps = rk4_steps(_augmented(p, mode), D * xk, u * self.rate_scale, h, M)
         g, lb, ub = [xn - steps[-1] / D], [np.zeros(NX)], [np.zeros(NX)]
-        weighted = [n for n in LOADS if st.weights.get(n, 0) > 0]
+        weighted = [] if st.objective == "shortest" else [n for n in LOADS if st.weights.get(n, 0) > 0]
         for x in steps[:-1] + [D * xn]:
             loads, delta = _loads(p, x, mode)
             char = p.motor_drum_torque(x[3])
@@ -240,8 +248,9 @@ class PhasedTranscription:
             lbX[-1, i] = ubX[-1, i] = v
         r = st.torque_rate_max / self.rate_scale
         n_int = self.n_nodes - 1
+        top = MAX_START_S / self.T if self.shortest else 1.0
         lbx = np.concatenate([(lbX / D).ravel(), np.full(n_int, -r), np.full(len(self.phases), MIN_SHARE), [0.0]])
-        ubx = np.concatenate([(ubX / D).ravel(), np.full(n_int, r), np.ones(len(self.phases)), [np.inf]])
+        ubx = np.concatenate([(ubX / D).ravel(), np.full(n_int, r), np.full(len(self.phases), top), [np.inf]])
         return lbx, ubx
 
     def guess(self, tr, ends=None) -> np.ndarray:

@@ -47,7 +47,8 @@ class PhasedResult:
         sw = block["switching"]
         ends = dict(zip(sol.phases, sol.phase_ends))
         block.update({
-            "drive": "optimal multi-phase torque profile (min-max), then motor characteristic",
+            "drive": f"optimal multi-phase torque profile ({sol.settings.objective}), then motor characteristic",
+            "objective": sol.settings.objective,
             "start_time_s": sol.T,
             "phases": [{"phase": ph, "duration_s": d, "end_s": e, "intervals": n}
                        for ph, d, e, n in zip(sol.phases, sol.durations, sol.phase_ends, sol.counts)],
