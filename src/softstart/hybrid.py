@@ -30,14 +30,13 @@ from .drives.base import NUMPY
 from .parameters import Parameters
 from .simulation import IntegrationFailed, SimulationSettings, Simulator, Trajectory
 
-ROPE, LOG = ("taut", "slack"), ("stuck", "forward", "backward")
 MAX_EVENTS = 2000
 CHUNK = 50  # output samples integrated in one mode before its guards are checked
 ROOT_TOL = 1e-12  # [s] width of the final bracket of a switching time
 POWER = ("motor_work_J", "rope_dissipation_J", "resistance_work_J", "boom_input_work_J", "boom_dissipation_J")
 
 
-def _loads(p: Parameters, q, rope: str, np_=ca):
+def _loads(p: Parameters, q, rope: str):
     """(S, boom load c*delta*cos(theta)) [N] in a rope mode."""
     ca_ = math.cos(p.alpha)
     delta, delta_dot = q[0] * p.r - q[2] / ca_, q[3] * p.r - q[5] / ca_

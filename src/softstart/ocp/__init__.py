@@ -155,6 +155,20 @@ def _guess(p: Parameters, s: Structure, D, rate_scale, T_ref, warm: OptimalStart
     return np.concatenate([(X / D[:, None]).ravel(order="F"), U / rate_scale, [z]])
 
 
+def ipopt(solver, **args):
+    """(solution, stats, seconds) of one Ipopt call; ``StartInfeasible`` or ``SolverFailed`` if it has none."""
+    t0 = time.perf_counter()
+    sol = solver(**args)
+    seconds = time.perf_counter() - t0
+    stats = solver.stats()
+    status = stats["return_status"]
+    if status in INFEASIBLE:
+        raise StartInfeasible(f"Ipopt: {status}")
+    if not stats["success"]:
+        raise SolverFailed(f"Ipopt stopped with status {status} after {stats['iter_count']} iterations", status)
+    return sol, stats, seconds
+
+
 def solve(p: Parameters, st: StartSettings, T: float | None = None, knots=None,
           warm: OptimalStart | None = None, compiled: bool = False) -> OptimalStart:
     """Solve for duration ``T`` [s] (min-max), or the shortest ``T`` (objective 'shortest').
@@ -185,15 +199,8 @@ def solve(p: Parameters, st: StartSettings, T: float | None = None, knots=None,
     else:
         solver = tr.cold
         args["x0"] = _guess(p, s, D, rate_scale, T_ref, warm)
-    t0 = time.perf_counter()
-    sol = solver(**args)
-    seconds = time.perf_counter() - t0
-    stats = solver.stats()
+    sol, stats, seconds = ipopt(solver, **args)
     status = stats["return_status"]
-    if status in INFEASIBLE:
-        raise StartInfeasible(f"Ipopt: {status}")
-    if not stats["success"]:
-        raise SolverFailed(f"Ipopt stopped with status {status} after {stats['iter_count']} iterations", status)
     w = np.array(sol["x"]).ravel()
     nX = NX * s.n_nodes
     X = w[:nX].reshape(s.n_nodes, NX) * D

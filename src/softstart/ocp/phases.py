@@ -25,7 +25,6 @@ verification by ``hybrid.HybridSimulator`` integrates the same equations.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -283,17 +282,11 @@ class PhasedTranscription:
         return np.concatenate([(X / self.D).ravel(), np.clip(U, -r, r) / self.rate_scale, durations / T, [z]])
 
     def solve(self, x0) -> PhasedStart:
-        from . import INFEASIBLE, SolverFailed, StartInfeasible
+        from . import ipopt
         lbx, ubx = self.bounds()
-        t0 = time.perf_counter()
-        sol = self.solver(x0=np.clip(x0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg, p=0.0)
-        seconds = time.perf_counter() - t0
-        stats = self.solver.stats()
+        sol, stats, seconds = ipopt(self.solver, x0=np.clip(x0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=self.lbg,
+                                    ubg=self.ubg, p=0.0)
         status = stats["return_status"]
-        if status in INFEASIBLE:
-            raise StartInfeasible(f"Ipopt: {status}")
-        if not stats["success"]:
-            raise SolverFailed(f"Ipopt stopped with status {status} after {stats['iter_count']} iterations", status)
         w = np.array(sol["x"]).ravel()
         X = w[:self.nX].reshape(self.n_nodes, NX) * self.D
         return PhasedStart(p=self.p, settings=self.st, phases=self.phases, counts=self.counts,

@@ -120,7 +120,7 @@ def solve_robust(ps: list[Parameters], weights: list[float], st: StartSettings, 
     ``rates`` [N*m/s], one per interval: the initial guess of the shared torque rate (the nominal
     optimum's); each scenario's nodes start from its own roll-out of them, or from ``X_guess``.
     """
-    from . import INFEASIBLE, SolverFailed, StartInfeasible
+    from . import ipopt
     t0 = time.perf_counter()
     s = robust_structure(ps, st, T, compiled)
     tr = cached_transcription(s)
@@ -145,15 +145,8 @@ def solve_robust(ps: list[Parameters], weights: list[float], st: StartSettings, 
     lbg, ubg = tr.g_bounds(st.caps)
     P_all = np.concatenate(Ps)
     build = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    sol = tr.cold(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=P_all)
-    seconds = time.perf_counter() - t0
-    stats = tr.cold.stats()
+    sol, stats, seconds = ipopt(tr.cold, x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=P_all)
     status = stats["return_status"]
-    if status in INFEASIBLE:
-        raise StartInfeasible(f"Ipopt: {status}")
-    if not stats["success"]:
-        raise SolverFailed(f"Ipopt stopped with status {status} after {stats['iter_count']} iterations", status)
     w = np.array(sol["x"]).ravel()
     n1 = NX * s.n_nodes
     U = w[s.n_states:s.n_states + s.N] * rate_scale

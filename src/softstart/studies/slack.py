@@ -19,10 +19,10 @@ from ..ocp.phases import PhasedTranscription, lower_bound_acceleration, phases_o
 from ..plots import overlay_figures, save
 from ..reports import csv_text, problem_block, profile_csv, timeseries_csv, to_json
 from ..simulation import LOADS, IntegrationFailed, simulate
+from .robust import SHORT
 from .run import KEEP, SimulationResult, simulate_law
 
 GUESS_ENDS = {3: (0.1, 0.35), 2: (0.3,), 1: ()}  # phase ends of the initial guess, shares of T
-SHORT = {"rope_tension_N": "rope", "boom_force_N": "boom", "drive_torque_Nm": "torque"}
 
 
 @dataclass(frozen=True)
