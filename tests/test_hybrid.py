@@ -214,3 +214,18 @@ def test_unilateral_optimum_matches_the_paper_optimum(unilateral):
     a = optimise_phased(unilateral).trajectory.overload("rope_tension_N")
     b = paper.optimise().trajectory.overload("rope_tension_N")
     assert a == pytest.approx(b, rel=1e-3)  # the paper's optimum never slackens the rope
+
+
+def test_slack_exports_are_played_back_or_withheld():
+    """Every controller table of the committed slack start is either written with its played-back overloads,
+    or withheld with the reason (a table that drives the drum backwards is not exported)."""
+    import json
+    folder = ROOT / "results" / "slack_start"
+    exports = json.loads((folder / "summary.json").read_text())["exports"]
+    assert set(exports) == {"profile_table_11", "profile_table_32", "profile_table_st"}
+    for name, block in exports.items():
+        written = (folder / ("profile_table.st" if name.endswith("_st") else f"{name}.csv")).exists()
+        if "playback_failed" in block:
+            assert block["file"] is None and not written and "overload" not in block
+        else:
+            assert written and block["overload"]["rope_tension_N"] >= 1.0

@@ -90,6 +90,10 @@ def cmd_run_slack(problem, out: Path) -> None:
         f"{q['phase']} {q['duration_s']:.4g} s" for q in o["phases"]) + f": overload {_overloads(o)} (verified); "
           f"gap to the acceleration phase's lower bound {o['gap_percent']['rope_tension_N']:+.2f}% (rope); Ipopt "
           f"{o['solver']['status']}, {o['solver']['iterations']} iterations")
+    for name, block in result.exports().items():
+        if "playback_failed" in block:
+            print(f"softstart: WARNING: {name} ({block['points']} points) not exported: its playback failed: "
+                  f"{block['playback_failed']}", file=sys.stderr)
     print(f"timings: optimal start {result.timings()['optimal']['solve_s']:.3f} s Ipopt")
 
 

@@ -74,14 +74,14 @@ def shortest_bound(p: Parameters, caps: dict) -> float:
     return T
 
 
-def select_knots(torque: np.ndarray, K: int) -> tuple[int, ...]:
+def select_knots(torque: np.ndarray, K: int, forced=()) -> tuple[int, ...]:
     """K node indices whose piecewise-linear interpolation follows ``torque`` best.
 
-    Greedy, as Douglas-Peucker: start with both ends, add the node farthest
-    from the current interpolation until K are chosen.
+    Greedy, as Douglas-Peucker: start with both ends (and the ``forced`` nodes), add
+    the node farthest from the current interpolation until K are chosen.
     """
     idx = np.arange(torque.size)
-    chosen = [0, torque.size - 1]
+    chosen = sorted({0, torque.size - 1} | {int(k) for k in forced})
     while len(chosen) < min(K, torque.size):
         dev = np.abs(torque - np.interp(idx, chosen, torque[chosen]))
         dev[chosen] = -1.0

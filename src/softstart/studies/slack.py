@@ -12,12 +12,13 @@ import numpy as np
 
 from .. import __version__, ocp
 from ..atomic import atomic_dir
-from ..drives import make_law
+from ..drives import TorqueProfile, make_law
+from ..exports import TABLE_POINTS, structured_text
 from ..errors import Infeasible, NumericalFailure
 from ..modes import modes
 from ..ocp.phases import PhasedTranscription, lower_bound_acceleration, phases_of
 from ..plots import overlay_figures, save
-from ..reports import csv_text, problem_block, profile_csv, timeseries_csv, to_json
+from ..reports import breakpoints_csv, csv_text, problem_block, profile_csv, timeseries_csv, to_json
 from ..simulation import LOADS, IntegrationFailed, simulate
 from .robust import SHORT
 from .run import KEEP, SimulationResult, simulate_law
@@ -105,6 +106,30 @@ def optimise_phased(problem, T: float | None = None) -> PhasedResult:
     return PhasedResult(problem, sol, tr, tuple(notes), False)
 
 
+def tables_of(problem, opt: PhasedResult) -> dict:
+    """{points: (times [s], torques [N*m], played-back HybridTrajectory)}: the optimal profile's breakpoint tables
+    for PLC blocks, the nodes where its torque bends most (``ocp.select_knots``), not re-optimised; and the
+    11-point table rounded to ms and N*m as ``profile_table.st`` holds it (key ``"st"``)."""
+    sol = opt.solution
+    st = ocp.verify_settings(sol.settings, sol.T)
+
+    def played(t, M):
+        try:
+            return simulate(problem.params, TorqueProfile(t, M), st)
+        except IntegrationFailed as e:  # a table that drives the drum backwards is not exported
+            return str(e)
+    out = {}
+    for k in TABLE_POINTS:
+        knots = list(ocp.select_knots(sol.torque, k, forced=np.cumsum(sol.counts)[:-1]))  # the phase ends too
+        t, M = sol.t[knots], sol.torque[knots]
+        out[k] = (t, M, played(t, M))
+    t, M, tr = out[TABLE_POINTS[0]]
+    t_r, M_r = np.rint(1e3 * t) / 1e3, np.rint(M)
+    out["st"] = (t_r, M_r, f"the {TABLE_POINTS[0]}-point table it rounds: {tr}" if isinstance(tr, str)
+                 else played(t_r, M_r))
+    return out
+
+
 @dataclass(frozen=True)
 class SlackRunResult:
     """What ``softstart run`` reports for a problem with the model options of issue 10."""
@@ -113,6 +138,23 @@ class SlackRunResult:
     baseline: SimulationResult
     optimal: PhasedResult
     rows: tuple             # (label, SimulationResult or PhasedResult) of the comparison
+    tables: dict            # ``tables_of``
+
+    def exports(self) -> dict:
+        """The ``"exports"`` block: each controller file and the overloads it plays back to (switching model)."""
+        out = {}
+        for k, (t, M, tr) in self.tables.items():
+            name = "profile_table_st" if k == "st" else f"profile_table_{k}"
+            block = {"file": "profile_table.st" if k == "st" else f"{name}.csv", "points": int(len(t)),
+                     "t_s": [float(v) for v in t], "drum_torque_Nm": [float(v) for v in M],
+                     "chosen": "the phase ends and the nodes of the optimal profile where its torque bends most, "
+                               "not re-optimised"}
+            if isinstance(tr, str):
+                block.update(file=None, playback_failed=tr)
+            else:
+                block["overload"] = {n: tr.overload(n) for n in LOADS}
+            out[name] = block
+        return out
 
     def table(self) -> dict:
         cols = {"start": [label for label, _ in self.rows]}
@@ -150,7 +192,8 @@ class SlackRunResult:
         return {"softstart_version": __version__, "problem": problem_block(self.problem),
                 "modes": modes(self.problem.params), "baseline": self.baseline.summary(),
                 "optimal": self.optimal.summary(),
-                "comparison": {label: {n: r.trajectory.overload(n) for n in LOADS} for label, r in self.rows}}
+                "comparison": {label: {n: r.trajectory.overload(n) for n in LOADS} for label, r in self.rows},
+                "exports": self.exports()}
 
     def timings(self) -> dict:
         return {"optimal": {"solve_s": self.optimal.solution.solve_seconds}}
@@ -164,6 +207,15 @@ class SlackRunResult:
                                              encoding="utf-8")
             (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(o.trajectory), encoding="utf-8")
             (tmp / "comparison.csv").write_text(csv_text(self.table()), encoding="utf-8")
+            for k in TABLE_POINTS:
+                t, M, tr = self.tables[k]
+                if not isinstance(tr, str):
+                    (tmp / f"profile_table_{k}.csv").write_text(breakpoints_csv(self.problem.params, t, M),
+                                                                encoding="utf-8")
+            t, M, tr = self.tables["st"]
+            if not isinstance(tr, str):
+                (tmp / "profile_table.st").write_text(structured_text(
+                    self.problem, "SOFTSTART", t, M, np.interp(t, tr.t, tr["drum_speed_rad_s"])), encoding="utf-8")
             (tmp / "comparison.md").write_text(self.markdown(), encoding="utf-8")
             lb = {"rope_tension_N": o.summary()["lower_bound_acceleration"]["rope_tension_N"]}
             gap = {"rope_tension_N": summary["optimal"]["gap_percent"]["rope_tension_N"]}
@@ -184,4 +236,4 @@ def run_slack(problem) -> SlackRunResult:
     if problem.params.slack > 0 or problem.params.f_static is not None:
         rows.append(("this problem's abrupt start", base))
     rows.append((f"optimal start of {opt.T:.4g} s", opt))
-    return SlackRunResult(problem, base, opt, tuple(rows))
+    return SlackRunResult(problem, base, opt, tuple(rows), tables_of(problem, opt))
