@@ -17,7 +17,7 @@ import numpy as np
 
 from . import model
 from .drives import DriveLaw
-from .parameters import Parameters
+from .parameters import Parameters, SymbolicParameters
 from .simulation import LOADS, SimulationSettings, Simulator, _cached, _vertex
 
 CHUNK = 100  # points per mapped call
@@ -39,8 +39,9 @@ class Batch:
         cuts = [0] + [int(np.argmin(np.abs(tg - tj))) for tj in self.law.discontinuities()
                       if tg[0] < tj < tg[-1]] + [tg.size - 1]
         t, q, u, P = sim._sym
-        M = self.law.torque(_sym_params(P), t, q, u)
-        loads = model.outputs(_sym_params(P), q, M)
+        ps = SymbolicParameters(P)
+        M = self.law.torque(ps, t, q, u)
+        loads = model.outputs(ps, q, M)
         out_fun = ca.Function("loads", [q, t, u, P], [ca.vertcat(*(loads[n] for n in LOADS))])
         dae = {"x": q, "t": t, "u": u, "p": P, "ode": sim._ode}
         segs = []
@@ -94,7 +95,7 @@ class Batch:
         m = len(ps)
         x = np.array([p.initial_state() for p in ps]).T
         P = np.array([p.vector() for p in ps]).T
-        best = [dict.fromkeys(LOADS, (-np.inf, None)) for _ in ps]
+        best = [dict.fromkeys(LOADS, -np.inf) for _ in ps]
         for g, seg, Ui, Uo, key in segs:
             F = seg if m == 1 else _cached(("batch_map", key, m, self.threads),
                                             lambda seg=seg: seg.map(m, "thread", self.threads))
@@ -106,12 +107,5 @@ class Batch:
                     y = Yk[j]
                     if not np.all(np.isfinite(y)):
                         raise RuntimeError("non-finite states")
-                    v = _vertex(g, y)[1]
-                    if v > best[k][name][0]:
-                        best[k][name] = (v, None)
-        return [{name: b[name][0] for name in LOADS} for b in best]
-
-
-def _sym_params(P):
-    from .parameters import SymbolicParameters
-    return SymbolicParameters(P)
+                    best[k][name] = max(best[k][name], _vertex(g, y)[1])
+        return best

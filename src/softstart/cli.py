@@ -9,8 +9,6 @@ traceback of a numerical failure instead.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import os
 import signal
 import sys
@@ -19,18 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .console import quiet_numerics
 from .errors import EXIT_BAD_INPUT, EXIT_SOLVER, Failure
 from .problem import ProblemError, load
 from .simulation import IntegrationFailed
-
-
-@contextlib.contextmanager
-def quiet_numerics():
-    """Keep CasADi's and CVODES's own console chatter out of the output; a failure
-    is reported in one line of ours instead."""
-    sink = io.StringIO()
-    with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
-        yield sink
 
 
 def _terminate(signum, frame):

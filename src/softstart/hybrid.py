@@ -25,6 +25,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from . import model
 from .drives import DriveLaw
 from .drives.base import NUMPY
 from .parameters import Parameters
@@ -36,19 +37,18 @@ ROOT_TOL = 1e-12  # [s] width of the final bracket of a switching time
 POWER = ("motor_work_J", "rope_dissipation_J", "resistance_work_J", "boom_input_work_J", "boom_dissipation_J")
 
 
-def _loads(p: Parameters, q, rope: str):
-    """(S, boom load c*delta*cos(theta)) [N] in a rope mode."""
-    ca_ = math.cos(p.alpha)
-    delta, delta_dot = q[0] * p.r - q[2] / ca_, q[3] * p.r - q[5] / ca_
+def rope_loads(p: Parameters, q, rope: str):
+    """(S, boom load c*delta*cos(theta) [N], delta [m], delta_dot [m/s]) in a rope mode."""
+    delta, delta_dot = model.stretch(p, q)
     if rope == "slack":
-        return 0 * delta, 0 * delta
-    return p.c * delta + p.b * delta_dot, p.c * delta * math.cos(p.theta)
+        return 0 * delta, 0 * delta, delta, delta_dot
+    return p.c * delta + p.b * delta_dot, p.c * delta * math.cos(p.theta), delta, delta_dot
 
 
 def rhs(p: Parameters, q, M, mode):
     """dq/dt in ``mode`` = (rope, log) for drum torque M [N*m]."""
     rope, log = mode
-    S, boom = _loads(p, q, rope)
+    S, boom, _, _ = rope_loads(p, q, rope)
     ca_ = math.cos(p.alpha)
     beta_dd = (M - S * p.r) / p.J
     u_dd = (boom - p.c_n * q[1] - p.b_n * q[4]) / p.m_n
@@ -65,9 +65,7 @@ def power(p: Parameters, q, M, mode):
     """Power terms [W] of the energy balance in ``mode``: the rope dissipates (S - c*delta+)*delta_dot, so that
     with its stored c*delta+^2/2 (delta+ = max(delta, 0)) the balance closes in every mode."""
     rope, log = mode
-    S, boom = _loads(p, q, rope)
-    ca_ = math.cos(p.alpha)
-    delta, delta_dot = q[0] * p.r - q[2] / ca_, q[3] * p.r - q[5] / ca_
+    S, boom, delta, delta_dot = rope_loads(p, q, rope)
     elastic = p.c * delta if rope == "taut" else p.c * ca.fmax(delta, 0)  # a slack rope still unloads its stretch
     moving = 0.0 if log == "stuck" else 1.0
     sign = -1.0 if log == "backward" else 1.0
@@ -78,16 +76,14 @@ def power(p: Parameters, q, M, mode):
 def guards(p: Parameters, q, mode):
     """Switching functions of ``mode``: a switch where one becomes positive, with its target."""
     rope, log = mode
-    S, _ = _loads(p, q, rope)
+    S, _, delta, _ = rope_loads(p, q, rope)
     ca_ = math.cos(p.alpha)
-    delta = q[0] * p.r - q[2] / ca_
     out = []
     if p.rope_model == "unilateral":
         if rope == "taut":
             out.append((-S, ("slack", log)))
         else:
-            S_t, _ = _loads(p, q, "taut")
-            out.append((ca.fmin(p.c * delta, S_t), ("taut", log)))
+            out.append((ca.fmin(p.c * delta, rope_loads(p, q, "taut")[0]), ("taut", log)))
     gravity = p.m * p.g * math.sin(p.lam)
     if log == "stuck":
         out.append((S / ca_ - p.F_static - gravity, (rope, "forward")))
@@ -118,15 +114,14 @@ class HybridSimulator(Simulator):
 
     def initial_mode(self, q0) -> tuple:
         p = self.p
-        S, _ = _loads(p, np.asarray(q0), "taut")
-        delta = q0[0] * p.r - q0[2] / math.cos(p.alpha)
+        S, _, delta, _ = rope_loads(p, np.asarray(q0), "taut")
         rope = "taut" if p.rope_model == "linear" or (delta > 0 and S > 0) else "slack"
         return rope, self._log_after_rest(q0, rope)
 
     def _log_after_rest(self, q, rope) -> str:
         """The log's mode when it is at rest in state ``q``: stuck while its static resistance holds it."""
         p = self.p
-        S, _ = _loads(p, np.asarray(q), rope)
+        S = rope_loads(p, np.asarray(q), rope)[0]
         pull = float(S) / math.cos(p.alpha) - p.m * p.g * math.sin(p.lam)
         if pull > p.F_static:
             return "forward"
@@ -181,26 +176,26 @@ class HybridSimulator(Simulator):
                 modes += [mode] * (tg.size - 1)
                 t, q = float(tg[-1]), Q[-1].copy()
                 continue
-            te, qe, we, target = self._locate(mode, tg[k - 1], tg[k], Q[k - 1], U[:, k - 1], W[k - 1], energy)
+            h, target = self._locate(mode, tg[k - 1], tg[k], Q[k - 1], U[:, k - 1])
+            te = tg[k - 1] + h
+            h = te - tg[k - 1]  # the step to the switch time as it is reported
             if k > 1:  # again up to the switch: CVODES's steps past it would leak the next mode into the samples
                 tg_e = np.concatenate([tg[:k], [te]])
                 Q[:k], W[:k] = (a[:k] for a in self._integrate_mode(mode, tg_e, U[:, :k + 1], q, energy, Ws[-1]))
-                if energy:
-                    we = W[k - 1] + self._work_over(mode, tg[k - 1], te - tg[k - 1], Q[k - 1], U[:, k - 1])
-                qe = self._at(mode, tg[k - 1], te - tg[k - 1], Q[k - 1], U[:, k - 1])
+            qe = self._at(mode, tg[k - 1], h, Q[k - 1], U[:, k - 1])
+            we = (W[k - 1] + self._work_over(mode, tg[k - 1], h, Q[k - 1], U[:, k - 1]) if energy
+                  else np.zeros(len(POWER)))
+            new = target
+            if target[1] == "stop":  # the log stops: it sticks if its static resistance holds it
+                qe[5] = 0.0
+                new = (target[0], self._log_after_rest(qe, target[0]))
             ts += list(tg[1:k]) + [te]
             Qs += list(Q[1:k]) + [qe]
             Ws += list(W[1:k]) + [we]
             modes += [mode] * k
-            new = target
-            if target[1] == "stop":
-                qe = qe.copy()
-                qe[5] = 0.0
-                new = (target[0], self._log_after_rest(qe, target[0]))
             events.append((te, mode, new))
             n_events += 1
-            mode, t, q = new, te, qe
-            Qs[-1] = qe.copy()
+            mode, t, q = new, te, qe.copy()
         tr = HybridTrajectory(self, np.array(ts), np.array(Qs), self.u_on(np.array(ts)), modes + [modes[-1]],
                               events, np.array(Ws) if energy else None)
         return tr
@@ -236,15 +231,13 @@ class HybridSimulator(Simulator):
         cols = np.flatnonzero((G[:, 1:] > 0).any(axis=0))
         return int(cols[0]) + 1 if cols.size else None
 
-    def _locate(self, mode, ta, tb, qa, ua, wa, energy):
-        """The earliest root of the guards in (ta, tb]: (time, state, work, target mode) there."""
+    def _locate(self, mode, ta, tb, qa, ua):
+        """The earliest root of the guards in (ta, tb]: (its step h from ta, the target mode)."""
         targets = self._mode(mode)[3]
 
-        def at(h):
-            return self._at(mode, ta, h, qa, ua)
-
         def g_all(h):
-            return self._guard_values(mode, np.array([ta + h]), at(h)[:, None].T, ua[:, None]).ravel()
+            return self._guard_values(mode, np.array([ta + h]), self._at(mode, ta, h, qa, ua)[:, None].T,
+                                      ua[:, None]).ravel()
 
         lo, hi = 0.0, tb - ta
         # the guard that switches first: regula falsi on the maximum of all guards (positive = switched)
@@ -267,10 +260,7 @@ class HybridSimulator(Simulator):
                 if side == -1:
                     f_hi *= 0.5
                 side = -1
-        qe = at(hi)
-        target = targets[int(np.argmax(g_all(hi)))]
-        we = wa + self._work_over(mode, ta, hi, qa, ua) if energy else np.zeros(len(POWER))
-        return ta + hi, qe, we, target
+        return hi, targets[int(np.argmax(g_all(hi)))]
 
     def _at(self, mode, ta, h, qa, ua):
         """The state at ta + h from qa at ta, in ``mode``."""
@@ -292,7 +282,6 @@ class HybridSimulator(Simulator):
 
     def outputs_in(self, t, Q, U, modes) -> dict:
         """Named outputs with the tension and boom load of each sample's mode."""
-        from . import model
         M = self.drive.torque(self.p, t, Q.T, U, NUMPY) * np.ones_like(t)
         y = {k: np.asarray(v, dtype=float) * np.ones_like(t) for k, v in model.outputs(self.p, Q.T, M).items()}
         slack = np.array([m[0] == "slack" for m in modes])
@@ -315,7 +304,7 @@ class HybridTrajectory(Trajectory):
         p = self.p
 
         def stored(q, mode):
-            delta = q[0] * p.r - q[2] / math.cos(p.alpha)
+            delta = model.stretch(p, q)[0]
             rope = 0.5 * p.c * (delta if p.rope_model == "linear" else max(delta, 0.0)) ** 2
             return {"chain_kinetic_J": 0.5 * p.J * q[3] ** 2 + 0.5 * p.m * q[5] ** 2,
                     "chain_potential_J": rope + p.m * p.g * math.sin(p.lam) * q[2],

@@ -231,11 +231,14 @@ def export_times(T: float, period: float) -> np.ndarray:
     return t if abs(t[-1] - T) < 1e-9 else np.append(t, T)
 
 
-def profile_csv(tr: Trajectory, T: float, period: float) -> str:
-    """``profile.csv`` from a verified trajectory, sampled every ``period`` over [0, T]."""
+def profile_csv(tr: Trajectory, T: float, period: float, hold_Nm: float | None = None) -> str:
+    """``profile.csv`` from a verified trajectory, sampled every ``period`` over [0, T]; with ``hold_Nm``
+    (the holding torque r*S_k0) also ``drum_torque_increment_Nm``, the torque over it."""
     t = export_times(T, period)
     cols = _profile_rows(tr.p, t, *(np.interp(t, tr.t, tr[n]) for n in
                                     ("drive_torque_Nm", "drum_speed_rad_s", "log_speed_m_s")))
+    if hold_Nm is not None:
+        cols["drum_torque_increment_Nm"] = cols["drum_torque_Nm"] - hold_Nm
     return csv_text(cols)
 
 

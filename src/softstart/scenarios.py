@@ -125,12 +125,12 @@ def parse_scenarios(file, raw, nominal, schema) -> tuple:
             raise ProblemError(file, f"{label or where}.{differ[0] if differ else keys[0]}",
                                "the problem's own value first (the first scenario is the nominal problem)",
                                case.get(differ[0]) if differ else None)
-        full = {k: case.get(k, _nominal_value(base, k)) for k in keys}
+        full = {k: case.get(k, nominal_value(base, k)) for k in keys}
         out.append(Scenario(values=tuple(full.items()), weight=w, problem=prob))
     return tuple(out)
 
 
-def _nominal_value(problem, key):
+def nominal_value(problem, key):
     """The nominal problem's value of a key path, as the parameters hold it."""
     from .parameters import SYMBOLS
     for attr, (_, path, _, _) in SYMBOLS.items():

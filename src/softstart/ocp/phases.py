@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..hybrid import rhs
+from ..hybrid import rhs, rope_loads
 from ..parameters import Parameters
 from ..settings import StartSettings
 from ..simulation import LOADS
@@ -62,10 +62,8 @@ def breakaway_force(p: Parameters) -> float:
 
 
 def _loads(p, x, mode):
-    """{load: value} at the augmented state x in a mode."""
-    ca_ = math.cos(p.alpha)
-    delta, delta_dot = x[0] * p.r - x[2] / ca_, x[3] * p.r - x[5] / ca_
-    S = 0 * delta if mode[0] == "slack" else p.c * delta + p.b * delta_dot
+    """({load: value}, stretch delta [m]) at the augmented state x (torque in x[6]) in a mode."""
+    S, _, delta, _ = rope_loads(p, x, mode[0])
     return {"drive_torque_Nm": x[6], "rope_tension_N": S, "boom_force_N": p.c_n * x[1]}, delta
 
 
@@ -85,6 +83,7 @@ class PhasedStart:
     iterations: int
     solve_seconds: float
     M: int
+    _planned: dict = field(default_factory=dict, repr=False, compare=False)  # planned_overload, once
 
     @property
     def T(self) -> float:
@@ -113,32 +112,33 @@ class PhasedStart:
 
     def sample(self) -> tuple[np.ndarray, dict]:
         """The optimiser's own trajectory at every RK4 step: (t [s], {load: values})."""
-        ts, ys = [0.0], {n: [] for n in LOADS}
-        k0 = 0
-        first = _loads(self.p, self.X[0], MODE[self.phases[0]])[0]
-        for n in LOADS:
-            ys[n].append(float(first[n]))
-        t0 = 0.0
+        ts, Xs = [np.zeros(1)], [self.X[:1]]
+        k0, t0 = 0, 0.0
         for ph, n_i, d in zip(self.phases, self.counts, self.durations):
-            mode = MODE[ph]
-            f = _augmented(self.p, mode)
+            x, r = ca.SX.sym("x", NX), ca.SX.sym("r")
             h = d / (n_i * self.M)
-            for k in range(k0, k0 + n_i):
-                x = ca.DM(self.X[k])
-                for j, xs in enumerate(rk4_steps(f, x, self.rate[k], h, self.M)):
-                    xs = np.array(xs).ravel()
-                    loads, _ = _loads(self.p, xs, mode)
-                    ts.append(t0 + (k - k0) * d / n_i + (j + 1) * h)
-                    for nm in LOADS:
-                        ys[nm].append(float(loads[nm]))
-            k0 += n_i
-            t0 += d
-        return np.array(ts), {n: np.array(v) for n, v in ys.items()}
+            steps = ca.Function("steps", [x, r], [ca.horzcat(*rk4_steps(_augmented(self.p, MODE[ph]), x, r, h,
+                                                                         self.M))]).map(n_i)
+            Xs.append(np.array(steps(self.X[k0:k0 + n_i].T, self.rate[None, k0:k0 + n_i])).T)
+            ts.append(t0 + h * np.arange(1, n_i * self.M + 1))
+            k0, t0 = k0 + n_i, t0 + d
+        modes = [MODE[self.phases[0]]] + [MODE[ph] for ph, n_i in zip(self.phases, self.counts)
+                                          for _ in range(n_i * self.M)]
+        X = np.vstack(Xs)
+        ys = {n: np.empty(X.shape[0]) for n in LOADS}
+        for i, (xi, mode) in enumerate(zip(X, modes)):
+            loads, _ = _loads(self.p, xi, mode)
+            for n in LOADS:
+                ys[n][i] = loads[n]
+        return np.concatenate(ts), ys
 
     def planned_overload(self) -> dict:
-        _, y = self.sample()
-        ss = self.p.steady
-        return {n: float(np.max(y[n]) / ss[n]) for n in LOADS}
+        """Overload factors of the optimiser's own trajectory at its RK4 steps (computed once)."""
+        if not self._planned:
+            _, y = self.sample()
+            ss = self.p.steady
+            self._planned.update({n: float(np.max(y[n]) / ss[n]) for n in LOADS})
+        return dict(self._planned)
 
 
 def _augmented(p, mode):

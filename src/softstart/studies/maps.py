@@ -23,7 +23,7 @@ from ..drives import make_law
 from ..errors import ProblemError
 from ..plots import new_figure, save
 from ..reports import csv_text, problem_block, to_json
-from ..scenarios import PHYSICAL
+from ..scenarios import PHYSICAL, nominal_value
 from ..simulation import LOADS
 from .robust import SHORT
 
@@ -116,7 +116,6 @@ class MapResult:
 
     def figures(self) -> dict:
         figs = {}
-        nominal = dict(self.problem.scenarios[0].values) if self.problem.scenarios else {}
         for name, loads in self.overload.items():
             fig, ax = new_figure((7, 5))
             worst = np.fmax(loads["rope_tension_N"], loads["boom_force_N"])
@@ -129,7 +128,7 @@ class MapResult:
                 ax.plot([s[self.x.key] for s in scs], [s[self.y.key] for s in scs], "s", mfc="none", mec="r",
                         label="scenarios")
             p = self.problem
-            ax.plot([_value(p, self.x.key, nominal)], [_value(p, self.y.key, nominal)], "r*", ms=12,
+            ax.plot([nominal_value(p, self.x.key)], [nominal_value(p, self.y.key)], "r*", ms=12,
                     label="nominal")
             ax.set_xlabel(self.x.key), ax.set_ylabel(self.y.key)
             ax.set_title(f"{name}: start of {self.T:g} s played on every point"), ax.legend(fontsize=7)
@@ -149,11 +148,6 @@ class MapResult:
                                                        "problem": problem_block(self.problem), "map": summary}),
                                               encoding="utf-8")
         return Path(folder)
-
-
-def _value(problem, key, nominal):
-    from ..scenarios import _nominal_value
-    return nominal.get(key, _nominal_value(problem, key))
 
 
 def settings(problem, T: float):

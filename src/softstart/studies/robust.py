@@ -119,16 +119,8 @@ class RobustResult:
     def profile_csv(self) -> str:
         """``profile.csv``: today's columns for the nominal log, plus ``drum_torque_increment_Nm``."""
         tr = self.trajectories[0]
-        text = profile_csv(tr, self.T, self.solution.starts[0].settings.export_period)
-        hold = tr.p.r * tr.p.S_initial
-        lines = text.splitlines()
-        head = lines[0].split(",")
-        i = head.index("drum_torque_Nm")
-        out = [lines[0] + ",drum_torque_increment_Nm"]
-        for line in lines[1:]:
-            cells = line.split(",")
-            out.append(line + "," + f"{float(cells[i]) - hold:.10g}")
-        return "\n".join(out) + "\n"
+        return profile_csv(tr, self.T, self.solution.starts[0].settings.export_period,
+                           hold_Nm=tr.p.r * tr.p.S_initial)
 
     def markdown(self) -> str:
         s = self.summary()

@@ -160,8 +160,9 @@ class SlackRunResult:
         cols = {"start": [label for label, _ in self.rows]}
         for n in LOADS:
             cols[f"{SHORT[n]}_overload"] = [r.trajectory.overload(n) for _, r in self.rows]
-        sw = [r.trajectory.summary().get("switching") for _, r in self.rows]
-        cols["min_rope_tension_N"] = [r.trajectory.summary()["min_rope_tension_N"] for _, r in self.rows]
+        blocks = [r.trajectory.summary() for _, r in self.rows]
+        sw = [b.get("switching") for b in blocks]
+        cols["min_rope_tension_N"] = [b["min_rope_tension_N"] for b in blocks]
         cols["first_taut_s"] = [s["first_taut_s"] if s else 0.0 for s in sw]
         cols["breakaway_s"] = [s["breakaway_s"] if s else np.nan for s in sw]
         return cols
@@ -217,7 +218,7 @@ class SlackRunResult:
                 (tmp / "profile_table.st").write_text(structured_text(
                     self.problem, "SOFTSTART", t, M, np.interp(t, tr.t, tr["drum_speed_rad_s"])), encoding="utf-8")
             (tmp / "comparison.md").write_text(self.markdown(), encoding="utf-8")
-            lb = {"rope_tension_N": o.summary()["lower_bound_acceleration"]["rope_tension_N"]}
+            lb = {"rope_tension_N": summary["optimal"]["lower_bound_acceleration"]["rope_tension_N"]}
             gap = {"rope_tension_N": summary["optimal"]["gap_percent"]["rope_tension_N"]}
             summary["optimal"]["figures"] = save(overlay_figures(
                 {label: r.trajectory for label, r in self.rows}, o.T, lb, gap, window=o.trajectory.t[-1]), tmp)

@@ -85,7 +85,7 @@ def _values(file, key, spec):
 
 def load_sweep(path) -> Sweep:
     """Read and validate a sweep file (``ProblemError`` naming the file and key on any fault)."""
-    from ..problem import Problem, read
+    from ..problem import SCHEMA, Problem, read
     path = Path(path)
     data = read(path)
     if not isinstance(data, dict):
@@ -127,9 +127,8 @@ def load_sweep(path) -> Sweep:
             raise ProblemError(path, "points", "a non-empty list of mappings of key paths to values", points)
         points = [{str(k): v for k, v in p.items()} for p in points]
     keys = tuple(dict.fromkeys(k for p in points for k in p))
-    for k in keys:  # the key paths themselves: one override on the base shows a bad path at once
+    for k in keys:  # the key paths themselves
         sec, _, name = k.partition(".")
-        from ..problem import SCHEMA
         if not (isinstance(SCHEMA.get(sec), dict) and name in SCHEMA[sec]):
             raise ProblemError(path, f"grid.{k}" if "grid" in data else f"points: {k}",
                                "a key path SECTION.KEY of the problem file", k)
@@ -140,7 +139,7 @@ def load_sweep(path) -> Sweep:
 
 def run_chunk(task: dict) -> list[dict]:
     """Rows of a chunk of points (plain data in, plain data out: what crosses process boundaries)."""
-    from ..cli import quiet_numerics
+    from ..console import quiet_numerics
     from ..problem import Problem
     base = Problem.from_dict(task["base"], task["base_source"])
     with quiet_numerics():
