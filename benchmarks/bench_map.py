@@ -67,20 +67,30 @@ def main() -> int:
     ps = [base.with_overrides({"log.m_kg": float(m), "log.f0": float(f)}).params
           for f in np.linspace(0.3, 0.9, 20) for m in np.linspace(300, 2500, 20)]
     s = settings(prob, law.T)
-    times = []
+    times, cpu = [], []
     for _ in range(3):
         clear_cache()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ours, errors = Batch(law, s).overloads(ps)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     assert errors == [None] * len(ps)
     t_ours = min(times)
+    clear_cache()
+    t0 = time.perf_counter()
+    Batch(law, s).overloads(ps[:1])
+    t_build = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    Batch(law, s, threads=1).overloads(ps)
+    t_one = time.perf_counter() - t0
     t0 = time.perf_counter()
     peer = [lsoda_overloads(p, law, s) for p in ps]
     t_peer = time.perf_counter() - t0
     diff = max(abs(ours[n][k] / peer[k][n] - 1.0) for k in range(len(ps)) for n in LOADS)
     print(f"400-point map (rtol {MAP_RTOL:g}): softstart {t_ours:.3f} s (best of 3, integrators built in the call), "
           f"scipy LSODA loop {t_peer:.3f} s: {t_peer / t_ours:.1f}x; largest overload difference {diff:.2e}")
+    print(f"per point {1e3 * min(cpu) / len(ps):.1f} ms of CPU over a {s.t_end:g}-s window; 2 threads against 1: "
+          f"{t_one / t_ours:.2f}x; integrators built (and one point) in {t_build:.3f} s")
     print(f"target {TARGET_S:g} s: {'met' if t_ours < TARGET_S else 'MISSED'}")
     return 0
 

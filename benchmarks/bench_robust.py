@@ -17,7 +17,7 @@ import numpy as np
 
 import softstart
 from softstart.batch import Batch
-from softstart.ocp.transcription import clear_cache as clear_nlps
+from softstart.ocp.transcription import cached_transcription, clear_cache as clear_nlps
 from softstart.simulation import clear_cache as clear_sims
 from softstart.studies.maps import settings
 from softstart.studies.robust import robust
@@ -36,13 +36,18 @@ def timed(fn):
 
 def main() -> int:
     prob = softstart.Problem.from_yaml(ROOT / "problems" / "paper_robust.yaml")
-    robust(prob)  # a first run fills the compiled-block cache on disk
+    t0 = time.perf_counter()
+    robust(prob)  # a first run fills the compiled-block cache on disk (if it is empty)
+    print(f"first run in this process (compiling the blocks unless cached on disk): {time.perf_counter() - t0:.2f} s")
     t_rob, res = min((timed(lambda: robust(prob)) for _ in range(3)), key=lambda r: r[0])
     t_nom, _ = min((timed(lambda: prob.optimise()) for _ in range(3)), key=lambda r: r[0])
     s = res.summary()
     print(f"9-scenario robust start end to end: {t_rob:.3f} s (best of 3; Ipopt {res.solution.solve_seconds:.3f} s, "
           f"{res.solution.iterations} iterations); nominal optimise {t_nom:.3f} s: {t_rob / t_nom:.1f}x the nominal")
     print(f"target {TARGET_S:g} s: {'met' if t_rob < TARGET_S else 'MISSED'}")
+    tr = cached_transcription(res.solution.structure)
+    per_it = res.solution.solve_seconds / max(1, res.solution.iterations)
+    print(f"robust NLP: {tr.nw} variables, {tr.ng} constraints; {1e3 * per_it:.0f} ms an Ipopt iteration")
     for n in CAPPED:
         w = s["worst_overload"]
         print(f"scenarios, worst {n}: robust {w['robust'][n]:.4f}, nominal optimal {w['optimal'][n]:.4f} "

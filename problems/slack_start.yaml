@@ -48,8 +48,8 @@ start:
     boom_force_N: 1.0
     drive_torque_Nm: 0.0
   torque_min_Nm: 0.0
-  torque_rate_max_Nm_s: 4.0e3  # full starting torque in 0.73 s: from a slack rope the tension must rise from 0,
-                              # not from holding, to the breakaway level; at the paper's 2000 N*m/s that rate binds
+  torque_rate_max_Nm_s: 4.0e3  # twice the paper's rate: from a slack rope the tension must rise from 0, not from
+                              # holding, past the breakaway level; at 2000 N*m/s that rate binds (bench_slack.py)
   settle_window_s: 3.0
   export_period_s: 0.01
   breakpoints: 8

@@ -207,3 +207,16 @@ def test_sweep_optimise_points(tmp_path):
     assert "infeasible" in tab["error"][1]
     res.write(tmp_path / "o")
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["failed_points"] == 1
+
+
+def test_sweep_bad_options_are_one_line_errors(tmp_path, capsys, monkeypatch):
+    import softstart.studies.sweep as sweep_mod
+    f = _sweep_file(tmp_path, "law: linear\ngrid:\n  log.m_kg: [600, 1280]\n")
+    out = tmp_path / "out"
+    assert main(["sweep", str(f), "--out", str(out), "--workers", "0"]) == 2
+    assert "--workers: expected a positive number" in capsys.readouterr().err and not out.exists()
+    monkeypatch.setattr(sweep_mod, "DASK_TIMEOUT_S", 1)
+    assert main(["sweep", str(f), "--out", str(out), "--dask", "tcp://127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "--dask: expected the address of a running Dask scheduler" in err[0]
+    assert not out.exists() and not journal_path(out).exists()

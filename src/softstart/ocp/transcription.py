@@ -55,10 +55,9 @@ WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.tol": 1e-6,
                 "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_slack_bound_frac": 1e-6,
                 "ipopt.warm_start_mult_bound_push": 1e-6}
 
-# a robust start (several scenarios): AMD ordering with quasi-dense row detection factors its KKT
-# systems about twice as fast as MUMPS's automatic choice; tol 1e-6 takes 42 iterations instead of
-# 61 for the paper's 9 scenarios, the objective within 2e-5 (relative) of tol 1e-8
-# (benchmarks/bench_robust.py)
+# a robust start (several scenarios): AMD ordering with quasi-dense row detection factored its KKT
+# systems fastest of MUMPS's orderings on the paper's 9 scenarios, and tol 1e-6 saves a third of the
+# iterations of tol 1e-8 for a relative change of the objective below 1e-4 (issue 9's closing note)
 ROBUST_OPTIONS = {"ipopt.mumps_pivot_order": 6, "ipopt.tol": 1e-6}
 
 # layout of the NLP parameter vector

@@ -44,6 +44,7 @@ FIGURES = {"simulate": ("rope_overload", "boom_overload", "torque_overload"),
            "optimise": ("rope_overload", "boom_overload", "torque_overload", "rope_gap_percent",
                         "start_time_s", "iterations")}
 SIM_CHUNK, MAX_POINTS = 50, 1_000_000
+DASK_TIMEOUT_S = 10  # [s] to reach a scheduler
 _LAWS: dict = {}  # the laws a worker process has made, by (base problem, law, T)
 
 
@@ -247,6 +248,16 @@ def _journal(path: Path) -> dict:
     return done
 
 
+def _client(address: str, source):
+    """A ``dask.distributed`` client of the scheduler at ``address``; ``ProblemError`` if none answers."""
+    from dask.distributed import Client
+    try:
+        return Client(address, timeout=DASK_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise ProblemError(source, "--dask", "the address of a running Dask scheduler, e.g. tcp://HOST:8786 (no "
+                           f"answer within {DASK_TIMEOUT_S} s: {type(e).__name__})", address) from None
+
+
 def run_sweep(sweep: Sweep, folder, workers: int = 2, dask: str | None = None, progress: bool = True) -> SweepResult:
     """Every point not yet in the journal, in parallel; the rows of all, in point order."""
     from tqdm import tqdm
@@ -259,6 +270,7 @@ def run_sweep(sweep: Sweep, folder, workers: int = 2, dask: str | None = None, p
     tasks = [{"base": sweep.base, "base_source": sweep.base_source, "study": sweep.study, "law": sweep.law,
               "T": sweep.T, "points": [(i, sweep.points[i]) for i in todo[a:a + size]]}
              for a in range(0, len(todo), size)]
+    client = _client(dask, sweep.source) if tasks and dask else None  # before anything is written
     bar = tqdm(total=len(todo), unit="point", disable=None if progress else True, desc="sweep")
     with jpath.open("a", encoding="utf-8") as journal:
         def record(rows):
@@ -268,9 +280,9 @@ def run_sweep(sweep: Sweep, folder, workers: int = 2, dask: str | None = None, p
                 journal.write(json.dumps({"key": keys[r["index"]], "row": r}) + "\n")
             journal.flush()
             bar.update(len(rows))
-        if tasks and dask:
-            from dask.distributed import Client, as_completed
-            with Client(dask) as client:
+        if client is not None:
+            from dask.distributed import as_completed
+            with client:
                 for fut in as_completed(client.map(run_chunk, tasks, pure=False)):
                     record(fut.result())
         elif tasks and workers > 1:
