@@ -44,8 +44,13 @@ def cmd_compare(problem, out: Path) -> None:
     with quiet_numerics():
         result = compare(problem)
     result.write(out)
+    for line in result.warnings():
+        print(f"softstart: WARNING: {line}", file=sys.stderr)
     for r in result.rows():
         ttc = "never within 30 s" if r["time_to_cap_s"] is None else f"{r['time_to_cap_s']:.4g} s to the caps"
+        if r["error"]:
+            print(f"{r['law']:12s} failed (see comparison.csv)  {ttc}")
+            continue
         print(f"{r['law']:12s} rope {r['rope_overload']:.4f}  boom {r['boom_overload']:.4f}  "
               f"torque {r['torque_overload']:.4f}  {ttc}")
     print(f"results in {out}")
@@ -93,7 +98,7 @@ def cmd_run(problem, out: Path) -> None:
     from .studies.run import run
     with quiet_numerics():
         result = run(problem)
-    for note in result.optimal.refinements:
+    for note in list(result.optimal.refinements) + result.warnings():
         print(f"softstart: WARNING: {note}", file=sys.stderr)
     result.write(out)
     o = result.optimal.summary()
@@ -102,8 +107,8 @@ def cmd_run(problem, out: Path) -> None:
           f"bound {o['gap_percent']['rope_tension_N']:+.2f}% (rope); Ipopt {o['solver']['status']}, "
           f"{o['solver']['iterations']} iterations")
     t = result.timings()
-    print(f"timings: optimal start {t['optimal']['build_s']:.3f} s build + {t['optimal']['solve_s']:.3f} s Ipopt; "
-          f"breakpoint table {t['breakpoints']['solve_s']:.3f} s Ipopt")
+    print(f"timings: optimal start {t['optimal']['build_s']:.3f} s build + {t['optimal']['solve_s']:.3f} s Ipopt"
+          + (f"; breakpoint table {t['breakpoints']['solve_s']:.3f} s Ipopt" if "breakpoints" in t else ""))
 
 
 def cmd_pareto(problem, out: Path) -> None:

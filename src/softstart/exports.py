@@ -19,9 +19,10 @@ INT_MAX = 32767                   # IEC 61131-3 INT: CHARCURVE's POINT holds INT
 LEVEL_STEPS, RAMP_STEPS = 12, 8   # the amplifier card's search grid, refined once around the best
 
 
-def structured_text(problem, name: str, t_s, torque_Nm, drum_speed_rad_s) -> str:
+def structured_text(problem, name: str, t_s, torque_Nm, drum_speed_rad_s, rate_after_Nm_s: float) -> str:
     """``profile_table.st``: the table as ``ARRAY[0..n-1] OF POINT`` literals (X in ms, Y in N*m, rounded to
-    INT as CHARCURVE needs), plus the characteristic share [0.1 %] and the pressure [kPa] with a displacement."""
+    INT as CHARCURVE needs), plus the characteristic share [0.1 %] and the pressure [kPa] with a displacement,
+    and the rate [N*m/s] at which the command goes on rising after the last point."""
     p = problem.params
     t_ms = np.rint(np.asarray(t_s) * 1e3).astype(int)
     M = np.asarray(torque_Nm)
@@ -33,11 +34,17 @@ def structured_text(problem, name: str, t_s, torque_Nm, drum_speed_rad_s) -> str
         pts = ", ".join(f"(X := {x}, Y := {int(round(y))})" for x, y in zip(t_ms, values))
         return [f"    (* {what} *)", f"    {var} : ARRAY[0..{n - 1}] OF POINT := [{pts}];"]
 
-    lines = [f"(* softstart: {n}-point start-up table of {problem.source}, start time {t_s[-1]:.6g} s, then the motor",
-             "   characteristic. For CODESYS CHARCURVE (Util): X = time since the start command [ms], INT;",
-             "   Y rounded to INT. Generated; do not edit by hand. *)",
+    rate = int(round(rate_after_Nm_s))
+    if rate > INT_MAX:
+        raise ValueError("the rate after the table does not fit an INT at 1 N*m/s")
+    lines = [f"(* softstart: {n}-point start-up table of {problem.source}, start time {t_s[-1]:.6g} s. After the last",
+             f"   point the setpoint goes on rising at {name}_RATE_AFTER (e.g. CODESYS RAMP_REAL, ASCEND per second)",
+             "   to full scale: the motor characteristic takes over where the setpoint meets it, without a jump.",
+             "   For CODESYS CHARCURVE (Util): X = time since the start command [ms], INT; Y rounded to INT.",
+             "   Generated; do not edit by hand. *)",
              "VAR_GLOBAL CONSTANT"]
     lines += array(f"{name}_TORQUE", M, "drum torque setpoint [N*m]")
+    lines += ["    (* rise of the setpoint after the last point [N*m/s] *)", f"    {name}_RATE_AFTER : INT := {rate};"]
     if p.motor_displacement_m3_rev:
         share = M / p.motor_drum_torque(np.asarray(drum_speed_rad_s))
         pressure = 2 * np.pi * M / (p.i_w * p.eta) / p.motor_displacement_m3_rev
@@ -67,6 +74,8 @@ def amplifier_settings(problem, T: float, run_law) -> dict:
     fine = [(cost(a, r)[0], a, r) for a in np.linspace(max(lo, best[1] - da), min(best[1] + da, 1 - 1e-3), 5)
             for r in np.linspace(max(dr / 4, best[2] - dr), min(best[2] + dr, T), 5)]
     value, level, ramp = min([best] + fine, key=lambda x: x[0])
+    if not np.isfinite(value):
+        raise ValueError("no level and ramp of the search grid simulates")
     _, tr = cost(level, ramp)
     return {"level_share": float(level), "ramp_ms": float(1e3 * ramp), "start_time_s": T,
             "overload": {n: tr.overload(n) for n in ("rope_tension_N", "boom_force_N", "drive_torque_Nm")},

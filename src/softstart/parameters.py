@@ -49,6 +49,15 @@ VECTOR = ("m", "f0", "g", "lam", "alpha", "c", "b", "theta", "m_n", "c_n", "b_n"
 DERIVED = ("K", "F0", "F_res", "S_st", "cos_alpha", "cos_theta", "char0", "char1", "char2")
 
 
+def forward(beta_dot):
+    """max(beta_dot, 0) for floats, numpy arrays and CasADi symbols: the speed the motor characteristic sees."""
+    if isinstance(beta_dot, (ca.SX, ca.MX, ca.DM)):
+        return ca.fmax(beta_dot, 0)
+    if isinstance(beta_dot, np.ndarray):
+        return np.maximum(beta_dot, 0.0)
+    return max(beta_dot, 0.0)
+
+
 class Physics:
     """Derived quantities, written once for floats, numpy arrays and CasADi symbols alike."""
 
@@ -98,11 +107,14 @@ class Physics:
         return -self.K * self.i_w ** 3 * self.eta
 
     def motor_drum_torque(self, beta_dot):
-        """Motor characteristic reduced to the drum, eqs. (14)-(15) [N*m].
+        """Motor characteristic reduced to the drum [N*m] at every drum speed ``beta_dot`` [rad/s].
 
-        Works on floats, numpy arrays and CasADi symbols; ``beta_dot`` in rad/s.
+        Eqs. (14)-(15) for beta_dot >= 0. Below zero speed the fit no longer holds: a motor the load drives
+        backwards pumps against its relief valve and holds its stall torque, so the characteristic is
+        continued flat at M(0) (continuous, with a kink in its slope). Works on floats, numpy arrays and
+        CasADi symbols.
         """
-        w = self.i_w * beta_dot
+        w = self.i_w * forward(beta_dot)
         return (self.M_p + (self.K * self.omega_0 - self.M_p / self.omega_0) * w
                 - self.K * w * w) * self.i_w * self.eta
 
@@ -225,8 +237,10 @@ class SymbolicParameters:
         self.S_initial = self.S_k0
 
     def motor_drum_torque(self, beta_dot):
-        """The motor characteristic at the drum [N*m], as a polynomial in beta_dot [rad/s]."""
-        return self.char0 + beta_dot * (self.char1 + beta_dot * self.char2)
+        """The motor characteristic at the drum [N*m], as a polynomial in beta_dot [rad/s], flat at M(0) below
+        zero speed (see ``Physics.motor_drum_torque``)."""
+        w = ca.fmax(beta_dot, 0)
+        return self.char0 + w * (self.char1 + w * self.char2)
 
 
 def boom_from_geometry(L: float, a: float, m_c: float, EI: float) -> tuple[float, float]:

@@ -232,13 +232,21 @@ def export_times(T: float, period: float) -> np.ndarray:
 
 
 def profile_csv(tr: Trajectory, T: float, period: float, hold_Nm: float | None = None) -> str:
-    """``profile.csv`` from a verified trajectory, sampled every ``period`` over [0, T]; with ``hold_Nm``
-    (the holding torque r*S_k0) also ``drum_torque_increment_Nm``, the torque over it."""
-    t = export_times(T, period)
-    cols = _profile_rows(tr.p, t, *(np.interp(t, tr.t, tr[n]) for n in
-                                    ("drive_torque_Nm", "drum_speed_rad_s", "log_speed_m_s")))
+    """``profile.csv`` of a verified trajectory of a torque profile, sampled every ``period`` over [0, T]:
+    ``drum_torque_Nm`` is the profile's *command* (what a controller plays), the speeds those of the
+    trajectory. With ``hold_Nm`` (the holding torque r*S_k0 of the log the trajectory is of) also
+    ``drum_torque_increment_Nm``, the command over it, and ``nominal_applied_drum_torque_Nm``, the torque that
+    log received, min(command, characteristic). The profile's own nodes are rows too, so that the
+    file, read linearly between its rows, is the command itself."""
+    law = tr.sim.drive
+    t = np.union1d(export_times(T, period), law.times[(law.times > 0) & (law.times < T)])
+    t = t[np.concatenate([[True], np.diff(t) > 1e-9])]
+    command = law.command(tr.p, t)
+    cols = _profile_rows(tr.p, t, command, *(np.interp(t, tr.t, tr[n]) for n in
+                                             ("drum_speed_rad_s", "log_speed_m_s")))
     if hold_Nm is not None:
-        cols["drum_torque_increment_Nm"] = cols["drum_torque_Nm"] - hold_Nm
+        cols["drum_torque_increment_Nm"] = command - hold_Nm
+        cols["nominal_applied_drum_torque_Nm"] = np.interp(t, tr.t, tr["drive_torque_Nm"])
     return csv_text(cols)
 
 
@@ -250,6 +258,7 @@ def breakpoints_csv(p: Parameters, t, torque) -> str:
 def comparison(summary: dict) -> str:
     """Markdown: overload factors before (abrupt start) and after (optimal, breakpoint table)."""
     b, o, k, r = summary["baseline"], summary["optimal"], summary.get("breakpoints"), summary.get("ramp")
+    k, r = (None if x is None or "error" in x else x for x in (k, r))  # a side part that failed: no column
     T = o["start_time_s"]
     lines = ["# Overload factors before and after", "",
              f"Start of T = {T:.4g} s ({o['objective']}); overload = verified peak over the exact steady "

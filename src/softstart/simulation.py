@@ -138,7 +138,7 @@ class Simulator:
     def _diagnose(self, tg, U_left, q0, chunk: int = 50) -> str:
         """Why CVODES gave up: integrate ``chunk`` samples at a time up to the failure, then sample by sample."""
         q = np.array(q0, dtype=float)
-        t_ok, slowest = tg[0], (np.inf, tg[0])
+        t_ok = tg[0]
         a = 0
         while a < tg.size - 1:
             b = min(a + chunk, tg.size - 1)
@@ -154,16 +154,9 @@ class Simulator:
                     break
                 chunk = 1  # close in on the failure
                 continue
-            i = int(np.argmin(Q[:, 3]))
-            slowest = min(slowest, (Q[i, 3], tg[a + i]))
             q, t_ok, a = Q[-1], tg[b], b
-        where = f"CVODES gave up after t = {t_ok:.4g} s"
-        if slowest[0] < 0:
-            return (f"the drum runs backwards (down to {slowest[0]:.3g} rad/s at t = {slowest[1]:.4g} s), where "
-                    f"the quadratic motor characteristic (eq. 14) no longer holds, and the states diverge; {where}; "
-                    "the drive cannot start this load (check drive.M_p_Nm, drive.eta, drive.r_m and the load)")
-        return (f"{where} with drum speed {q[3]:.4g} rad/s and log speed {q[5]:.4g} m/s; check the problem's "
-                "parameters and simulation tolerances")
+        return (f"CVODES gave up after t = {t_ok:.4g} s with drum speed {q[3]:.4g} rad/s and log speed "
+                f"{q[5]:.4g} m/s; check the problem's parameters and simulation tolerances")
 
     def _integrate(self, tg, U_left, Q, W) -> None:
         """One CVODES run over ``tg`` from ``Q[0]``, writing states (and work) in place."""
@@ -336,7 +329,19 @@ class Trajectory:
             # hold it) and a rope pushing (a real rope goes slack)
             "min_log_speed_after_start_m_s": float(np.min(self.y["log_speed_m_s"][1:])),
             "min_rope_tension_N": self.peak("rope_tension_N", sign=-1)[1],
+            # a drum the rope drives backwards: the motor holds its stall torque M(0) there
+            "min_drum_speed_rad_s": self.peak("drum_speed_rad_s", sign=-1)[1],
+            "drum_backwards_s": self.time_below("drum_speed_rad_s", 0.0),
         }
+
+    def time_below(self, name: str, level: float) -> float:
+        """Total time [s] during which ``name`` is below ``level``, crossings located linearly between samples."""
+        y, h = self.y[name] - level, np.diff(self.t)
+        a, b = y[:-1], y[1:]
+        cross = (a < 0) != (b < 0)
+        f = np.where(cross, a / np.where(cross, a - b, 1.0), 0.0)  # the zero's place in a crossing interval
+        inside = np.where(a < 0, f, 1.0 - f)
+        return float(h[(a < 0) & (b < 0)].sum() + (h * inside)[cross].sum())
 
     def energy_balance(self) -> dict[str, float]:
         """Energy terms [J] at the end of the window (needs ``run(energy=True)``)."""

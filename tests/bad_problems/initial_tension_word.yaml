@@ -14,12 +14,12 @@ site:
   lambda_rad: 0.0872    # terrain inclination lambda
 rope:
   alpha_rad: 0.109      # rope inclination alpha (printed as "beta = 0.109 rad")
-  c_N_per_m: 4.082e5    # rope stiffness c (or give E_k_Pa, d_m, L_k_m)
+  c_N_per_m: 4.082e+5    # rope stiffness c (or give E_k_Pa, d_m, L_k_m)
   b_N_s_per_m: 510      # rope damping b
 boom:
   theta_rad: 0.2617     # rope force angle to the boom's deflection direction theta
   m_n_kg: 364.5         # boom mass reduced to the guide pulley m_n (or L_m, a_m, m_c_kg, EI_N_m2)
-  c_n_N_per_m: 1.349e6  # boom stiffness reduced to the guide pulley c_n
+  c_n_N_per_m: 1.349e+6  # boom stiffness reduced to the guide pulley c_n
   b_n_N_s_per_m: 260    # boom damping b_n
 drive:
   J_kg_m2: 1.938        # drive inertia at the drum J
@@ -49,7 +49,7 @@ start:
     boom_force_N: 1.0
     drive_torque_Nm: 0.0
   torque_min_Nm: 0.0
-  torque_rate_max_Nm_s: 2.0e3  # about the full starting torque in 1.5 s: a typical valve ramp
+  torque_rate_max_Nm_s: 2.0e+3  # about the full starting torque in 1.5 s: a typical valve ramp
   settle_window_s: 3.0
   export_period_s: 0.01
   breakpoints: 8

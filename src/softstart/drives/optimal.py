@@ -22,7 +22,8 @@ def _breakpoints(problem, T):
     from ..studies.run import breakpoint_table, optimise
     problem = _minmax(problem)
     sol = breakpoint_table(problem, optimise(problem, T)).solution
-    return TorqueProfile(sol.t[list(sol.knots)], sol.torque[list(sol.knots)])
+    return TorqueProfile(sol.t[list(sol.knots)], sol.torque[list(sol.knots)],
+                         rate_after_Nm_s=sol.settings.torque_rate_max)
 
 
 register("optimal", _optimal, {}, "the verified min-max optimal torque profile of T, within the problem's caps",

@@ -108,7 +108,7 @@ class PhasedStart:
 
     def profile(self):
         from ..drives import TorqueProfile
-        return TorqueProfile(self.t, self.torque)
+        return TorqueProfile(self.t, self.torque, rate_after_Nm_s=self.settings.torque_rate_max)
 
     def sample(self) -> tuple[np.ndarray, dict]:
         """The optimiser's own trajectory at every RK4 step: (t [s], {load: values})."""

@@ -1,11 +1,13 @@
 """The robust start: one torque increment shared by every scenario, min-max of the worst weighted overload.
 
 Each scenario keeps its own dynamics and starts at rest in its own holding
-state, so the drum torque of scenario k is r*S_k0,k + dM(t) with dM common
-(the drive knows its holding pressure before the start). At T each scenario
-hands over to its own motor characteristic, with whatever torque jump that
-takes, and the min-max runs on over ``POST_WINDOW`` after T so that the jump
-is paid for. The NLP is ``Transcription`` with ``scenarios`` state copies.
+state, so the drum command of scenario k is r*S_k0,k + dM(t) with dM common
+(the drive knows its holding pressure before the start), and the drum gets
+min(command, M_k(beta_dot)). After T the command rises on at the rate limit
+until it meets each scenario's characteristic, which then takes over (no
+torque jump: the valve's rate limit holds at the handover too), and the
+min-max runs on over ``POST_WINDOW`` after T. The NLP is ``Transcription``
+with ``scenarios`` state copies; the exported profile plays exactly this.
 """
 
 from __future__ import annotations
@@ -24,8 +26,8 @@ from ..parameters import Parameters, SymbolicParameters
 from ..settings import StartSettings
 from ..simulation import LOADS, Simulator, Trajectory
 from .solution import OptimalStart, verify_settings
-from .transcription import (I_RATE, I_T, NP, NP_PHYS, NX, Structure, augmented_rhs, cached_transcription,
-                            nlp_parameters, rk4_steps)
+from .transcription import (I_RATE, I_T, NP, NP_PHYS, NX, Structure, applied_torque, augmented_rhs,
+                            cached_transcription, nlp_parameters, rk4_steps)
 
 POST_WINDOW = 0.5  # [s] after the handover kept in the min-max
 POST_STEP = 1.5    # RK4 step times the fastest closed-loop |eigenvalue| after the handover
@@ -61,7 +63,8 @@ class RobustStart:
 
     def profile(self) -> TorqueProfile:
         """The shared profile as a drive law: the increment over any system's holding torque."""
-        return TorqueProfile(self.t, self.increment, increment=True)
+        return TorqueProfile(self.t, self.increment, increment=True,
+                             rate_after_Nm_s=self.starts[0].settings.torque_rate_max)
 
     def verify(self) -> list[Trajectory]:
         """Every scenario re-simulated with CVODES over [0, T + settle window]."""
@@ -77,8 +80,7 @@ def robust_structure(ps: list[Parameters], st: StartSettings, T: float, compiled
     h = T / (st.N * st.M)
     sub = max(1, math.ceil(h * max(fastest_mode(p, closed_loop=True) for p in ps) / POST_STEP))
     return Structure(N=st.N, M=st.M, free_T=False, n_post=n_post, post_substeps=sub, weighted=weighted,
-                     capped=capped, compiled=compiled, scenarios=len(ps), free_handover=True,
-                     drum_forward=True, saturating=True)
+                     capped=capped, compiled=compiled, scenarios=len(ps), saturating=True, ramp_after=True)
 
 
 _ROLL: dict = {}
@@ -105,9 +107,8 @@ def _nodes(p, s: Structure, tr, P, rates) -> np.ndarray:
 
 def _worst(p, s: Structure, X, weight: float, weights: dict) -> float:
     """The weighted overload at the nodes of one scenario (a guess of the epigraph variable)."""
-    flag = np.arange(X.shape[0]) > s.N
-    char = p.motor_drum_torque(X[:, 3])
-    M_eff = np.where(flag, char, np.minimum(X[:, 6], char))
+    flag = (np.arange(X.shape[0]) > s.N).astype(float)
+    M_eff = applied_torque(s, X[:, 6], p.motor_drum_torque(X[:, 3]), flag, np.minimum)
     y = model.outputs(p, X[:, :6].T, M_eff)
     ss = p.steady
     return max(weight * weights.get(n, 0.0) * float(np.max(y[n])) / ss[n] for n in s.weighted)
@@ -127,7 +128,7 @@ def solve_robust(ps: list[Parameters], weights: list[float], st: StartSettings, 
     rate_scale = ps[0].steady["drive_torque_Nm"] / T
     Ps, Ds, x0s, lbs, ubs = [], [], [], [], []
     for k, (p, wk) in enumerate(zip(ps, weights)):
-        P, D, _ = nlp_parameters(p, T, {n: wk * v for n, v in st.weights.items()})
+        P, D, _ = nlp_parameters(p, T, {n: wk * v for n, v in st.weights.items()}, st.torque_rate_max)
         P[I_RATE] = rate_scale  # one scale for the shared rates
         X = X_guess[k] if X_guess is not None else _nodes(p, s, tr, P, rates)
         lb = np.full((s.n_nodes, NX), -np.inf)
@@ -150,7 +151,7 @@ def solve_robust(ps: list[Parameters], weights: list[float], st: StartSettings, 
     w = np.array(sol["x"]).ravel()
     n1 = NX * s.n_nodes
     U = w[s.n_states:s.n_states + s.N] * rate_scale
-    rate = np.concatenate([U, np.zeros(s.n_post)])
+    rate = np.concatenate([U, np.full(s.n_post, st.torque_rate_max)])  # the command's rise after T
     z = float(w[-1])
     starts = tuple(OptimalStart(p=p, settings=st, structure=s, P=P, T=T,
                                 X=w[k * n1:(k + 1) * n1].reshape(s.n_nodes, NX) * D, rate=rate, objective=z,

@@ -15,7 +15,7 @@ from ..drives import TorqueProfile
 from ..parameters import Parameters
 from ..settings import StartSettings
 from ..simulation import LOADS, SimulationSettings, Simulator, Trajectory
-from .transcription import Structure, cached_transcription
+from .transcription import Structure, applied_torque, cached_transcription
 
 
 @dataclass(frozen=True)
@@ -58,8 +58,9 @@ class OptimalStart:
         return self.X[:self.N + 1, 6]
 
     def profile(self) -> TorqueProfile:
-        """The torque profile as a drive law (linear between nodes, characteristic after T)."""
-        return TorqueProfile(self.t, self.torque)
+        """The torque profile as a drive law (linear between nodes; after T the command rises at the rate limit
+        until the characteristic takes over)."""
+        return TorqueProfile(self.t, self.torque, rate_after_Nm_s=self.settings.torque_rate_max)
 
     def sample(self, grid: str = "integrator", refine: int = 1) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The optimiser's own trajectory between the nodes: (t [s], outputs).
@@ -83,8 +84,7 @@ class OptimalStart:
         else:
             raise ValueError("grid must be 'control' or 'integrator'")
         p = self.p
-        char = p.motor_drum_torque(X[:, 3])
-        M_eff = (1 - flag) * (np.minimum(X[:, 6], char) if s.saturating else X[:, 6]) + flag * char
+        M_eff = applied_torque(s, X[:, 6], p.motor_drum_torque(X[:, 3]), flag, np.minimum)
         y = model.outputs(p, X[:, :6].T, M_eff)
         return t, {k: np.asarray(v, dtype=float) * np.ones_like(t) for k, v in y.items()}
 

@@ -22,9 +22,11 @@ the min-max for ``n_post`` intervals after T under the characteristic.
 A robust start (``scenarios`` > 1) copies the states once per scenario, each
 with its own parameter vector (the NLP's ``p`` is NP x scenarios, column by
 column), and shares the torque rates and the epigraph variable: the torque
-increment over each scenario's holding torque is common. It hands over to each
-scenario's characteristic at T with whatever jump that takes
-(``free_handover``) and keeps the min-max over the window after T.
+increment over each scenario's holding torque is common. After T the command
+of each scenario goes on rising at the rate limit and the motor gives
+min(command, characteristic) (``ramp_after``): the characteristic takes over
+where the command meets it, without a jump, exactly as the exported profile
+plays; the min-max runs on over the window after T.
 """
 
 from __future__ import annotations
@@ -67,7 +69,8 @@ I_W = I_T + 1                          # weights, in LOADS order
 I_SS = I_W + len(LOADS)                # steady drive torque, rope tension, boom force, log speed
 I_D = I_SS + 4                         # scales of the 7 states
 I_RATE = I_D + NX                      # scale of the torque rate
-NP = I_RATE + 1
+I_RMAX = I_RATE + 1                    # the command's rate after T [N*m/s] (``ramp_after``)
+NP = I_RMAX + 1
 
 
 @dataclass(frozen=True)
@@ -84,14 +87,13 @@ class Structure:
     capped: tuple = ()
     compiled: bool = False             # blocks compiled to C (``compiled.py``): for studies that solve many times
     scenarios: int = 1                 # state copies sharing the rates and z (robust start)
-    free_handover: bool = False        # no steady state and no torque continuity at T (robust start)
-    drum_forward: bool = False         # the drum never runs backwards (where eq. 14 fails): robust starts
     saturating: bool = False           # the motor gives min(command, characteristic), the command may exceed it
+    ramp_after: bool = False           # no steady state at T: the command rises on at the rate limit (robust)
 
     @property
     def n_lead(self) -> int:
-        """Path terms before the epigraph terms: envelope (unless saturating), log speed, drum speed."""
-        return (not self.saturating) + 1 + self.drum_forward
+        """Path terms before the epigraph terms: envelope (unless saturating), log speed."""
+        return (not self.saturating) + 1
 
     @property
     def groups(self) -> list[list[int]]:
@@ -123,14 +125,24 @@ def rk4_steps(f, x, u, h, n):
     return out
 
 
-def augmented_rhs(p, saturating: bool = False):
+def augmented_rhs(p, saturating: bool = False, ramp_after: bool = False):
     """(q[7], rate, handover) -> dq/dt: the torque is the state q[6] (at most the characteristic if
-    ``saturating``), or the characteristic after T."""
+    ``saturating``), or the characteristic after T; with ``ramp_after`` the command q[6] rises on after T at
+    the rate it is given and the motor gives min(command, characteristic) throughout."""
     def f(q, rate, flag):
         char = p.motor_drum_torque(q[3])
+        if ramp_after:
+            return ca.vertcat(model.ode(p, q[:6], ca.fmin(q[6], char)), rate)
         M_eff = (1 - flag) * (ca.fmin(q[6], char) if saturating else q[6]) + flag * char
         return ca.vertcat(model.ode(p, q[:6], M_eff), (1 - flag) * rate)
     return f
+
+
+def applied_torque(s: "Structure", command, char, flag, fmin=ca.fmin):
+    """The torque the drum gets from the command and the characteristic, with ``flag`` 1 after T (CasADi, or
+    numpy with ``fmin=np.minimum``)."""
+    applied = fmin(command, char) if s.saturating else command
+    return applied if s.ramp_after else (1 - flag) * applied + flag * char
 
 
 def load_of(p, x):
@@ -173,7 +185,7 @@ class Transcription:
         if key not in self._functions:
             s, P = self.s, self._p_sym
             p = SymbolicParameters(P[:NP_PHYS])
-            f = augmented_rhs(p, s.saturating)
+            f = augmented_rhs(p, s.saturating, s.ramp_after)
             x, r = ca.SX.sym("x", NX), ca.SX.sym("r")
             h = P[I_T] / (s.N * s.M * refine)
             parts = []
@@ -195,10 +207,11 @@ class Transcription:
         """(node state at T [7], P) -> the n_post nodes after it under the characteristic (RK4), SI."""
         if "post_roll" not in self._functions:
             s, P = self.s, self._p_sym
-            f = augmented_rhs(SymbolicParameters(P[:NP_PHYS]), s.saturating)
+            f = augmented_rhs(SymbolicParameters(P[:NP_PHYS]), s.saturating, s.ramp_after)
             x = ca.SX.sym("x", NX)
             h = P[I_T] / (s.N * s.M * s.post_substeps)
-            step = rk4_steps(lambda q, u: f(q, u, 1.0), x, 0.0, h, s.M * s.post_substeps)[-1]
+            rate = P[I_RMAX] if s.ramp_after else 0.0
+            step = rk4_steps(lambda q, u: f(q, u, 1.0), x, rate, h, s.M * s.post_substeps)[-1]
             one = ca.Function("post_step", [x, P], [step])
             self._functions["post_roll"] = one.mapaccum(s.n_post)
         return self._functions["post_roll"]
@@ -209,13 +222,10 @@ class Transcription:
         s = self.s
         ss = {"drive_torque_Nm": P[I_SS], "rope_tension_N": P[I_SS + 1], "boom_force_N": P[I_SS + 2]}
         char = p.motor_drum_torque(x[3])
-        applied = ca.fmin(x[6], char) if s.saturating else x[6]
-        x = ca.vertcat(x[:6], (1 - flag) * applied + flag * char)
+        x = ca.vertcat(x[:6], applied_torque(s, x[6], char, flag))
         loads = load_of(p, x)
         terms = [] if s.saturating else [(char - x[6]) / ss["drive_torque_Nm"]]
         terms.append(x[5] / P[I_SS + 3])
-        if s.drum_forward:
-            terms.append(x[3] / P[I_D + 3])
         terms += [z - P[I_W + LOADS.index(n)] * loads[n] / ss[n] for n in s.weighted]
         terms += [loads[n] / ss[n] for n in s.capped]
         return terms
@@ -230,8 +240,9 @@ class Transcription:
         h = (z * P[I_T] if s.free_T else P[I_T]) / (s.N * s.M)
         flag = 1.0 if handover else 0.0
         k = s.post_substeps if handover else 1
-        f = augmented_rhs(p, s.saturating)
-        steps = rk4_steps(lambda x, r: f(x, r, flag), D * xk, u * P[I_RATE], h / k, s.M * k)
+        f = augmented_rhs(p, s.saturating, s.ramp_after)
+        rate = P[I_RMAX] if handover and s.ramp_after else u * P[I_RATE]
+        steps = rk4_steps(lambda x, r: f(x, r, flag), D * xk, rate, h / k, s.M * k)
         path = []
         for xj in steps[k - 1:-1:k] + [D * xn]:  # every profile RK4 step; the last is the next node
             path += self._path_terms(p, P, xj, z, flag)
@@ -330,12 +341,14 @@ def scales(p: Parameters, T: float) -> np.ndarray:
                      ss["boom_deflection_m"] * w_boom, ss["log_speed_m_s"], ss["drive_torque_Nm"]])
 
 
-def nlp_parameters(p: Parameters, T_ref: float, weights: dict) -> tuple[np.ndarray, np.ndarray, float]:
-    """(NLP parameter vector, state scales, rate scale [N*m/s]) for ``p`` and T_ref [s]."""
+def nlp_parameters(p: Parameters, T_ref: float, weights: dict,
+                   rate_after: float = 0.0) -> tuple[np.ndarray, np.ndarray, float]:
+    """(NLP parameter vector, state scales, rate scale [N*m/s]) for ``p`` and T_ref [s]; ``rate_after``: the
+    command's rate after T [N*m/s] where the structure has ``ramp_after``."""
     ss = p.steady
     D = scales(p, T_ref)
     rate_scale = ss["drive_torque_Nm"] / T_ref
     P = np.concatenate([p.vector(), [T_ref], [weights.get(n, 0.0) for n in LOADS],
                         [ss["drive_torque_Nm"], ss["rope_tension_N"], ss["boom_force_N"], ss["log_speed_m_s"]],
-                        D, [rate_scale]])
+                        D, [rate_scale, rate_after]])
     return P, D, rate_scale

@@ -6,7 +6,9 @@ a geometric scan from ``T_SCAN_MIN`` to ``T_SCAN_MAX`` for the first T whose
 rope and boom overloads are both at or under the caps, then bisection to
 ``T_RTOL``; for the optimal start, the shortest start under the caps itself;
 for the breakpoint table, bisection below that shortest start (``TABLE_RTOL``).
-A start time whose simulation fails counts as over the caps and is noted.
+A start time whose simulation fails counts as over the caps and is noted. A law
+that fails at the comparison's T is a row with its error, not a failure of the
+comparison.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from ..reports import csv_text, problem_block, to_json
 from ..simulation import IntegrationFailed, Trajectory, simulate
 
 COLUMNS = ("law", "start_time_s", "rope_overload", "boom_overload", "torque_overload", "settle_time_s",
-           "rope_gap_percent", "time_to_cap_s")
+           "rope_gap_percent", "time_to_cap_s", "min_drum_speed_rad_s", "drum_backwards_s", "error")
 HC1_CAP = 1.15        # default cap on rope and boom: EN 13001-2's HC1 phi_2 near v_ss (controller-notes.md)
 T_SCAN_MIN, T_SCAN_MAX, T_SCAN_FACTOR = 0.1, 30.0, 1.25
 T_RTOL = 0.005        # bisection stops at 0.5 % of T
@@ -125,17 +127,29 @@ class LawResult:
     description: str
     T: float                 # the start time the law was made for [s]
     T_end: float             # when it hands over to the characteristic [s]
-    trajectory: Trajectory
+    trajectory: Trajectory | None  # None: the law failed (``error``)
     time_to_cap: float | None
+    error: str | None = None
 
     def row(self, problem) -> dict:
         tr = self.trajectory
+        if tr is None:
+            return {c: None for c in COLUMNS} | {"law": self.name, "start_time_s": self.T, "error": self.error,
+                                                  "time_to_cap_s": self.time_to_cap}
         lb = ocp.lower_bound(problem.params, self.T)["rope_tension_N"]
+        s = tr.summary()
         return {"law": self.name, "start_time_s": self.T, "rope_overload": tr.overload("rope_tension_N"),
                 "boom_overload": tr.overload("boom_force_N"), "torque_overload": tr.overload("drive_torque_Nm"),
                 "settle_time_s": tr.settle_time("rope_tension_N"),
                 "rope_gap_percent": 100.0 * (tr.overload("rope_tension_N") / lb - 1.0),
-                "time_to_cap_s": self.time_to_cap}
+                "time_to_cap_s": self.time_to_cap, "min_drum_speed_rad_s": s["min_drum_speed_rad_s"],
+                "drum_backwards_s": s["drum_backwards_s"], "error": ""}
+
+    def block(self) -> dict:
+        """The law's block of the summary: its trajectory's, or its error."""
+        if self.trajectory is None:
+            return {"drive": self.description, "error": self.error, "time_to_cap_s": self.time_to_cap}
+        return dict(self.trajectory.summary(), drive=self.description, time_to_cap_s=self.time_to_cap)
 
 
 @dataclass(frozen=True)
@@ -151,21 +165,24 @@ class Comparison:
     def rows(self) -> list[dict]:
         return [dict(law.row(self.problem), T_end=law.T_end) for law in self.laws]
 
+    def warnings(self) -> list[str]:
+        """One line per law that failed at T (its row holds the error)."""
+        return [f"comparison row {law.error}" for law in self.laws if law.error]
+
     def summary(self) -> dict:
         return {"start_time_s": self.T, "caps": self.caps, "modes": modes(self.problem.params),
                 "notes": [{"law": law, "start_time_s": T, "what": why} for law, T, why in self.notes],
-                "laws": {law.name: dict(law.trajectory.summary(), drive=law.description,
-                                        time_to_cap_s=law.time_to_cap) for law in self.laws}}
+                "laws": {law.name: law.block() for law in self.laws}}
 
     def csv(self) -> str:
         rows = self.rows()
         cols = {c: [r[c] for r in rows] for c in COLUMNS}  # T_end stays out: the issue's columns
-        return csv_text({c: (v if c == "law" else [np.nan if x is None else x for x in v])
+        return csv_text({c: (v if c in ("law", "error") else [np.nan if x is None else x for x in v])
                          for c, v in cols.items()})
 
     def markdown(self) -> str:
         rows = self.rows()
-        best = {r["law"]: max(r["rope_overload"], r["boom_overload"]) for r in rows}
+        best = {r["law"]: max(r["rope_overload"], r["boom_overload"]) for r in rows if not r["error"]}
         lines = ["# Start-up laws side by side", "",
                  f"Every law at T = {self.T:.4g} s; overload = verified peak over the exact steady value; time to "
                  f"cap = the shortest T at which rope and boom stay at or under "
@@ -176,11 +193,19 @@ class Comparison:
         for r in rows:
             settle = "-" if r["settle_time_s"] is None else f"{r['settle_time_s']:.3f}"
             ttc = "-" if r["time_to_cap_s"] is None else f"{r['time_to_cap_s']:.4g}"
+            if r["error"]:
+                lines.append(f"| {r['law']} | {r['T_end']:.4g} | failed: {r['error']} | | | | | {ttc} |")
+                continue
             lines.append(f"| {r['law']} | {r['T_end']:.4g} | {r['rope_overload']:.4f} | "
                          f"{r['boom_overload']:.4f} | {r['torque_overload']:.4f} | {settle} | "
                          f"{r['rope_gap_percent']:+.2f}% | {ttc} |")
         lines += ["", "T [s] is where the law hands over to the motor characteristic: a shaped ramp ends one "
                   "shaper length after T.", ""]
+        back = [r for r in rows if not r["error"] and r["drum_backwards_s"] > 0]
+        if back:
+            lines += ["Laws that drive the drum backwards for a moment (the motor holds its stall torque M(0) "
+                      "there): " + ", ".join(f"{r['law']} (down to {r['min_drum_speed_rad_s']:.3g} rad/s for "
+                                             f"{r['drum_backwards_s']:.3g} s)" for r in back) + ".", ""]
         if "optimal" in best:
             classic = {k: v for k, v in best.items() if not LAWS[k].optimised}
             if classic:
@@ -213,6 +238,8 @@ class Comparison:
             t_max = 0.0
             for i, law in enumerate(self.laws):
                 tr = law.trajectory
+                if tr is None:
+                    continue
                 ax.plot(tr.t, tr[name] * scale, lw=0.9, color=f"C{i % 10}",
                         label=f"{law.name}: {tr.overload(name):.3f}")
                 t_max = max(t_max, tr.t[-1])
@@ -255,14 +282,16 @@ def compare(problem, T: float | None = None, optimal=None) -> Comparison:
     caps = caps_of(problem)
     results, notes = [], []
     for name, options in problem.laws.items():
+        law, tr, error = None, None, None
         try:
             if name == "optimal" and optimal is not None and optimal.T == T:
                 law, tr = optimal.solution.profile(), optimal.trajectory
             else:
                 law = make_law(problem, name, T, options)
                 tr = run_law(problem, law, T)
-        except Failure as e:
-            raise Failure(f"law {name}: {e}", e.code) from None
-        results.append(LawResult(name, law.describe(), T, end_time(law, T), tr,
-                                 time_to_cap(problem, name, options, caps, notes)))
+        except (Failure, IntegrationFailed) as e:  # one law's failure is its row, not the comparison's
+            error = f"law {name} at T = {T:.4g} s: {e}"
+        results.append(LawResult(name, law.describe() if law is not None else LAWS[name].description, T,
+                                 end_time(law, T) if law is not None else T, tr,
+                                 time_to_cap(problem, name, options, caps, notes), error))
     return Comparison(problem, T, caps, tuple(results), tuple(notes))

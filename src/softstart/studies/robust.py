@@ -39,6 +39,15 @@ def play(problem, law, T: float) -> list[Trajectory]:
     return out
 
 
+def meets_characteristic(tr: Trajectory, T: float) -> float | None:
+    """When [s] the command of a profile, rising on after T, first meets the characteristic on trajectory ``tr``
+    (the characteristic takes over there); None if not within the window."""
+    t = tr.t[tr.t >= T]
+    gap = tr.sim.drive.command(tr.p, t) - tr.p.motor_drum_torque(np.interp(t, tr.t, tr["drum_speed_rad_s"]))
+    hit = np.flatnonzero(gap >= 0)
+    return float(t[hit[0]]) if hit.size else None
+
+
 def _label(sc) -> str:
     return ", ".join(f"{k} = {v:g}" for k, v in sc.values)
 
@@ -102,12 +111,15 @@ class RobustResult:
                                           for k in range(len(planned))
                                           for n in sol.structure.weighted + sol.structure.capped),
                 "loads": list(sol.structure.weighted + sol.structure.capped),
+                # every load, the torque too (its peak where the rising command meets the characteristic
+                # can fall between two RK4 steps of the plan)
+                "max_excess_percent_by_load": {n: max(100.0 * (over["robust"][n][k] / planned[k][n] - 1.0)
+                                                      for k in range(len(planned))) for n in LOADS},
                 "within_tolerance": self.within_tolerance, "tolerance_percent": 100.0 * ocp.VERIFY_TOL,
                 "refinements": list(self.refinements)},
             "handover": {"window_after_T_s": sol.structure.n_post * self.T / sol.structure.N,
-                         "torque_jump_Nm": [float(tr.p.motor_drum_torque(np.interp(self.T, tr.t, tr["drum_speed_rad_s"]))
-                                                  - (tr.p.r * tr.p.S_initial + sol.increment[-1]))
-                                            for tr in self.trajectories]},
+                         "command_rate_after_T_Nm_s": sol.profile().rate_after,
+                         "meets_characteristic_s": [meets_characteristic(tr, self.T) for tr in self.trajectories]},
             "solver": {"status": sol.status, "iterations": sol.iterations},
             "settings": {"N": sol.structure.N, "M": sol.structure.M, "weights": sol.starts[0].settings.weights,
                          "caps": sol.starts[0].settings.caps},
@@ -128,8 +140,9 @@ class RobustResult:
         keys = [k for k, _ in scs[0].values]
         lines = ["# Robust start: one profile for every scenario", "",
                  f"Start of T = {self.T:.4g} s over {len(scs)} scenarios ({', '.join(keys)}), the first the nominal "
-                 "problem. Both profiles are played as an increment over each scenario's holding torque r*S_k0 "
-                 "and hand over to the scenario's motor characteristic at T; overload = verified peak over the "
+                 "problem. Both profiles are played as an increment over each scenario's holding torque r*S_k0; "
+                 "after T the command rises on at the rate limit until it meets the scenario's motor "
+                 "characteristic, which then takes over; overload = verified peak over the "
                  f"scenario's exact steady value (CVODES over [0, T + {self.problem.start.settle_window:g} s]).", "",
                  "| | robust | nominal optimal |", "|---|---|---|"]
         for n in LOADS:
@@ -144,13 +157,13 @@ class RobustResult:
                   f"{wo:.4f} ({100 * (wr / wo - 1):+.1f} %). The price on the nominal problem: rope "
                   f"{pen['rope_tension_N']:+.1f} %, boom {pen['boom_force_N']:+.1f} % against its own optimum.", "",
                   "## Every scenario", "",
-                  "| scenario | " + " | ".join(keys) + " | weight | robust rope | robust boom | optimal rope | "
-                  "optimal boom |", "|---" * (len(keys) + 6) + "|"]
+                  "| scenario | " + " | ".join(keys) + " | weight | robust rope | robust boom | robust torque | "
+                  "optimal rope | optimal boom | optimal torque |", "|---" * (len(keys) + 8) + "|"]
         over = s["overload"]
         for k, sc in enumerate(scs):
             lines.append(f"| {k} | " + " | ".join(f"{v:g}" for _, v in sc.values) + f" | {sc.weight:g} | "
                          + " | ".join(f"{over[name][n][k]:.4f}" for name in PROFILES
-                                      for n in ("rope_tension_N", "boom_force_N")) + " |")
+                                      for n in ("rope_tension_N", "boom_force_N", "drive_torque_Nm")) + " |")
         return "\n".join(lines) + "\n"
 
     def figures(self) -> dict:

@@ -17,11 +17,11 @@ from .. import __version__, ocp
 from ..atomic import atomic_dir
 from ..drives import DriveLaw, LinearRamp, TorqueProfile, make_law
 from ..exports import TABLE_POINTS, amplifier_settings, structured_text
-from ..errors import Infeasible, NumericalFailure
+from ..errors import Failure, Infeasible, NumericalFailure
 from ..modes import modes
 from ..plots import overlay_figures, paper_figures, save
 from ..reports import breakpoints_csv, comparison, problem_block, profile_csv, table1, timeseries_csv, to_json
-from ..simulation import LOADS, Trajectory, simulate
+from ..simulation import LOADS, IntegrationFailed, Trajectory, simulate
 
 
 #: subfolders of a results folder that other commands write, kept when run or simulate rewrite it
@@ -208,80 +208,131 @@ def valve_ramp(problem, T: float) -> SimulationResult:
     return SimulationResult(problem, law, simulate(p, law, ocp.verify_settings(problem.start, T)))
 
 
+class SideFailed(str):
+    """A side part of ``run`` that failed (a law row, a table, an export): its one-line error, kept in the
+    results in place of the part."""
+
+
+def side(what: str, make):
+    """``make()``, or a ``SideFailed`` naming ``what`` if it fails: only the baseline and the optimal start are
+    essential to ``run``."""
+    try:
+        return make()
+    except (Failure, IntegrationFailed, ValueError) as e:
+        return SideFailed(f"{what}: {e}")
+
+
 @dataclass(frozen=True)
 class RunResult:
-    """Everything ``softstart run`` reports: baseline, optimal start, its table, the valve ramp, every law."""
+    """Everything ``softstart run`` reports: baseline, optimal start, its table, the valve ramp, every law.
+
+    Every part but the baseline and the optimal start may be a ``SideFailed`` (its error) instead."""
 
     problem: object
     baseline: SimulationResult
     optimal: VerifiedStart
-    table: VerifiedStart
-    ramp: SimulationResult
+    table: VerifiedStart | SideFailed
+    ramp: SimulationResult | SideFailed
     laws: object  # a studies.compare.Comparison
-    tables: dict  # points -> VerifiedStart: the 11- and 32-point tables for PLC blocks
-    st_table: SimulationResult  # the 11-point table rounded as profile_table.st holds it, played back
-    amplifier: dict  # the amplifier card's best level and ramp
+    tables: dict  # points -> VerifiedStart (or SideFailed): the 11- and 32-point tables for PLC blocks
+    st_table: SimulationResult | SideFailed  # the 11-point table rounded as profile_table.st holds it, played back
+    amplifier: dict | SideFailed  # the amplifier card's best level and ramp
+
+    def warnings(self) -> list[str]:
+        """One line per side part that failed (the results hold its error in its place)."""
+        parts = [self.table, self.ramp, *self.tables.values(), self.st_table, self.amplifier]
+        return [str(p) for p in parts if isinstance(p, SideFailed)] + self.laws.warnings()
 
     def exports(self) -> dict:
         """The ``"exports"`` block: each controller file and the verified overloads it plays back to."""
-        out = {f"profile_table_{k}": dict(v.breakpoint_block(), file=f"profile_table_{k}.csv")
+        out = {f"profile_table_{k}": ({"file": None, "error": v} if isinstance(v, SideFailed) else
+                                      dict(v.breakpoint_block(), file=f"profile_table_{k}.csv"))
                for k, v in self.tables.items()}
-        law = self.st_table.law
-        out["profile_table_st"] = {"file": "profile_table.st", "points": int(law.times.size),
-                                   "t_ms": [int(round(1e3 * t)) for t in law.times],
-                                   "drum_torque_Nm": [int(round(M)) for M in law.torques],
-                                   "overload": {n: self.st_table.trajectory.overload(n) for n in LOADS}}
-        out["amplifier"] = self.amplifier
+        if isinstance(self.st_table, SideFailed):
+            out["profile_table_st"] = {"file": None, "error": self.st_table}
+        else:
+            law = self.st_table.law
+            out["profile_table_st"] = {"file": "profile_table.st", "points": int(law.times.size),
+                                       "t_ms": [int(round(1e3 * t)) for t in law.times],
+                                       "drum_torque_Nm": [int(round(M)) for M in law.torques],
+                                       "command_rate_after_end_Nm_s": law.rate_after,
+                                       "overload": {n: self.st_table.trajectory.overload(n) for n in LOADS}}
+        out["amplifier"] = {"error": self.amplifier} if isinstance(self.amplifier, SideFailed) else self.amplifier
         return out
 
     def summary(self) -> dict:
         laws = self.laws.summary()
         return {"softstart_version": __version__, "problem": problem_block(self.problem),
                 "modes": laws.pop("modes"), "baseline": self.baseline.summary(),
-                "optimal": self.optimal.summary(), "breakpoints": self.table.breakpoint_block(),
-                "ramp": self.ramp.summary(), "comparison": laws, "exports": self.exports()}
+                "optimal": self.optimal.summary(),
+                "breakpoints": ({"error": self.table} if isinstance(self.table, SideFailed)
+                                else self.table.breakpoint_block()),
+                "ramp": {"error": self.ramp} if isinstance(self.ramp, SideFailed) else self.ramp.summary(),
+                "comparison": laws, "exports": self.exports()}
 
     def _overlays(self) -> dict:
         o, T = self.optimal, self.optimal.T
         lb = o.lower_bound()
         gap = {n: 100.0 * (o.trajectory.overload(n) / lb[n] - 1.0) for n in LOADS}
-        return overlay_figures({"abrupt start": self.baseline.trajectory,
-                                f"valve ramp over {T:.3g} s": self.ramp.trajectory,
-                                "optimal": o.trajectory, f"{len(self.table.solution.knots)}-point table":
-                                    self.table.trajectory}, T, lb, gap, window=o.trajectory.t[-1])
+        starts = {"abrupt start": self.baseline.trajectory}
+        if not isinstance(self.ramp, SideFailed):
+            starts[f"valve ramp over {T:.3g} s"] = self.ramp.trajectory
+        starts["optimal"] = o.trajectory
+        if not isinstance(self.table, SideFailed):
+            starts[f"{len(self.table.solution.knots)}-point table"] = self.table.trajectory
+        return overlay_figures(starts, T, lb, gap, window=o.trajectory.t[-1])
 
     def plot(self, ax=None) -> list:
         """Before/after overlays of torque, rope tension, boom force and log speed, as Figures."""
         return list(self._overlays().values())
 
     def timings(self) -> dict:
-        return {"optimal": self.optimal.timings(), "breakpoints": self.table.timings()}
+        out = {"optimal": self.optimal.timings()}
+        if not isinstance(self.table, SideFailed):
+            out["breakpoints"] = self.table.timings()
+        return out
+
+    def structured_text(self):
+        """``profile_table.st`` of the rounded 11-point table (or a ``SideFailed``): the command it plays."""
+        if isinstance(self.st_table, SideFailed):
+            return None
+        law = self.st_table.law
+        tr = self.st_table.trajectory
+        return side("export profile_table.st", lambda: structured_text(
+            self.problem, "SOFTSTART", law.times, law.torques, np.interp(law.times, tr.t, tr["drum_speed_rad_s"]),
+            law.rate_after))
 
     def write(self, folder) -> Path:
-        """Atomically: every file of ``softstart run``."""
+        """Atomically: every file of ``softstart run``; a side part that failed has its error in the summary
+        and no file."""
         summary = self.summary()  # every CasADi evaluation first: it would catch a Ctrl-C while writing
+        st_text = self.structured_text()
+        if isinstance(st_text, SideFailed):
+            summary["exports"]["profile_table_st"] = {"file": None, "error": st_text}
+            st_text = None
         with atomic_dir(Path(folder), keep=KEEP) as tmp:
             summary["baseline"] = self.baseline.write_files(tmp)
             k = summary["breakpoints"]
             (tmp / "profile.csv").write_text(self.optimal.profile_csv(), encoding="utf-8")
-            (tmp / "profile_breakpoints.csv").write_text(
-                breakpoints_csv(self.problem.params, k["t_s"], k["drum_torque_Nm"]), encoding="utf-8")
+            if "error" not in k:
+                (tmp / "profile_breakpoints.csv").write_text(
+                    breakpoints_csv(self.problem.params, k["t_s"], k["drum_torque_Nm"]), encoding="utf-8")
             (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(self.optimal.trajectory), encoding="utf-8")
             summary["optimal"]["figures"] = save(self._overlays(), tmp)
             summary["comparison"]["figures"] = save(self.laws.figures(), tmp)
             for n in self.tables:
                 b = summary["exports"][f"profile_table_{n}"]
-                (tmp / f"profile_table_{n}.csv").write_text(
-                    breakpoints_csv(self.problem.params, b["t_s"], b["drum_torque_Nm"]), encoding="utf-8")
-            t11 = self.tables[TABLE_POINTS[0]]
-            knots = list(t11.solution.knots)
-            (tmp / "profile_table.st").write_text(structured_text(
-                self.problem, "SOFTSTART", t11.solution.t[knots], t11.solution.torque[knots],
-                np.interp(t11.solution.t[knots], t11.trajectory.t, t11.trajectory["drum_speed_rad_s"])),
-                encoding="utf-8")
+                if b["file"]:
+                    (tmp / b["file"]).write_text(
+                        breakpoints_csv(self.problem.params, b["t_s"], b["drum_torque_Nm"]), encoding="utf-8")
+            if st_text is not None:
+                (tmp / "profile_table.st").write_text(st_text, encoding="utf-8")
             (tmp / "comparison.csv").write_text(self.laws.csv(), encoding="utf-8")
+            failed = self.warnings()
             (tmp / "comparison.md").write_text(comparison(summary) + "\n" + self.laws.markdown().replace(
-                "# Start-up laws side by side", "## Start-up laws side by side"), encoding="utf-8")
+                "# Start-up laws side by side", "## Start-up laws side by side")
+                + ("\n## Parts that failed\n\n" + "".join(f"- {w}\n" for w in failed) if failed else ""),
+                encoding="utf-8")
             write_json(tmp / "summary.json", summary)
         return Path(folder)
 
@@ -295,11 +346,18 @@ def run(problem) -> RunResult:
     base = simulate_law(problem, "abrupt")
     from .compare import compare, run_law
     opt = optimise(problem)
-    table = breakpoint_table(problem, opt)
-    tables = {k: breakpoint_table(problem, opt, k) for k in TABLE_POINTS}
-    t11 = tables[TABLE_POINTS[0]].solution
-    knots = list(t11.knots)
-    rounded = TorqueProfile(np.rint(1e3 * t11.t[knots]) / 1e3, np.rint(t11.torque[knots]))
-    st_table = SimulationResult(problem, rounded, run_law(problem, rounded, opt.T))
-    return RunResult(problem, base, opt, table, valve_ramp(problem, opt.T), compare(problem, opt.T, optimal=opt),
-                     tables, st_table, amplifier_settings(problem, opt.T, run_law))
+    table = side(f"the {problem.start.breakpoints}-point breakpoint table", lambda: breakpoint_table(problem, opt))
+    tables = {k: side(f"export profile_table_{k}.csv", lambda k=k: breakpoint_table(problem, opt, k))
+              for k in TABLE_POINTS}
+    t11 = tables[TABLE_POINTS[0]]
+    if isinstance(t11, SideFailed):
+        st_table = SideFailed(f"export profile_table.st: it rounds the {TABLE_POINTS[0]}-point table, which failed")
+    else:
+        knots = list(t11.solution.knots)
+        rounded = TorqueProfile(np.rint(1e3 * t11.solution.t[knots]) / 1e3, np.rint(t11.solution.torque[knots]),
+                                rate_after_Nm_s=problem.start.torque_rate_max)
+        st_table = side("export profile_table.st (playback)",
+                        lambda: SimulationResult(problem, rounded, run_law(problem, rounded, opt.T)))
+    return RunResult(problem, base, opt, table, side("the valve ramp", lambda: valve_ramp(problem, opt.T)),
+                     compare(problem, opt.T, optimal=opt), tables, st_table,
+                     side("the amplifier settings", lambda: amplifier_settings(problem, opt.T, run_law)))

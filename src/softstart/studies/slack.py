@@ -115,7 +115,7 @@ def tables_of(problem, opt: PhasedResult) -> dict:
 
     def played(t, M):
         try:
-            return simulate(problem.params, TorqueProfile(t, M), st)
+            return simulate(problem.params, TorqueProfile(t, M, rate_after_Nm_s=sol.settings.torque_rate_max), st)
         except IntegrationFailed as e:  # a table that drives the drum backwards is not exported
             return str(e)
     out = {}
@@ -216,7 +216,8 @@ class SlackRunResult:
             t, M, tr = self.tables["st"]
             if not isinstance(tr, str):
                 (tmp / "profile_table.st").write_text(structured_text(
-                    self.problem, "SOFTSTART", t, M, np.interp(t, tr.t, tr["drum_speed_rad_s"])), encoding="utf-8")
+                    self.problem, "SOFTSTART", t, M, np.interp(t, tr.t, tr["drum_speed_rad_s"]),
+                    self.optimal.solution.settings.torque_rate_max), encoding="utf-8")
             (tmp / "comparison.md").write_text(self.markdown(), encoding="utf-8")
             lb = {"rope_tension_N": summary["optimal"]["lower_bound_acceleration"]["rope_tension_N"]}
             gap = {"rope_tension_N": summary["optimal"]["gap_percent"]["rope_tension_N"]}
