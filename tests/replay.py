@@ -52,7 +52,7 @@ def crane(path: Path, overrides: dict | None = None) -> dict:
              theta=boom["theta_rad"], m_n=m_n, c_n=c_n, b_n=boom["b_n_N_s_per_m"], J=drive["J_kg_m2"],
              r=drive["r_m"], iw=drive["i_w"], eta=drive["eta"], w0=drive["omega_0_rad_s"], wn=drive["omega_n_rad_s"],
              Mn=drive["M_n_Nm"], Mp=drive["M_p_Nm"], slack=init.get("slack_m", 0.0) or 0.0,
-             S0=init.get("S_k0_N", "holding"), start=d["start"])
+             S0=init.get("S_k0_N", "holding"), start=d["start"], t_end=d["simulation"]["t_end_s"])
 
     def resistance(f):
         return f * k["m"] * k["g"] * (math.cos(k["lam"]) - (f * math.cos(k["lam"]) + math.sin(k["lam"]))

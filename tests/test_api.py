@@ -53,9 +53,7 @@ def test_overrides_validate_like_a_file(paper):
 
 def test_from_dict_equals_from_yaml(paper):
     import yaml
-    again = softstart.Problem.from_dict(yaml.safe_load(PAPER.read_text().replace("4.082e5", "408200.0")
-                                                       .replace("1.349e6", "1349000.0")
-                                                       .replace("2.0e3", "2000.0")), source=str(PAPER))
+    again = softstart.Problem.from_dict(yaml.safe_load(PAPER.read_text()), source=str(PAPER))  # as any reader
     assert again.params == paper.params and again.start == paper.start
 
 

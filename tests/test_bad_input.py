@@ -1,6 +1,7 @@
 """Bad input: a corpus of broken problem files, fuzzing of the loader, solver failures."""
 
 import math
+import json
 import sys
 from pathlib import Path
 
@@ -161,13 +162,16 @@ def test_no_traceback_on_missing_file(tmp_path, capsys):
     assert sys.exc_info() == (None, None, None)
 
 
-def test_diverging_simulation_is_explained(paper_copy, tmp_path, capsys):
-    # a valid problem whose weak drive lets the drum run backwards: the quadratic
-    # characteristic then grows without bound and the states diverge
+def test_a_drum_driven_backwards_is_reported_not_a_failure(paper_copy, tmp_path, capsys):
+    # a valid problem whose weak drive lets the rope pull the drum backwards: with eq. (14) continued below zero
+    # the states diverged (0.3 exited 4); the motor now holds its stall torque M(0) there
     text = paper_copy.read_text()
     for a, b in (("f0: 0.70", "f0: 0.0224"), ("alpha_rad: 0.109", "alpha_rad: 0.0172"), ("eta: 0.875", "eta: 0.05")):
         assert a in text
         text = text.replace(a, b)
     paper_copy.write_text(text)
-    line = assert_rejected(capsys, tmp_path, paper_copy, 4, command="simulate")
-    assert "the drum runs backwards" in line and "CVODES gave up" in line
+    out = tmp_path / "results" / "x"
+    assert main(["simulate", str(paper_copy), "--out", str(out)]) == 0
+    b = json.loads((out / "summary.json").read_text())["baseline"]
+    assert b["min_drum_speed_rad_s"] < 0 and b["drum_backwards_s"] > 0
+    assert abs(b["final"]["drum_speed_rad_s"] / b["steady"]["drum_speed_rad_s"] - 1) < 0.02  # it starts all the same

@@ -67,7 +67,7 @@ def test_console_script_runs(tmp_path):
     (("eta: 0.875", "eta: 1.5"), "drive.eta"),
     (("omega_n_rad_s: 238.64", "omega_n_rad_s: 300"), "drive.omega_n_rad_s"),
     (("M_p_Nm: 83.34", "M_p_Nm: 20"), "drive.M_p_Nm"),
-    (("c_N_per_m: 4.082e5", "c_N_pr_m: 4.082e5"), "rope.c_N_pr_m"),
+    (("c_N_per_m: 4.082e+5", "c_N_pr_m: 4.082e+5"), "rope.c_N_pr_m"),
     (("r_m: 0.1", "r_m: .nan"), "drive.r_m"),
 ])
 def test_bad_problem_one_line_nothing_written(paper_copy, tmp_path, capsys, edit, key):

@@ -154,7 +154,7 @@ def test_compare_command_writes_the_table(tmp_path):
     assert main(["compare", str(problem), "--out", str(out)]) == 0
     rows = (out / "comparison.csv").read_text().splitlines()
     assert rows[0] == ("law,start_time_s,rope_overload,boom_overload,torque_overload,settle_time_s,"
-                       "rope_gap_percent,time_to_cap_s")
+                       "rope_gap_percent,time_to_cap_s,min_drum_speed_rad_s,drum_backwards_s,error")
     assert [r.split(",")[0] for r in rows[1:]] == ["abrupt", "linear", "ei"]
     assert rows[1].endswith(",")  # the abrupt start never meets the caps: empty
     assert "| ei |" in (out / "comparison.md").read_text()

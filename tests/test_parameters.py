@@ -81,3 +81,28 @@ def test_drive_laws_by_name(paper):
     # a ramped torque limit starts more gently than the abrupt start
     assert ramp.overload("rope_tension_N") < abrupt.overload("rope_tension_N")
     assert ramp["drive_torque_Nm"][0] == pytest.approx(p.r * p.S_st)
+
+
+def test_every_committed_yaml_file_reads_the_same_with_pyyaml():
+    """PyYAML (YAML 1.1) reads a number such as 4.082e5 as a string; the files write 4.082e+5, which every YAML
+    reader takes as a number, so ``Problem.from_dict(yaml.safe_load(...))`` equals ``Problem.from_yaml``."""
+    import yaml
+    from pathlib import Path
+    from softstart import Problem
+    root = Path(__file__).resolve().parents[1]
+    files = sorted((root / "problems").glob("*.yaml"))
+    assert files
+    for f in files:
+        d = yaml.safe_load(f.read_text(encoding="utf-8"))
+        assert Problem.from_dict(d).params == Problem.from_yaml(f).params, f.name
+    for f in sorted((root / "sweeps").glob("*.yaml")) + files:
+        def walk(v):
+            if isinstance(v, dict):
+                for x in v.values():
+                    walk(x)
+            elif isinstance(v, list):
+                for x in v:
+                    walk(x)
+            else:
+                assert not (isinstance(v, str) and v.replace(".", "", 1).replace("e", "", 1).isdigit()), (f.name, v)
+        walk(yaml.safe_load(f.read_text(encoding="utf-8")))

@@ -73,12 +73,17 @@ def test_every_scenario_verified(result):
 def test_profile_csv_increment_column(result):
     lines = result.profile_csv().splitlines()
     head = lines[0].split(",")
-    assert head[-1] == "drum_torque_increment_Nm" and "drum_torque_Nm" in head
+    assert head[-2:] == ["drum_torque_increment_Nm", "nominal_applied_drum_torque_Nm"] and "drum_torque_Nm" in head
     p = result.problem.params
-    for line in lines[1:]:
-        cells = dict(zip(head, map(float, line.split(","))))
+    inc = result.solution.increment
+    rows = [dict(zip(head, map(float, line.split(",")))) for line in lines[1:]]
+    for cells in rows:
         assert cells["drum_torque_increment_Nm"] == pytest.approx(cells["drum_torque_Nm"] - p.r * p.S_initial,
                                                                   abs=1e-6)
+        # the command, not the torque the nominal log received: never above it where the motor caps it
+        assert cells["nominal_applied_drum_torque_Nm"] <= cells["drum_torque_Nm"] + 1e-6
+    # the increment column is the optimiser's shared increment, to its last node
+    assert rows[-1]["drum_torque_increment_Nm"] == pytest.approx(inc[-1], abs=1e-6)
 
 
 def test_increment_profile_plays_the_same_torque_over_each_holding_torque(result):
@@ -98,18 +103,26 @@ def test_batch_agrees_with_a_verification(problem, result):
     for k, p in enumerate(ps):
         tr = Simulator(p, law, verify_settings(problem.start, result.T)).run()
         for n in LOADS:
-            assert values[n][k] == pytest.approx(tr.overload(n), rel=1e-4)
+            # the drive torque min(command, characteristic) peaks at a corner where the command, rising on
+            # after T, meets a heavy log's characteristic: the batch's parabola through three 1 ms samples is
+            # not exact there (within the verification tolerance); rope and boom peak smoothly
+            rel = 5e-3 if n == "drive_torque_Nm" else 1e-4
+            assert values[n][k] == pytest.approx(tr.overload(n), rel=rel), (k, n)
 
 
 def test_robust_no_worse_on_a_finer_grid(problem, result):
+    """On a grid finer than the scenarios, the robust profile's worst min-max objective (the worse of rope and
+    boom) stays below the nominal profile's. Per load it need not: with the rate-limited handover the robust
+    profile carries a heavy log's torque inside T, and between the scenario masses its rope alone can exceed
+    the nominal profile's worst rope (issue 14's closing note)."""
     x = Axis("log.m_kg", tuple(np.linspace(600, 2000, 7)))
     y = Axis("log.f0", tuple(np.linspace(0.5, 0.9, 7)))
     m = robustness_map(problem, x, y, laws=["optimal"])
     law = result.solution.profile()
     ps = [problem.with_overrides({"scenarios": None, x.key: a, y.key: b}).params for b in y.values for a in x.values]
     rob, _ = Batch(law, settings(problem, result.T)).overloads(ps)
-    for n in ("rope_tension_N", "boom_force_N"):
-        assert np.max(rob[n]) <= np.nanmax(m.overload["optimal"][n])
+    nominal = np.fmax(m.overload["optimal"]["rope_tension_N"], m.overload["optimal"]["boom_force_N"])
+    assert np.max(np.maximum(rob["rope_tension_N"], rob["boom_force_N"])) < np.nanmax(nominal)
 
 
 def test_axis_errors(problem):

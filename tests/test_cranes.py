@@ -1,0 +1,116 @@
+"""The random-crane campaign: ``softstart run`` on cranes drawn around the paper's (``cranes.py``), each checked
+against the independent scipy model of ``replay.py``.
+
+Each crane must give exit 0 with: the baseline within 1 % of the scipy model; the optimal start's profile.csv,
+replayed by the scipy model, within 1 % of its claims; the rope within 3 % of the lower bound; every law row
+present, or an error row with its reason. Exit 3 is allowed only with the shortest feasible T in the message,
+checked by solving at that T. The default suite runs ``DEFAULT`` cranes, ``-m slow`` ``SLOW`` more.
+"""
+
+import contextlib
+import io
+import json
+import math
+import re
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from cranes import problem_file
+from replay import crane, play, read_csv, table_command
+
+DEFAULT, SLOW = 8, 40
+LOADS = ("rope_tension_N", "boom_force_N", "drive_torque_Nm")
+
+
+def campaign_one(i: int, folder: str) -> dict:
+    """Run crane ``i`` through the CLI and check it; returns {"exit": code, "faults": [...], ...}."""
+    from softstart import Problem
+    from softstart.cli import main
+    from softstart.drives import LAWS
+    folder = Path(folder)
+    path = problem_file(i, folder)
+    out = folder / f"out_{i:02d}"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(["run", str(path), "--out", str(out)])
+    faults = []
+    if code == 3:
+        m = re.search(r"shortest feasible start is ([0-9.eE+-]+) s", err.getvalue())
+        if not m:
+            return {"exit": code, "faults": [f"exit 3 without the shortest feasible T: {err.getvalue()!r}"]}
+        shortest = float(m.group(1))
+        Problem.from_yaml(path).optimise(T=shortest * 1.001)  # the message's T (to its printed digits) solves
+        return {"exit": code, "faults": faults, "shortest_s": shortest}
+    if code != 0:
+        return {"exit": code, "faults": [f"exit {code}: {err.getvalue().strip()}"]}
+    s = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    k = crane(path)
+    window = k["start"]["settle_window_s"]
+    base = play(k, k["t_end"], command=lambda t: math.inf)  # the abrupt start: the characteristic from t = 0
+    for n in LOADS:
+        if abs(base[n] / s["baseline"]["overload"][n] - 1) > 0.01:
+            faults.append(f"baseline {n}: scipy {base[n]:.4f}, softstart {s['baseline']['overload'][n]:.4f}")
+    prof = read_csv(out / "profile.csv")
+    cmd, breaks = table_command(prof["t_s"], prof["drum_torque_Nm"], k["start"]["torque_rate_max_Nm_s"])
+    opt = play(k, prof["t_s"][-1] + window, command=cmd, breaks=breaks)
+    for n in LOADS:
+        if abs(opt[n] / s["optimal"]["overload"][n] - 1) > 0.01:
+            faults.append(f"optimal {n}: scipy replay {opt[n]:.4f}, claimed {s['optimal']['overload'][n]:.4f}")
+    gap = s["optimal"]["gap_percent"]["rope_tension_N"]
+    if gap > 3.0:
+        faults.append(f"rope {gap:+.2f}% above the lower bound")
+    rows = {r["law"]: r for r in _rows(out / "comparison.csv")}
+    for name in LAWS:
+        r = rows.get(name)
+        if r is None:
+            faults.append(f"law {name}: no row")
+        elif not r["error"] and r["rope_overload"] == "":
+            faults.append(f"law {name}: neither overloads nor an error")
+    return {"exit": code, "faults": faults, "gap_percent": gap, "backwards_s": s["baseline"]["drum_backwards_s"],
+            "errors": [r["law"] for r in rows.values() if r["error"]]}
+
+
+def _rows(path: Path) -> list:
+    import csv
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _campaign(cranes, folder: Path) -> dict:
+    with ProcessPoolExecutor(max_workers=2) as pool:  # two cores: two cranes at a time
+        return dict(zip(cranes, pool.map(campaign_one, cranes, [str(folder)] * len(cranes))))
+
+
+@pytest.fixture(scope="module")
+def default_campaign(tmp_path_factory):
+    return _campaign(list(range(DEFAULT)), tmp_path_factory.mktemp("cranes"))
+
+
+@pytest.mark.parametrize("i", range(DEFAULT))
+def test_random_crane(default_campaign, i):
+    r = default_campaign[i]
+    assert r["exit"] in (0, 3), r
+    assert not r["faults"], r
+
+
+def test_the_issue_crane_runs_with_every_law_row(tmp_path):
+    """Issue 14's crane (stiffer rope, lighter and softer boom): exit 0, every law row present with overloads."""
+    from softstart import Problem, run
+    p = Problem.from_yaml(Path(__file__).resolve().parents[1] / "problems" / "paper.yaml").with_overrides(
+        {"rope.c_N_per_m": 8.0e5, "rope.b_N_s_per_m": 1500, "boom.m_n_kg": 500, "boom.c_n_N_per_m": 8.0e5,
+         "boom.b_n_N_s_per_m": 800})
+    result = run(p)
+    rows = result.laws.rows()
+    assert [r["law"] for r in rows] == list(p.laws)
+    assert all(not r["error"] and r["rope_overload"] > 1 for r in rows), [r for r in rows if r["error"]]
+    assert result.warnings() == []
+
+
+@pytest.mark.slow
+def test_random_crane_campaign(tmp_path):
+    """SLOW more cranes; the pass rate must be 100 %."""
+    results = _campaign(list(range(DEFAULT, DEFAULT + SLOW)), tmp_path)
+    bad = {i: r for i, r in results.items() if r["exit"] not in (0, 3) or r["faults"]}
+    assert not bad, bad
