@@ -79,3 +79,36 @@ def test_bad_problem_one_line_nothing_written(paper_copy, tmp_path, capsys, edit
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and str(paper_copy) in err and key in err
     assert not out.exists() and list(tmp_path.iterdir()) == [paper_copy]
+
+
+def test_a_side_part_that_fails_is_a_row_and_a_warning_not_a_failure(tmp_path, monkeypatch, capsys):
+    """In ``run`` only the baseline and the optimal start are essential: a law of the comparison (and the
+    amplifier settings, which play the same law) that fails becomes a row or block with its error, a one-line
+    warning each on stderr, and exit 0 with every other file written."""
+    from softstart.simulation import IntegrationFailed
+    from softstart.studies import compare as compare_mod
+    real = compare_mod.run_law
+
+    def failing(problem, law, T):
+        if law.name == "amplifier":
+            raise IntegrationFailed("CVODES gave up after t = 0.1 s (injected by the test)")
+        return real(problem, law, T)
+    monkeypatch.setattr(compare_mod, "run_law", failing)
+    problem = tmp_path / "p.yaml"
+    problem.write_text((ROOT / "problems" / "paper.yaml").read_text() + "laws:\n  linear:\n  amplifier:\n")
+    out = tmp_path / "out"
+    assert main(["run", str(problem), "--out", str(out)]) == 0
+    err = [line for line in capsys.readouterr().err.splitlines() if line]
+    assert err and all(line.startswith("softstart: WARNING: ") for line in err)
+    assert any("comparison row law amplifier" in line and "injected" in line for line in err)
+    assert any("the amplifier settings" in line for line in err)
+    assert not any("drive cannot" in line for line in err)  # a law's failure never blames the drive
+    rows = (out / "comparison.csv").read_text().splitlines()
+    amp = next(r for r in rows if r.startswith("amplifier,"))
+    assert "injected" in amp and amp.split(",")[2] == ""
+    assert next(r for r in rows if r.startswith("linear,")).endswith(",")  # no error in a good row
+    s = json.loads((out / "summary.json").read_text())
+    assert "injected" in s["exports"]["amplifier"]["error"] and "injected" in s["comparison"]["laws"]["amplifier"]["error"]
+    for f in ("profile.csv", "profile_table_11.csv", "profile_table_32.csv", "profile_table.st", "comparison.md"):
+        assert (out / f).exists(), f
+    assert "## Parts that failed" in (out / "comparison.md").read_text()

@@ -114,3 +114,21 @@ def test_random_crane_campaign(tmp_path):
     results = _campaign(list(range(DEFAULT, DEFAULT + SLOW)), tmp_path)
     bad = {i: r for i, r in results.items() if r["exit"] not in (0, 3) or r["faults"]}
     assert not bad, bad
+
+
+if __name__ == "__main__":  # python tests/test_cranes.py [N]: the campaign's table and pass rate, for the README
+    import sys
+    import tempfile
+    n = int(sys.argv[1]) if len(sys.argv) > 1 else DEFAULT + SLOW
+    with tempfile.TemporaryDirectory() as tmp:
+        results = _campaign(list(range(n)), Path(tmp))
+    ok = [i for i, r in results.items() if r["exit"] in (0, 3) and not r["faults"]]
+    for i, r in results.items():
+        print(f"crane {i:2d}: exit {r['exit']}, rope gap to bound {r.get('gap_percent', float('nan')):+.2f}%, "
+              f"baseline drum backwards {r.get('backwards_s', float('nan')):.3g} s, failed law rows "
+              f"{r.get('errors') or 'none'}" + (f", faults {r['faults']}" if r["faults"] else ""))
+    gaps = [r["gap_percent"] for r in results.values() if "gap_percent" in r]
+    back = sum(1 for r in results.values() if r.get("backwards_s", 0) > 0)
+    print(f"{len(ok)} of {n} cranes pass ({100 * len(ok) / n:.0f} %); exit 3: "
+          f"{sum(r['exit'] == 3 for r in results.values())}; largest rope gap {max(gaps):+.2f}%; "
+          f"baselines driving the drum backwards: {back}")

@@ -59,11 +59,13 @@ def amplifier_settings(problem, T: float, run_law) -> dict:
     overload (worse of rope and boom) at start time T: a grid over level in [holding share, 1) and ramp in
     (0, T], refined once around the best. Settings whose simulation fails count as infinitely bad."""
     lo = holding_share(problem, T)
+    failures = []
 
     def cost(level, ramp):
         try:
             tr = run_law(problem, make_law(problem, "amplifier", T, {"level": level, "ramp_s": ramp}), T)
-        except IntegrationFailed:
+        except IntegrationFailed as e:
+            failures.append(str(e))
             return np.inf, None
         return max(tr.overload("rope_tension_N"), tr.overload("boom_force_N")), tr
 
@@ -75,7 +77,7 @@ def amplifier_settings(problem, T: float, run_law) -> dict:
             for r in np.linspace(max(dr / 4, best[2] - dr), min(best[2] + dr, T), 5)]
     value, level, ramp = min([best] + fine, key=lambda x: x[0])
     if not np.isfinite(value):
-        raise ValueError("no level and ramp of the search grid simulates")
+        raise ValueError(f"no level and ramp of the search grid simulates (the first: {failures[0]})")
     _, tr = cost(level, ramp)
     return {"level_share": float(level), "ramp_ms": float(1e3 * ramp), "start_time_s": T,
             "overload": {n: tr.overload(n) for n in ("rope_tension_N", "boom_force_N", "drive_torque_Nm")},
