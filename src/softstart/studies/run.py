@@ -208,6 +208,21 @@ def valve_ramp(problem, T: float) -> SimulationResult:
     return SimulationResult(problem, law, simulate(p, law, ocp.verify_settings(problem.start, T)))
 
 
+def st_export(problem, played: SimulationResult) -> str:
+    """``profile_table.st`` of the rounded 11-point table ``played``: the command it plays (ValueError where it
+    does not fit CHARCURVE's INT points)."""
+    law, tr = played.law, played.trajectory
+    return structured_text(problem, "SOFTSTART", law.times, law.torques,
+                           np.interp(law.times, tr.t, tr["drum_speed_rad_s"]), law.rate_after)
+
+
+def _played_st(problem, rounded: TorqueProfile, T: float) -> SimulationResult:
+    from .compare import run_law
+    played = SimulationResult(problem, rounded, run_law(problem, rounded, T))
+    st_export(problem, played)  # it must fit the file, or it is a side part that failed
+    return played
+
+
 class SideFailed(str):
     """A side part of ``run`` that failed (a law row, a table, an export): its one-line error, kept in the
     results in place of the part."""
@@ -292,24 +307,11 @@ class RunResult:
             out["breakpoints"] = self.table.timings()
         return out
 
-    def structured_text(self):
-        """``profile_table.st`` of the rounded 11-point table (or a ``SideFailed``): the command it plays."""
-        if isinstance(self.st_table, SideFailed):
-            return None
-        law = self.st_table.law
-        tr = self.st_table.trajectory
-        return side("export profile_table.st", lambda: structured_text(
-            self.problem, "SOFTSTART", law.times, law.torques, np.interp(law.times, tr.t, tr["drum_speed_rad_s"]),
-            law.rate_after))
-
     def write(self, folder) -> Path:
         """Atomically: every file of ``softstart run``; a side part that failed has its error in the summary
         and no file."""
         summary = self.summary()  # every CasADi evaluation first: it would catch a Ctrl-C while writing
-        st_text = self.structured_text()
-        if isinstance(st_text, SideFailed):
-            summary["exports"]["profile_table_st"] = {"file": None, "error": st_text}
-            st_text = None
+        st_text = None if isinstance(self.st_table, SideFailed) else st_export(self.problem, self.st_table)
         with atomic_dir(Path(folder), keep=KEEP) as tmp:
             summary["baseline"] = self.baseline.write_files(tmp)
             k = summary["breakpoints"]
@@ -356,8 +358,7 @@ def run(problem) -> RunResult:
         knots = list(t11.solution.knots)
         rounded = TorqueProfile(np.rint(1e3 * t11.solution.t[knots]) / 1e3, np.rint(t11.solution.torque[knots]),
                                 rate_after_Nm_s=problem.start.torque_rate_max)
-        st_table = side("export profile_table.st (playback)",
-                        lambda: SimulationResult(problem, rounded, run_law(problem, rounded, opt.T)))
+        st_table = side("export profile_table.st", lambda: _played_st(problem, rounded, opt.T))
     return RunResult(problem, base, opt, table, side("the valve ramp", lambda: valve_ramp(problem, opt.T)),
                      compare(problem, opt.T, optimal=opt), tables, st_table,
                      side("the amplifier settings", lambda: amplifier_settings(problem, opt.T, run_law)))
