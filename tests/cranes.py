@@ -28,11 +28,21 @@ def _holding_torque(d: dict) -> float:
     return d["drive"]["r_m"] * math.cos(al) * (F0 + m * g * math.sin(lam))
 
 
+ISSUE = -1  # crane -1: issue 14's crane, the paper's with a stiffer rope and a lighter, softer boom
+ISSUE_CHANGES = {"rope": {"c_N_per_m": 8.0e5, "b_N_s_per_m": 1500},
+                 "boom": {"m_n_kg": 500, "c_n_N_per_m": 8.0e5, "b_n_N_s_per_m": 800}}
+
+
 def draw(i: int) -> dict:
-    """Crane ``i`` as a problem dict (the paper's file with the drawn values)."""
+    """Crane ``i`` as a problem dict (the paper's file with the drawn values; ``ISSUE``: issue 14's crane)."""
     rng = np.random.default_rng(1000 + i)
     d = yaml.safe_load((ROOT / "problems" / "paper.yaml").read_text(encoding="utf-8"))
     d = copy.deepcopy(d)
+    if i == ISSUE:
+        d["name"] = "issue_14_crane"
+        for sec, values in ISSUE_CHANGES.items():
+            d[sec].update(values)
+        return d
     d["name"] = f"crane_{i:02d}"
     d["description"] = f"crane {i} drawn at random around the paper's (tests/cranes.py)"
 
@@ -59,7 +69,7 @@ def problem_file(i: int, folder: Path) -> Path:
     from softstart import Problem
     from softstart.errors import ProblemError
     d = draw(i)
-    path = Path(folder) / f"crane_{i:02d}.yaml"
+    path = Path(folder) / f"{d['name']}.yaml"
     for M in (4, 8, 16, 32):
         d["start"]["M"] = M
         path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
