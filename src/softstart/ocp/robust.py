@@ -108,7 +108,8 @@ def _nodes(p, s: Structure, tr, P, rates) -> np.ndarray:
 def _worst(p, s: Structure, X, weight: float, weights: dict) -> float:
     """The weighted overload at the nodes of one scenario (a guess of the epigraph variable)."""
     flag = (np.arange(X.shape[0]) > s.N).astype(float)
-    M_eff = applied_torque(s, X[:, 6], p.motor_drum_torque(X[:, 3]), flag, np.minimum)
+    M_eff = applied_torque(X[:, 6], p.motor_drum_torque(X[:, 3]), flag, s.saturating, s.ramp_after,
+                           np.minimum)
     y = model.outputs(p, X[:, :6].T, M_eff)
     ss = p.steady
     return max(weight * weights.get(n, 0.0) * float(np.max(y[n])) / ss[n] for n in s.weighted)

@@ -84,7 +84,8 @@ class OptimalStart:
         else:
             raise ValueError("grid must be 'control' or 'integrator'")
         p = self.p
-        M_eff = applied_torque(s, X[:, 6], p.motor_drum_torque(X[:, 3]), flag, np.minimum)
+        M_eff = applied_torque(X[:, 6], p.motor_drum_torque(X[:, 3]), flag, s.saturating, s.ramp_after,
+                           np.minimum)
         y = model.outputs(p, X[:, :6].T, M_eff)
         return t, {k: np.asarray(v, dtype=float) * np.ones_like(t) for k, v in y.items()}
 

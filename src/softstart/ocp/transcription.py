@@ -130,19 +130,16 @@ def augmented_rhs(p, saturating: bool = False, ramp_after: bool = False):
     ``saturating``), or the characteristic after T; with ``ramp_after`` the command q[6] rises on after T at
     the rate it is given and the motor gives min(command, characteristic) throughout."""
     def f(q, rate, flag):
-        char = p.motor_drum_torque(q[3])
-        if ramp_after:
-            return ca.vertcat(model.ode(p, q[:6], ca.fmin(q[6], char)), rate)
-        M_eff = (1 - flag) * (ca.fmin(q[6], char) if saturating else q[6]) + flag * char
-        return ca.vertcat(model.ode(p, q[:6], M_eff), (1 - flag) * rate)
+        M_eff = applied_torque(q[6], p.motor_drum_torque(q[3]), flag, saturating, ramp_after)
+        return ca.vertcat(model.ode(p, q[:6], M_eff), rate if ramp_after else (1 - flag) * rate)
     return f
 
 
-def applied_torque(s: "Structure", command, char, flag, fmin=ca.fmin):
+def applied_torque(command, char, flag, saturating: bool, ramp_after: bool, fmin=ca.fmin):
     """The torque the drum gets from the command and the characteristic, with ``flag`` 1 after T (CasADi, or
-    numpy with ``fmin=np.minimum``)."""
-    applied = fmin(command, char) if s.saturating else command
-    return applied if s.ramp_after else (1 - flag) * applied + flag * char
+    numpy with ``fmin=np.minimum``): the one rule of the dynamics, the path terms and the sampled plan."""
+    applied = fmin(command, char) if saturating else command
+    return applied if ramp_after else (1 - flag) * applied + flag * char
 
 
 def load_of(p, x):
@@ -222,7 +219,7 @@ class Transcription:
         s = self.s
         ss = {"drive_torque_Nm": P[I_SS], "rope_tension_N": P[I_SS + 1], "boom_force_N": P[I_SS + 2]}
         char = p.motor_drum_torque(x[3])
-        x = ca.vertcat(x[:6], applied_torque(s, x[6], char, flag))
+        x = ca.vertcat(x[:6], applied_torque(x[6], char, flag, s.saturating, s.ramp_after))
         loads = load_of(p, x)
         terms = [] if s.saturating else [(char - x[6]) / ss["drive_torque_Nm"]]
         terms.append(x[5] / P[I_SS + 3])
