@@ -14,7 +14,7 @@ from pathlib import Path
 import softstart
 from softstart.ocp.transcription import clear_cache
 from softstart.simulation import clear_cache as clear_simulators
-from softstart.studies import compare as cmp
+from softstart import comparison as cmp
 
 ROOT = Path(__file__).resolve().parents[1]
 

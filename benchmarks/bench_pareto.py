@@ -24,7 +24,7 @@ import numpy as np
 import softstart
 from softstart import ocp
 from softstart.ocp.transcription import clear_cache
-from softstart.studies.run import optimise
+from softstart.starts import optimise
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 
 import softstart
-from softstart.batch import Batch
+from softstart.simulation import Batch
 from softstart.ocp.transcription import cached_transcription, clear_cache as clear_nlps
 from softstart.simulation import clear_cache as clear_sims
-from softstart.studies.maps import settings
+from softstart.starts import batch_settings as settings
 from softstart.studies.robust import robust
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -11,7 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import softstart
-from softstart.studies.slack import optimise_phased
+from softstart.starts import optimise as optimise_phased
 
 ROOT = Path(__file__).resolve().parents[1]
 

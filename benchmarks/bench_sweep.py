@@ -16,7 +16,7 @@ from pathlib import Path
 
 import softstart
 from softstart.drives import make_law
-from softstart.ocp import verify_settings
+from softstart.simulation import verify_settings
 from softstart.simulation import LOADS, Simulator
 from softstart.studies.sweep import load_sweep, run_sweep
 

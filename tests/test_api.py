@@ -7,12 +7,11 @@ import sys
 from dataclasses import FrozenInstanceError
 
 import pytest
+from conftest import PAPER, ROOT
 
 import softstart
 from softstart.problem import ProblemError
 from softstart.reports import to_json
-
-from conftest import PAPER, ROOT
 
 
 def readme_example() -> str:

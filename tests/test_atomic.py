@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 import softstart.cli as cli
-import softstart.studies.run as run_study
+import softstart.starts as run_study
 from softstart.atomic import remove_stale
 
 PAPER = Path(__file__).resolve().parents[1] / "problems" / "paper.yaml"

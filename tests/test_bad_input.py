@@ -1,7 +1,7 @@
 """Bad input: a corpus of broken problem files, fuzzing of the loader, solver failures."""
 
-import math
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -10,8 +10,8 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from softstart.ocp import transcription
 from softstart.cli import main
+from softstart.ocp import transcription
 from softstart.problem import ProblemError, load, parse, read
 
 HERE = Path(__file__).resolve().parent
@@ -44,8 +44,10 @@ def test_corpus_is_large_and_distinct():
 
 @pytest.mark.parametrize("path", CORPUS, ids=[p.stem for p in CORPUS])
 def test_corpus_file_rejected_with_one_line(path, tmp_path, capsys):
-    # sweep_*.yaml are sweep files (softstart sweep); the rest problem files (softstart run)
-    line = assert_rejected(capsys, tmp_path, path, 2, command="sweep" if path.stem.startswith("sweep_") else "run")
+    # sweep_*.yaml are sweep files (softstart sweep), robust_*.yaml fail in softstart robust; the rest problem files
+    # (softstart run)
+    command = next((c for c in ("sweep", "robust") if path.stem.startswith(c + "_")), "run")
+    line = assert_rejected(capsys, tmp_path, path, 2, command=command)
     assert line.startswith(f"softstart: error: {path}: ")
     assert expected_key(path) in line
     assert "expected" in line and "Traceback" not in line

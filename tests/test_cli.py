@@ -85,15 +85,15 @@ def test_a_side_part_that_fails_is_a_row_and_a_warning_not_a_failure(tmp_path, m
     """In ``run`` only the baseline and the optimal start are essential: a law of the comparison (and the
     amplifier settings, which play the same law) that fails becomes a row or block with its error, a one-line
     warning each on stderr, and exit 0 with every other file written."""
+    import softstart.comparison as compare_mod
     from softstart.simulation import IntegrationFailed
-    from softstart.studies import compare as compare_mod
-    real = compare_mod.run_law
+    real = compare_mod.play
 
     def failing(problem, law, T):
         if law.name == "amplifier":
             raise IntegrationFailed("CVODES gave up after t = 0.1 s (injected by the test)")
         return real(problem, law, T)
-    monkeypatch.setattr(compare_mod, "run_law", failing)
+    monkeypatch.setattr(compare_mod, "play", failing)
     problem = tmp_path / "p.yaml"
     problem.write_text((ROOT / "problems" / "paper.yaml").read_text() + "laws:\n  linear:\n  amplifier:\n")
     out = tmp_path / "out"

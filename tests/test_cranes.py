@@ -18,7 +18,6 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pytest
-
 from cranes import ISSUE, problem_file
 from replay import crane, play, read_csv, table_command
 

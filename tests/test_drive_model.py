@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
 from cranes import problem_file
 from replay import characteristic, crane
+from scipy.integrate import solve_ivp
+
 from softstart import Problem
 from softstart.simulation import SimulationSettings, simulate
 

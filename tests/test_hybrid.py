@@ -8,11 +8,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import softstart
-from softstart.cli import main
 from softstart.drives import AbruptStart
-from softstart.hybrid import HybridTrajectory
 from softstart.problem import ProblemError
-from softstart.simulation import simulate
+from softstart.simulation import HybridTrajectory, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -164,18 +162,9 @@ def test_bad_combinations(overrides, key):
         paper.with_overrides(overrides)
 
 
-@pytest.mark.parametrize("command", ["pareto", "compare", "robust", "map"])
-def test_studies_without_the_new_options_refuse_them(command, tmp_path, capsys):
-    out = tmp_path / "r"
-    extra = ["--x", "log.m_kg:600:900:2", "--y", "log.f0:0.5:0.7:2"] if command == "map" else []
-    assert main([command, str(ROOT / "problems" / "slack_start.yaml"), "--out", str(out)] + extra) == 2
-    err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and "initial.slack_m: expected the paper's model" in err[0] and not out.exists()
-
-
 def test_optimal_slack_start_near_the_acceleration_bound(slack):
     """Issue 10's acceptance: within 3 % of the acceleration phase's lower bound at T = 1.5 s."""
-    from softstart.studies.slack import optimise_phased
+    from softstart.starts import optimise as optimise_phased
     assert slack.start.T == 1.5
     res = optimise_phased(slack)
     s = res.summary()
@@ -195,7 +184,7 @@ def test_optimal_slack_start_near_the_acceleration_bound(slack):
 
 
 def test_shortest_slack_start_meets_its_caps(slack):
-    from softstart.studies.slack import optimise_phased
+    from softstart.starts import optimise as optimise_phased
     caps = {"rope_tension_N": 1.25, "boom_force_N": 1.25}
     res = optimise_phased(slack.with_overrides({"start.objective": "shortest", "start.caps": caps}))
     s = res.summary()
@@ -209,7 +198,7 @@ def test_shortest_slack_start_meets_its_caps(slack):
 
 
 def test_unilateral_optimum_matches_the_paper_optimum(unilateral):
-    from softstart.studies.slack import optimise_phased
+    from softstart.starts import optimise as optimise_phased
     paper = softstart.Problem.from_yaml(ROOT / "problems" / "paper.yaml")
     a = optimise_phased(unilateral).trajectory.overload("rope_tension_N")
     b = paper.optimise().trajectory.overload("rope_tension_N")

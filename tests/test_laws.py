@@ -4,16 +4,22 @@ import json
 
 import numpy as np
 import pytest
+from conftest import PAPER, ROOT
 
 from softstart import model
 from softstart.cli import main
+from softstart.comparison import caps_of, compare
 from softstart.drives import LAWS, make_law
 from softstart.drives.shapers import impulses
-from softstart.modes import dominant_mode, input_vector, jacobian, modes, steady_state_vector
+from softstart.modes import (
+    dominant_mode,
+    input_vector,
+    jacobian,
+    modes,
+    steady_state_vector,
+)
 from softstart.problem import ProblemError
-from softstart.studies.compare import caps_of, compare, run_law
-
-from conftest import PAPER, ROOT
+from softstart.starts import play as run_law
 
 CLASSIC = [n for n in LAWS if not LAWS[n].optimised]
 
@@ -163,8 +169,10 @@ def test_compare_command_writes_the_table(tmp_path):
 def test_controller_exports_play_back(tmp_path_factory, paper):
     """The 11- and 32-point tables and the ST literal re-simulate to the overloads reported for them."""
     import re as _re
-    from softstart.drives import TorqueProfile
+
     from test_optimisation import run_problem
+
+    from softstart.drives import TorqueProfile
     out = run_problem(tmp_path_factory, ROOT / "problems" / "paper.yaml")
     ex = json.loads((out / "summary.json").read_text())["exports"]
     for k in (11, 32):

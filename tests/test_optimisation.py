@@ -8,17 +8,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from softstart import ocp
+from softstart import ocp, starts
 from softstart.cli import main
-from softstart.studies.run import KEEP
 from softstart.ocp import StartInfeasible, lower_bound
+from softstart.results import KEEP
 from softstart.simulation import LOADS
 
 MINMAX = ("rope_tension_N", "boom_force_N")
 
 
 def solve_start(p, st):
-    sol, tr, _, _ = ocp.solve_verified(p, st)
+    sol, tr, _, _ = starts.solve_verified(p, st)
     return sol, tr
 
 
@@ -194,17 +194,17 @@ def test_too_short_start_is_infeasible_with_shortest_time(paper, paper_copy, tmp
 
 
 def test_verification_excess_triggers_refinement(paper, monkeypatch):
-    monkeypatch.setattr(ocp, "VERIFY_TOL", -1.0)  # every verification now "fails"
-    monkeypatch.setattr(ocp, "MAX_REFINEMENTS", 1)
-    sol, tr, notes, within = ocp.solve_verified(paper.params, replace(paper.start, N=20, M=3))
+    monkeypatch.setattr(starts, "VERIFY_TOL", -1.0)  # every verification now "fails"
+    monkeypatch.setattr(starts, "MAX_REFINEMENTS", 1)
+    sol, tr, notes, within = starts.solve_verified(paper.params, replace(paper.start, N=20, M=3))
     assert sol.settings.M == 6 and sol.structure.M == 6 and not within
     assert len(notes) == 2
     assert "refined to M = 6" in notes[0] and "still" in notes[1]
 
 
 def test_refinement_is_reported_loudly(paper_copy, tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(ocp, "VERIFY_TOL", -1.0)
-    monkeypatch.setattr(ocp, "MAX_REFINEMENTS", 1)
+    monkeypatch.setattr(starts, "VERIFY_TOL", -1.0)
+    monkeypatch.setattr(starts, "MAX_REFINEMENTS", 1)
     paper_copy.write_text(paper_copy.read_text().replace("N: 100 ", "N: 20 ").replace("M: 4 ", "M: 5 "))
     out = tmp_path / "out"
     assert main(["run", str(paper_copy), "--out", str(out)]) == 0

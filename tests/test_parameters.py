@@ -4,12 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from conftest import PAPER
 
 from softstart.parameters import boom_from_geometry, rope_stiffness
 from softstart.problem import parse, read
 from softstart.simulation import SimulationSettings, simulate
-
-from conftest import PAPER
 
 
 def test_pulley_at_midspan_gives_the_midspan_generalised_values():
@@ -86,8 +85,10 @@ def test_drive_laws_by_name(paper):
 def test_every_committed_yaml_file_reads_the_same_with_pyyaml():
     """PyYAML (YAML 1.1) reads a number such as 4.082e5 as a string; the files write 4.082e+5, which every YAML
     reader takes as a number, so ``Problem.from_dict(yaml.safe_load(...))`` equals ``Problem.from_yaml``."""
-    import yaml
     from pathlib import Path
+
+    import yaml
+
     from softstart import Problem
     root = Path(__file__).resolve().parents[1]
     files = sorted((root / "problems").glob("*.yaml"))

@@ -5,13 +5,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 import softstart
 from softstart import ocp
 from softstart.cli import main
 from softstart.problem import load
-
-from conftest import ROOT
 
 
 @pytest.fixture(scope="module")
@@ -81,6 +80,7 @@ def test_points_too_short_for_the_caps_are_empty_rows():
 
 def test_compiled_blocks_cache_and_fallback(tmp_path, monkeypatch):
     import casadi as ca
+
     from softstart.ocp.compiled import compiled
     x = ca.SX.sym("x", 2)
     f = ca.Function("softstart_test_sq", [x], [ca.vertcat(x[0] ** 2, ca.sin(x[1]))])

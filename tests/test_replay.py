@@ -6,8 +6,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from replay import amplifier_torque, crane, play, read_csv, read_structured_text, table_command
+from replay import (
+    amplifier_torque,
+    crane,
+    play,
+    read_csv,
+    read_structured_text,
+    table_command,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 TOL = 0.005

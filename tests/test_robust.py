@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 
 import softstart
-from softstart.batch import Batch
 from softstart.cli import main
-from softstart.ocp import VERIFY_TOL, verify_settings
 from softstart.problem import ProblemError
-from softstart.simulation import LOADS, Simulator
-from softstart.studies.maps import Axis, parse_axis, robustness_map, settings
+from softstart.simulation import LOADS, Batch, Simulator, verify_settings
+from softstart.starts import VERIFY_TOL
+from softstart.starts import batch_settings as _batch_settings
+from softstart.studies.maps import Axis, parse_axis, robustness_map
+
+settings = _batch_settings
 from softstart.studies.robust import robust
 from softstart.studies.sweep import journal_path, load_sweep, run_sweep
 

@@ -13,13 +13,12 @@ Every result has ``.summary()`` (plain data), ``.write(folder)`` (atomic) and
 ``.plot()`` (matplotlib Figures). Importing softstart sets no matplotlib backend.
 """
 
-__version__ = "0.2.0"
-
+from ._version import __version__  # noqa: E402
 from .errors import Failure, Infeasible, NumericalFailure  # noqa: E402
 from .problem import Problem, ProblemError  # noqa: E402
 from .studies.pareto import ParetoResult, pareto  # noqa: E402
 from .studies.robust import RobustResult, robust  # noqa: E402
 from .studies.run import RunResult, SimulationResult, VerifiedStart, run  # noqa: E402
 
-__all__ = ["Problem", "ProblemError", "Failure", "Infeasible", "NumericalFailure", "pareto", "run", "robust",
+__all__ = ["__version__", "Problem", "ProblemError", "Failure", "Infeasible", "NumericalFailure", "pareto", "run", "robust",
            "ParetoResult", "RobustResult", "RunResult", "SimulationResult", "VerifiedStart"]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .console import quiet_numerics
 from .errors import EXIT_BAD_INPUT, EXIT_SOLVER, Failure
 from .problem import ProblemError, load
@@ -40,7 +40,7 @@ def cmd_simulate(problem, out: Path, law: str = "abrupt", T: float | None = None
 
 
 def cmd_compare(problem, out: Path) -> None:
-    from .studies.compare import compare
+    from .comparison import compare
     with quiet_numerics():
         result = compare(problem)
     result.write(out)
@@ -73,7 +73,7 @@ def cmd_modes(problem, out: Path | None) -> None:
 
 
 def cmd_run_slack(problem, out: Path) -> None:
-    from .studies.slack import run_slack
+    from .studies.run import run_slack
     with quiet_numerics():
         result = run_slack(problem)
     for note in result.optimal.refinements:
@@ -169,8 +169,9 @@ def cmd_map(problem, out: Path, x: str, y: str, laws: str | None) -> None:
 
 
 def cmd_sweep(path: str, out: str | None, dask: str | None, workers: int) -> None:
-    from .studies.sweep import load_sweep, run_sweep
     import time
+
+    from .studies.sweep import load_sweep, run_sweep
     sweep = load_sweep(path)
     out = Path(out) if out else Path("results") / "sweeps" / sweep.name
     t0 = time.perf_counter()
@@ -201,7 +202,7 @@ def _source(args) -> str:
 
 def check_start_time(problem, T):
     """``--T``: a positive start time within the optimiser's range, else a one-line error."""
-    from .ocp import MAX_START_S
+    from .settings import MAX_START_S
     if T is not None and not (0 < T <= MAX_START_S):
         raise ProblemError(problem.source, "--T", f"a start time in (0, {MAX_START_S:g}] s", T)
     return T

@@ -22,9 +22,17 @@ boom does not act back on the rope.
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 
 from .parameters import Parameters
+
+#: the quantities reported in summaries, with their SI units in the names
+REPORTED = ("drive_torque_Nm", "rope_tension_N", "boom_force_N", "drum_speed_rad_s",
+            "log_speed_m_s", "boom_deflection_m", "boom_speed_m_s", "rope_stretch_m")
+#: quantities whose overload factor (peak over exact steady) is a design figure
+LOADS = ("drive_torque_Nm", "rope_tension_N", "boom_force_N")
 
 STATE_NAMES = ("beta_rad", "u_m", "x_m", "beta_dot_rad_s", "u_dot_m_s", "x_dot_m_s")
 
@@ -99,3 +107,42 @@ def stored_energy(p: Parameters, q) -> dict:
         "boom_kinetic_J": 0.5 * p.m_n * q[4] ** 2,
         "boom_potential_J": 0.5 * p.c_n * q[1] ** 2,
     }
+
+
+# The modes of the model options (a unilateral rope that goes slack, a log held by static friction): the
+# simulator with exact switching (``simulation.switching``) and the multi-phase start (``ocp.phases``) use these.
+
+def rope_loads(p: Parameters, q, rope: str):
+    """(S, boom load c*delta*cos(theta) [N], delta [m], delta_dot [m/s]) in a rope mode."""
+    delta, delta_dot = stretch(p, q)
+    if rope == "slack":
+        return 0 * delta, 0 * delta, delta, delta_dot
+    return p.c * delta + p.b * delta_dot, p.c * delta * math.cos(p.theta), delta, delta_dot
+
+
+def rhs(p: Parameters, q, M, mode):
+    """dq/dt in ``mode`` = (rope, log) for drum torque M [N*m]."""
+    rope, log = mode
+    S, boom, _, _ = rope_loads(p, q, rope)
+    ca_ = math.cos(p.alpha)
+    beta_dd = (M - S * p.r) / p.J
+    u_dd = (boom - p.c_n * q[1] - p.b_n * q[4]) / p.m_n
+    gravity = p.m * p.g * math.sin(p.lam)
+    if log == "stuck":
+        x_d, x_dd = 0 * q[5], 0 * q[5]
+    else:
+        sign = 1.0 if log == "forward" else -1.0
+        x_d, x_dd = q[5], (S / ca_ - gravity - sign * p.F0) / p.m
+    return ca.vertcat(q[3], q[4], x_d, beta_dd, u_dd, x_dd)
+
+
+def power(p: Parameters, q, M, mode):
+    """Power terms [W] of the energy balance in ``mode``: the rope dissipates (S - c*delta+)*delta_dot, so that
+    with its stored c*delta+^2/2 (delta+ = max(delta, 0)) the balance closes in every mode."""
+    rope, log = mode
+    S, boom, delta, delta_dot = rope_loads(p, q, rope)
+    elastic = p.c * delta if rope == "taut" else p.c * ca.fmax(delta, 0)  # a slack rope still unloads its stretch
+    moving = 0.0 if log == "stuck" else 1.0
+    sign = -1.0 if log == "backward" else 1.0
+    return ca.vertcat(M * q[3], (S - elastic) * delta_dot, moving * sign * p.F0 * q[5], boom * q[4],
+                      p.b_n * q[4] ** 2)

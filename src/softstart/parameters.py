@@ -150,7 +150,7 @@ class Parameters(Physics):
 
     @property
     def hybrid(self) -> bool:
-        """Whether a model option switches the dynamics (slack rope, sticking log): simulated by ``hybrid``."""
+        """Whether a model option switches the dynamics (slack rope, sticking log): simulated by ``simulation.switching``."""
         return self.rope_model != "linear" or self.f_static is not None or self.slack > 0
 
     @property

@@ -17,14 +17,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .modes import fastest_mode
-from .ocp import MAX_START_S
-from .parameters import Parameters, boom_from_geometry, rope_stiffness
-from .settings import ParetoSettings, StartSettings
-from .simulation import LOADS, SimulationSettings
-
+from .drives import LAWS, check_options
 from .errors import REQUIRED, ProblemError
+from .model import LOADS
+from .modes import fastest_mode, modes
+from .parameters import Parameters, boom_from_geometry, rope_stiffness
 from .scenarios import parse_scenarios
+from .settings import MAX_START_S, ParetoSettings, StartSettings
+from .simulation import SimulationSettings
 
 
 class _DuplicateKey(yaml.MarkedYAMLError):
@@ -136,6 +136,11 @@ BOOM_REDUCED = ("m_n_kg", "c_n_N_per_m")
 BOOM_GEOMETRY = ("L_m", "a_m", "m_c_kg", "EI_N_m2")
 
 
+#: the verbs a ``Problem`` forwards to (``simulate``, ``optimise``): the starts layer above registers them when the
+#: package is imported (``starts.py``, last lines), so this module imports nothing above itself
+VERBS: dict = {}
+
+
 @dataclass(frozen=True)
 class Problem:
     """A validated problem: parameters and settings, frozen; studies start from here.
@@ -185,28 +190,16 @@ class Problem:
         """Simulate a start-up law of the registry for a start of T [s] (default ``start.T_s``): a
         ``SimulationResult``. Options as in the ``laws:`` section; the abrupt start over the problem's
         window, any other law over its end plus ``start.settle_window_s``."""
-        from .studies.run import simulate_law
-        return simulate_law(self, law, T, **options)
-
-    def require_paper_model(self, what: str) -> None:
-        """``ProblemError`` unless the model options are the paper's: ``what`` does not take them yet."""
-        p = self.params
-        for key, given in (("initial.slack_m", p.slack > 0), ("rope.model", p.rope_model != "linear"),
-                           ("log.f_static", p.f_static is not None)):
-            if given:
-                raise ProblemError(self.source, key, f"the paper's model for {what} (a slack rope, a unilateral "
-                                   "rope and static friction are simulated by 'softstart simulate' and optimised "
-                                   f"by 'softstart run'; {what} with them is not built yet)")
+        return VERBS["simulate"](self, law, T, **options)
 
     def modes(self) -> dict:
         """Natural frequencies [rad/s, Hz], damping ratios and mode shapes about the steady state."""
-        from .modes import modes
         return modes(self.params)
 
     def optimise(self, T: float | None = None):
-        """The verified optimal start (at ``T`` [s], else ``start.T_s``): a ``VerifiedStart``."""
-        from .studies.run import optimise
-        return optimise(self, T)
+        """The verified optimal start (at ``T`` [s], else ``start.T_s``): a ``VerifiedStart``, or with a slack or
+        unilateral rope or static friction the multi-phase ``VerifiedPhasedStart``."""
+        return VERBS["optimise"](self, T)
 
 
 def _fail_unknown(file, path, key, allowed):
@@ -264,7 +257,6 @@ def _number(file, key, check: Check, v, expected=None):
 
 def _laws(file, data) -> dict:
     """The ``laws:`` section: law names, each with its options (or nothing); every law if absent."""
-    from .drives import LAWS, check_options
     if data is None:
         return {name: {} for name in LAWS}
     if not isinstance(data, (dict, list)) or not data:

@@ -19,6 +19,10 @@ from .simulation import REPORTED, Trajectory
 
 DIFF_LIMIT = 3.0  # percent; larger differences get a stated reason
 
+#: the loads' short names in table columns (``rope_overload``...)
+SHORT = {"rope_tension_N": "rope", "boom_force_N": "boom", "drive_torque_Nm": "torque"}
+
+
 class Row(NamedTuple):
     """A row of the paper's Table 1 as printed, with our quantity and the reason for a peak difference."""
 

@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass
 
 from .errors import ProblemError
+from .parameters import SYMBOLS
 
 PHYSICAL = ("log", "site", "rope", "boom", "drive", "initial")  # sections a scenario may vary
 MAX_SCENARIOS = 100
@@ -132,7 +133,6 @@ def parse_scenarios(file, raw, nominal, schema) -> tuple:
 
 def nominal_value(problem, key):
     """The nominal problem's value of a key path, as the parameters hold it."""
-    from .parameters import SYMBOLS
     for attr, (_, path, _, _) in SYMBOLS.items():
         if path == key:
             v = getattr(problem.params, attr)

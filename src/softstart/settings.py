@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+MAX_START_S = 100.0  # longest start the optimiser is asked for, and the longest a file may ask for [s]
+
 
 def _default_weights():
     return {"rope_tension_N": 1.0, "boom_force_N": 1.0, "drive_torque_Nm": 0.0}

@@ -2,28 +2,21 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 from .base import register
-from .profile import TorqueProfile
-
-
-def _minmax(problem):
-    """The law of a given T is the min-max start of that T (within the caps), whatever the file's objective."""
-    return replace(problem, start=replace(problem.start, objective="minmax"))
 
 
 def _optimal(problem, T):
-    from ..studies.run import optimise  # the optimiser simulates, and simulation imports the laws
-    return optimise(_minmax(problem), T).solution.profile()
+    from ..starts import (  # lazy: the starts layer simulates, and simulation imports the laws
+        minmax,
+        optimise,
+    )
+    return optimise(minmax(problem), T).solution.profile()
 
 
 def _breakpoints(problem, T):
-    from ..studies.run import breakpoint_table, optimise
-    problem = _minmax(problem)
-    sol = breakpoint_table(problem, optimise(problem, T)).solution
-    return TorqueProfile(sol.t[list(sol.knots)], sol.torque[list(sol.knots)],
-                         rate_after_Nm_s=sol.settings.torque_rate_max)
+    from ..starts import minmax, optimise, table_law  # lazy, as above
+    problem = minmax(problem)
+    return table_law(problem, optimise(problem, T))
 
 
 register("optimal", _optimal, {}, "the verified min-max optimal torque profile of T, within the problem's caps",

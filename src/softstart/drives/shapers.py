@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from ..modes import dominant_mode
 from .base import Option, register
 from .profile import TorqueProfile
 from .ramps import _ends
@@ -58,7 +59,6 @@ class ShapedRamp(TorqueProfile):
 
 def _make(kind):
     def make(problem, T, **opts):
-        from ..modes import dominant_mode  # the model's modes need the model, which imports the laws
         mode = dominant_mode(problem.params)
         A, t_i = impulses(kind, mode["omega_n_rad_s"], mode["damping_ratio"], opts.get("vibration", 0.05))
         return ShapedRamp(kind, T, *_ends(problem), A, t_i, mode)

@@ -18,8 +18,8 @@ shortest``, T then the scale and first guess). Path
 constraints at every RK4 step: the motor envelope, a drum that never runs
 backwards, the phase's own (a slack rope, a tension that never pushes, a log
 that is held, a log that does not slide back), the min-max epigraph and the
-caps. The dynamics are those of ``hybrid.rhs`` in the phase's mode, so the
-verification by ``hybrid.HybridSimulator`` integrates the same equations.
+caps. The dynamics are those of ``model.rhs`` in the phase's mode, so the
+verification by ``simulation.switching.HybridSimulator`` integrates the same equations.
 """
 
 from __future__ import annotations
@@ -30,12 +30,12 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..hybrid import rhs, rope_loads
+from ..model import LOADS, rhs, rope_loads
 from ..parameters import Parameters
-from ..settings import StartSettings
-from ..simulation import LOADS
+from ..settings import MAX_START_S, StartSettings
 from .blocks import Block, structured_nlp
-from . import MAX_START_S
+from .solution import Solution
+from .solver import ipopt
 from .transcription import CAP_MARGIN, IPOPT_OPTIONS, NX, REG, rk4_steps, scales
 
 MODE = {"take_up": ("slack", "stuck"), "tensioning": ("taut", "stuck"), "acceleration": ("taut", "forward")}
@@ -68,7 +68,7 @@ def _loads(p, x, mode):
 
 
 @dataclass(frozen=True)
-class PhasedStart:
+class PhasedStart(Solution):
     """Solution of the multi-phase start: nodes, torque rates, phase durations [s]."""
 
     p: Parameters
@@ -98,17 +98,13 @@ class PhasedStart:
         return np.array(out)
 
     @property
-    def torque(self) -> np.ndarray:
-        return self.X[:, 6]
+    def n_profile_nodes(self) -> int:
+        return self.X.shape[0]
 
     @property
     def phase_ends(self) -> list:
         """End time of each phase [s]."""
         return list(np.cumsum(self.durations))
-
-    def profile(self):
-        from ..drives import TorqueProfile
-        return TorqueProfile(self.t, self.torque, rate_after_Nm_s=self.settings.torque_rate_max)
 
     def sample(self) -> tuple[np.ndarray, dict]:
         """The optimiser's own trajectory at every RK4 step: (t [s], {load: values})."""
@@ -132,13 +128,6 @@ class PhasedStart:
                 ys[n][i] = loads[n]
         return np.concatenate(ts), ys
 
-    def planned_overload(self) -> dict:
-        """Overload factors of the optimiser's own trajectory at its RK4 steps (computed once)."""
-        if not self._planned:
-            _, y = self.sample()
-            ss = self.p.steady
-            self._planned.update({n: float(np.max(y[n]) / ss[n]) for n in LOADS})
-        return dict(self._planned)
 
 
 def _augmented(p, mode):
@@ -282,7 +271,6 @@ class PhasedTranscription:
         return np.concatenate([(X / self.D).ravel(), np.clip(U, -r, r) / self.rate_scale, durations / T, [z]])
 
     def solve(self, x0) -> PhasedStart:
-        from . import ipopt
         lbx, ubx = self.bounds()
         sol, stats, seconds = ipopt(self.solver, x0=np.clip(x0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=self.lbg,
                                     ubg=self.ubg, p=0.0)

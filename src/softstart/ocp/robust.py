@@ -6,31 +6,43 @@ state, so the drum command of scenario k is r*S_k0,k + dM(t) with dM common
 min(command, M_k(beta_dot)). After T the command rises on at the rate limit
 until it meets each scenario's characteristic, which then takes over (no
 torque jump: the valve's rate limit holds at the handover too), and the
-min-max runs on over ``POST_WINDOW`` after T. The NLP is ``Transcription``
+min-max runs on over ``POST_WINDOW_ROBUST_S`` after T. The NLP is ``Transcription``
 with ``scenarios`` state copies; the exported profile plays exactly this.
 """
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
 from .. import model
 from ..drives import TorqueProfile
+from ..model import LOADS
 from ..modes import fastest_mode
 from ..parameters import Parameters, SymbolicParameters
 from ..settings import StartSettings
-from ..simulation import LOADS, Simulator, Trajectory
-from .solution import OptimalStart, verify_settings
-from .transcription import (I_RATE, I_T, NP, NP_PHYS, NX, Structure, applied_torque, augmented_rhs,
-                            cached_transcription, nlp_parameters, rk4_steps)
-
-POST_WINDOW = 0.5  # [s] after the handover kept in the min-max
-POST_STEP = 1.5    # RK4 step times the fastest closed-loop |eigenvalue| after the handover
+from ..simulation import Trajectory, simulate, verify_settings
+from .solution import OptimalStart
+from .solver import ipopt
+from .transcription import (
+    I_RATE,
+    I_T,
+    NP,
+    NP_PHYS,
+    NX,
+    POST_STEP_ROBUST,
+    POST_WINDOW_ROBUST_S,
+    Structure,
+    applied_torque,
+    augmented_rhs,
+    cached_transcription,
+    nlp_parameters,
+    post_window,
+    rk4_steps,
+)
 
 
 @dataclass(frozen=True)
@@ -67,18 +79,17 @@ class RobustStart:
                              rate_after_Nm_s=self.starts[0].settings.torque_rate_max)
 
     def verify(self) -> list[Trajectory]:
-        """Every scenario re-simulated with CVODES over [0, T + settle window]."""
+        """Every scenario re-simulated over [0, T + settle window]."""
         law, st = self.profile(), self.starts[0].settings
-        return [Simulator(s.p, law, verify_settings(st, self.T)).run() for s in self.starts]
+        return [simulate(s.p, law, verify_settings(st, self.T)) for s in self.starts]
 
 
 def robust_structure(ps: list[Parameters], st: StartSettings, T: float, compiled: bool = False) -> Structure:
     """The robust NLP's structure for the scenarios ``ps`` and a start of T [s]."""
     weighted = tuple(n for n in LOADS if st.weights.get(n, 0) > 0)
     capped = tuple(n for n in LOADS if n in st.caps)
-    n_post = int(round(min(st.settle_window, POST_WINDOW) / (T / st.N)))
-    h = T / (st.N * st.M)
-    sub = max(1, math.ceil(h * max(fastest_mode(p, closed_loop=True) for p in ps) / POST_STEP))
+    n_post, sub = post_window(st, T, max(fastest_mode(p, closed_loop=True) for p in ps), POST_WINDOW_ROBUST_S,
+                              POST_STEP_ROBUST)
     return Structure(N=st.N, M=st.M, free_T=False, n_post=n_post, post_substeps=sub, weighted=weighted,
                      capped=capped, compiled=compiled, scenarios=len(ps), saturating=True, ramp_after=True)
 
@@ -122,7 +133,6 @@ def solve_robust(ps: list[Parameters], weights: list[float], st: StartSettings, 
     ``rates`` [N*m/s], one per interval: the initial guess of the shared torque rate (the nominal
     optimum's); each scenario's nodes start from its own roll-out of them, or from ``X_guess``.
     """
-    from . import ipopt
     t0 = time.perf_counter()
     s = robust_structure(ps, st, T, compiled)
     tr = cached_transcription(s)
@@ -161,31 +171,3 @@ def solve_robust(ps: list[Parameters], weights: list[float], st: StartSettings, 
                    for k, (p, P, D) in enumerate(zip(ps, Ps, Ds)))
     return RobustStart(starts=starts, weights=tuple(weights), T=T, objective=z, status=status,
                        iterations=int(stats["iter_count"]), solve_seconds=seconds, build_seconds=build, w=w)
-
-
-def solve_robust_verified(ps, weights, st: StartSettings, T: float, rates: np.ndarray, compiled: bool = False,
-                          max_refinements: int = 3, tol: float = 0.005):
-    """Solve, re-simulate every scenario and refine the RK4 steps until verified.
-
-    Returns (solution, trajectories, refinement notes, within tolerance).
-    """
-    sol = solve_robust(ps, weights, st, T, rates, compiled=compiled)
-    notes = []
-    while True:
-        trs = sol.verify()
-        worst = (-np.inf, "", 0)
-        for k, (start, tr) in enumerate(zip(sol.starts, trs)):
-            planned = start.planned_overload()
-            for n in sol.structure.weighted + sol.structure.capped:
-                worst = max(worst, (tr.overload(n) / planned[n] - 1.0, n, k))
-        within = worst[0] <= tol
-        if within or len(notes) == max_refinements:
-            if not within:
-                notes.append(f"verified {worst[1]} peak of scenario {worst[2]} still {100 * worst[0]:.2f}% above "
-                             f"the optimiser's after {max_refinements} refinements: the verified overloads stand")
-            return sol, trs, notes, within
-        notes.append(f"verified {worst[1]} peak of scenario {worst[2]} {100 * worst[0]:.2f}% above the "
-                     f"optimiser's with M = {st.M}; refined to M = {2 * st.M}")
-        st = replace(st, M=2 * st.M)
-        sol = solve_robust(ps, weights, st, T, sol.starts[0].rate[:st.N],
-                           X_guess=[s.X for s in sol.starts], compiled=compiled)

@@ -12,14 +12,45 @@ import numpy as np
 
 from .. import model
 from ..drives import TorqueProfile
+from ..model import LOADS
 from ..parameters import Parameters
 from ..settings import StartSettings
-from ..simulation import LOADS, SimulationSettings, Simulator, Trajectory
+from ..simulation import SimulationSettings, Trajectory, simulate, verify_settings
 from .transcription import Structure, applied_torque, cached_transcription
 
 
+class Solution:
+    """What every solved start has: node times ``t`` [s], the torque at them [N*m], the profile as a drive law,
+    the optimiser's own overloads and a re-simulation. A subclass holds ``p``, ``settings``, ``X`` (nodes x 7,
+    the torque in column 6), ``T``, ``t`` and ``_planned``, says how many nodes the profile has
+    (``n_profile_nodes``: a breakpoint table's window after T is not in it) and samples its own trajectory
+    (``sample() -> (t [s], {load: values})``)."""
+
+    @property
+    def torque(self) -> np.ndarray:
+        """Drum torque command of the profile at its nodes [N*m]."""
+        return self.X[:self.n_profile_nodes, 6]
+
+    def profile(self) -> TorqueProfile:
+        """The torque profile as a drive law (linear between nodes; after T the command rises at the rate limit
+        until the characteristic takes over)."""
+        return TorqueProfile(self.t, self.torque, rate_after_Nm_s=self.settings.torque_rate_max)
+
+    def planned_overload(self) -> dict[str, float]:
+        """Overload factors of the optimiser's own trajectory at its RK4 steps (computed once)."""
+        if not self._planned:
+            _, y = self.sample()
+            ss = self.p.steady
+            self._planned.update({n: float(np.max(y[n]) / ss[n]) for n in LOADS})
+        return dict(self._planned)
+
+    def verify(self, settings: SimulationSettings | None = None) -> Trajectory:
+        """Re-simulate the profile over [0, T + settle window] (with exact switching where the model needs it)."""
+        return simulate(self.p, self.profile(), settings or verify_settings(self.settings, self.T))
+
+
 @dataclass(frozen=True)
-class OptimalStart:
+class OptimalStart(Solution):
     """Solution of one start NLP. Times [s], torques [N*m], rates [N*m/s], SI states."""
 
     p: Parameters
@@ -48,19 +79,13 @@ class OptimalStart:
         return self.structure.knots
 
     @property
+    def n_profile_nodes(self) -> int:
+        return self.N + 1
+
+    @property
     def t(self) -> np.ndarray:
         """Shooting-node times of the profile, 0 to T [s]."""
         return np.linspace(0.0, self.T, self.N + 1)
-
-    @property
-    def torque(self) -> np.ndarray:
-        """Drum torque of the profile at its nodes [N*m]."""
-        return self.X[:self.N + 1, 6]
-
-    def profile(self) -> TorqueProfile:
-        """The torque profile as a drive law (linear between nodes; after T the command rises at the rate limit
-        until the characteristic takes over)."""
-        return TorqueProfile(self.t, self.torque, rate_after_Nm_s=self.settings.torque_rate_max)
 
     def sample(self, grid: str = "integrator", refine: int = 1) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The optimiser's own trajectory between the nodes: (t [s], outputs).
@@ -89,22 +114,18 @@ class OptimalStart:
         y = model.outputs(p, X[:, :6].T, M_eff)
         return t, {k: np.asarray(v, dtype=float) * np.ones_like(t) for k, v in y.items()}
 
-    def planned_overload(self) -> dict[str, float]:
-        """Overload factors of the optimiser's own trajectory at its RK4 steps."""
-        if not self._planned:
-            _, y = self.sample("integrator")
-            ss = self.p.steady
-            self._planned.update({n: float(np.max(y[n]) / ss[n]) for n in LOADS})
-        return dict(self._planned)
-
-    def verify(self, settings: SimulationSettings | None = None) -> Trajectory:
-        """Re-simulate the profile with CVODES over [0, T + settle window]."""
-        s = settings or verify_settings(self.settings, self.T)
-        return Simulator(self.p, self.profile(), s).run()
 
 
-def verify_settings(settings: StartSettings, T: float) -> SimulationSettings:
-    """CVODES over [0, T + settle window], output at least every RK4 step (1 ms at most)."""
-    dt = min(1e-3, T / settings.N / settings.M)
-    t_end = T + settings.settle_window
-    return SimulationSettings(t_end=round(t_end / dt) * dt, dt_out=dt, rtol=1e-9, atol=1e-10)
+def select_knots(torque: np.ndarray, K: int, forced=()) -> tuple[int, ...]:
+    """K node indices whose piecewise-linear interpolation follows ``torque`` best.
+
+    Greedy, as Douglas-Peucker: start with both ends (and the ``forced`` nodes), add
+    the node farthest from the current interpolation until K are chosen.
+    """
+    idx = np.arange(torque.size)
+    chosen = sorted({0, torque.size - 1} | {int(k) for k in forced})
+    while len(chosen) < min(K, torque.size):
+        dev = np.abs(torque - np.interp(idx, chosen, torque[chosen]))
+        dev[chosen] = -1.0
+        chosen = sorted(chosen + [int(np.argmax(dev))])
+    return tuple(chosen)

@@ -46,6 +46,17 @@ NX = 7  # [beta, u, x, beta_dot, u_dot, x_dot, M]
 REG = 1e-6  # weight of the smoothing term on the (scaled) torque rate
 CAP_MARGIN = 1e-3  # caps are imposed 0.1 % tighter, so that verified peaks meet them
 # MUMPS, sequential, fixed options and a fixed initial guess: the same input gives the same iterates
+#: after the handover the min-max runs on over a window [s], in RK4 steps of at most step/|fastest closed-loop eigenvalue|
+POST_WINDOW_TABLE_S, POST_STEP_TABLE = 1.0, 0.5    # a breakpoint table's
+POST_WINDOW_ROBUST_S, POST_STEP_ROBUST = 0.5, 1.5  # the robust start's
+
+
+def post_window(st, T: float, omega: float, window_s: float, step: float) -> tuple[int, int]:
+    """(intervals after the handover, RK4 substeps each) for a start of T [s] and the fastest mode omega [1/s]."""
+    n_post = int(round(min(st.settle_window, window_s) / (T / st.N)))
+    return n_post, max(1, math.ceil(T / (st.N * st.M) * omega / step))
+
+
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 500,
                  "ipopt.tol": 1e-8, "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "adaptive"}
 # a warm start from a neighbouring solution: primal and dual values, and a looser tolerance. Measured

@@ -3,31 +3,31 @@
 Each profile is played by time, as a controller does, as an increment over
 each point's holding torque r*S_k0 (``DriveLaw.increment_of``); a law given as
 a share of the motor characteristic (abrupt, amplifier) plays as it is. The
-points are evaluated by ``batch.Batch``: CVODES mapped over the parameter
-vectors, in threads. Peaks are sampled every ``MAP_DT`` s over
+points are evaluated by ``simulation.overloads``: CVODES mapped over the
+parameter vectors, in threads, on the paper's model; one point at a time
+through the switching simulator with the model options. Peaks are sampled every ``MAP_DT`` s over
 [0, T + settle window] at rtol ``MAP_RTOL``: within 1e-4 (relative) of a
 verification's refined peaks (tests/test_robust.py).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .. import __version__, ocp
-from ..atomic import atomic_dir
-from ..batch import Batch
-from ..drives import make_law
+from ..drives import check_options, make_law
 from ..errors import ProblemError
+from ..model import LOADS
 from ..plots import new_figure, save
-from ..reports import csv_text, problem_block, to_json
+from ..problem import SCHEMA
+from ..reports import SHORT, csv_text
+from ..results import Results, header
 from ..scenarios import PHYSICAL, nominal_value
-from ..simulation import LOADS
-from .robust import SHORT
+from ..simulation import overloads
+from ..starts import MAP_ATOL, MAP_DT, MAP_RTOL, batch_settings, end_time, robust_start
 
-MAP_DT, MAP_RTOL, MAP_ATOL = 2e-3, 1e-7, 1e-9
 MAX_AXIS = 200
 
 
@@ -51,7 +51,6 @@ def parse_axis(source, option: str, text: str) -> Axis:
         raise ProblemError(source, option, words, text)
     key = parts[0]
     sec, _, name = key.partition(".")
-    from ..problem import SCHEMA
     if sec not in PHYSICAL or not isinstance(SCHEMA.get(sec), dict) or name not in SCHEMA[sec]:
         raise ProblemError(source, option, words, text)
     try:
@@ -65,7 +64,6 @@ def parse_axis(source, option: str, text: str) -> Axis:
 
 def profiles(problem, names, T: float) -> dict:
     """{name: the law as played off nominal}: ``robust`` (needs scenarios), ``optimal`` or any registry law."""
-    from ..drives import check_options
     for name in names:  # every name checked before any solve
         if name != "robust":
             check_options(name, None, problem.source, where="--laws")
@@ -74,8 +72,7 @@ def profiles(problem, names, T: float) -> dict:
         if name == "robust":
             if not problem.scenarios:
                 raise ProblemError(problem.source, "--laws", "'robust' only with a scenarios section", name)
-            from .robust import robust
-            out[name] = robust(problem, T).solution.profile()
+            out[name] = robust_start(problem, T)[1].profile()
         else:
             out[name] = make_law(problem.with_overrides({"scenarios": None}), name, T, where="--laws") \
                 .increment_of(problem.params)
@@ -83,7 +80,7 @@ def profiles(problem, names, T: float) -> dict:
 
 
 @dataclass(frozen=True)
-class MapResult:
+class MapResult(Results):
     """Overloads of each profile over the grid of ``x`` by ``y``."""
 
     problem: object
@@ -138,25 +135,17 @@ class MapResult:
     def plot(self, ax=None) -> list:
         return list(self.figures().values())
 
-    def write(self, folder) -> Path:
-        """Atomically: ``map.csv``, ``map_LAW.png`` per law and ``summary.json``."""
-        summary = self.summary()
-        with atomic_dir(Path(folder)) as tmp:
-            (tmp / "map.csv").write_text(csv_text(self.table()), encoding="utf-8")
-            summary["figures"] = save(self.figures(), tmp)
-            (tmp / "summary.json").write_text(to_json({"softstart_version": __version__,
-                                                       "problem": problem_block(self.problem), "map": summary}),
-                                              encoding="utf-8")
-        return Path(folder)
+    def file_summary(self) -> dict:
+        return dict(header(self.problem, with_modes=False), map=self.summary())
 
-
-def settings(problem, T: float):
-    return replace(ocp.verify_settings(problem.start, T), dt_out=MAP_DT, rtol=MAP_RTOL, atol=MAP_ATOL)
+    def write_files(self, tmp: Path, summary: dict) -> None:
+        """``map.csv`` and ``map_LAW.png`` per law."""
+        (tmp / "map.csv").write_text(csv_text(self.table()), encoding="utf-8")
+        summary["map"]["figures"] = save(self.figures(), tmp)
 
 
 def robustness_map(problem, x: Axis, y: Axis, laws=None, T: float | None = None, threads: int = 2) -> MapResult:
     """Every law of ``laws`` (default: optimal, and robust with scenarios) over the grid ``x`` by ``y``."""
-    problem.require_paper_model("softstart map")
     T = problem.start.T if T is None else T
     if laws is None:
         laws = ["optimal"] + (["robust"] if problem.scenarios else [])
@@ -175,8 +164,7 @@ def robustness_map(problem, x: Axis, y: Axis, laws=None, T: float | None = None,
     shape = (len(y.values), len(x.values))
     overload = {}
     for name, law in played.items():
-        end = max(T, float(getattr(law, "T", T)))
-        values, errs = Batch(law, settings(problem, end), threads).overloads(ps)
+        values, errs = overloads(law, batch_settings(problem, end_time(law, T)), ps, threads)
         overload[name] = {n: np.full(shape, np.nan) for n in LOADS}
         for k, (i, j) in enumerate(where):
             for n in LOADS:

@@ -6,25 +6,27 @@ A start time too short for the problem's caps is a row with empty overloads
 The front is solved from the shortest start time to the longest, each point
 starting Ipopt from its neighbour's solution (one transcription serves every
 T, since T is an NLP parameter). Each point is verified by re-simulation.
+With the model options (a slack or unilateral rope, static friction) each
+point is the multi-phase start, solved cold (its transcription holds T), and
+the bound is the rope's over that start's acceleration phase.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .. import __version__, ocp
-from ..atomic import atomic_dir
+from .. import ocp
 from ..errors import Infeasible
-from ..modes import modes
+from ..model import LOADS
 from ..plots import new_figure, save
-from ..reports import csv_text, problem_block, to_json
+from ..reports import csv_text
+from ..results import Results, header
 from ..settings import ParetoSettings
-from ..simulation import LOADS
-from .run import optimise, valve_ramp
+from ..starts import minmax, optimise, valve_ramp
 
 COLUMNS = ("start_time_s", "rope_overload", "boom_overload", "torque_overload", "rope_lower_bound",
            "rope_gap_percent", "iterations", "seconds")
@@ -47,6 +49,7 @@ class ParetoPoint:
     seconds: float          # solve and verification [s] (a timing: not in committed files)
     within_tolerance: bool
     infeasible: str = ""    # why no start exists at this T (the caps), else empty
+    profile: object = None  # the verified start's torque profile (a drives.TorqueProfile), None if infeasible
 
     def row(self) -> dict:
         return {"start_time_s": self.T, "rope_overload": self.overload["rope_tension_N"],
@@ -59,12 +62,13 @@ class ParetoPoint:
 
 
 @dataclass(frozen=True)
-class ParetoResult:
+class ParetoResult(Results):
     """The front: verified min-max overloads at each start time, with bounds and yardsticks."""
 
     problem: object
     settings: ParetoSettings
     points: tuple
+    summary_file = "pareto.json"
 
     def table(self) -> dict[str, np.ndarray]:
         rows = [pt.row() for pt in self.points]
@@ -117,46 +121,45 @@ class ParetoResult:
         fig.tight_layout()
         return [fig]
 
-    def write(self, folder) -> Path:
-        """Atomically: ``pareto.csv``, ``pareto.png``, ``pareto.json`` (the summary)."""
-        modes(self.problem.params)  # CasADi first: it would catch a Ctrl-C while writing
-        with atomic_dir(Path(folder)) as tmp:
-            tab = self.table()
-            tab["seconds"] = np.full_like(tab["seconds"], np.nan)  # timings stay out of committed files
-            (tmp / "pareto.csv").write_text(csv_text(tab), encoding="utf-8")
-            save({"pareto.png": self.plot()[0]}, tmp)
-            (tmp / "pareto.json").write_text(to_json({"softstart_version": __version__,
-                                                      "problem": problem_block(self.problem),
-                                                      "modes": modes(self.problem.params),
-                                                      "pareto": self.summary()}), encoding="utf-8")
-        return Path(folder)
+    def file_summary(self) -> dict:
+        return dict(header(self.problem), pareto=self.summary())
+
+    def write_files(self, tmp: Path, summary: dict) -> None:
+        """``pareto.csv`` (timings left out) and ``pareto.png``, beside ``pareto.json`` (the summary)."""
+        tab = self.table()
+        tab["seconds"] = np.full_like(tab["seconds"], np.nan)  # timings stay out of committed files
+        (tmp / "pareto.csv").write_text(csv_text(tab), encoding="utf-8")
+        save({"pareto.png": self.plot()[0]}, tmp)
 
 
 def pareto(problem, T_grid=None) -> ParetoResult:
     """The min-max start at each T of ``T_grid`` [s] (default: the problem's ``pareto:`` section)."""
-    problem.require_paper_model("softstart pareto")
     ps = problem.pareto
     if T_grid is None:
         T_grid = np.linspace(ps.T_min, ps.T_max, ps.points)
     else:
         T_grid = np.asarray(T_grid, dtype=float)
         ps = ParetoSettings(T_min=float(T_grid.min()), T_max=float(T_grid.max()), points=int(T_grid.size))
-    minmax = replace(problem, start=replace(problem.start, objective="minmax"))
+    mm, hybrid = minmax(problem), problem.params.hybrid
     points, warm = [], None
     for T in np.sort(T_grid):
         t0 = time.perf_counter()
-        ramp = valve_ramp(minmax, float(T)).trajectory
-        common = dict(T=float(T), lower_bound=ocp.lower_bound(problem.params, float(T)),
+        ramp = valve_ramp(mm, float(T)).trajectory
+        bound = ({"rope_tension_N": ocp.lower_bound_acceleration(problem.params, float(T))["rope_tension_N"]}
+                 if hybrid else ocp.lower_bound(problem.params, float(T)))
+        common = dict(T=float(T), lower_bound=bound,
                       ramp_overload={n: ramp.overload(n) for n in LOADS})
         try:
-            v = optimise(minmax, T=float(T), warm=warm, compiled=True)
+            v = optimise(mm, T=float(T), warm=warm, compiled=not hybrid)
         except Infeasible as e:  # too short for the caps: a row of its own, the front goes on
             points.append(ParetoPoint(overload={n: np.nan for n in LOADS}, iterations=0,
                                       seconds=time.perf_counter() - t0, within_tolerance=False,
                                       infeasible=str(e).split(": ", 2)[-1], **common))
             continue
+        if hybrid:  # the bound of this start's own acceleration phase
+            common["lower_bound"] = {"rope_tension_N": v.lower_bound()["rope_tension_N"]}
         points.append(ParetoPoint(overload={n: v.trajectory.overload(n) for n in LOADS},
                                   iterations=v.solution.iterations, seconds=time.perf_counter() - t0,
-                                  within_tolerance=v.within_tolerance, **common))
-        warm = v.solution
+                                  within_tolerance=v.within_tolerance, profile=v.solution.profile(), **common))
+        warm = None if hybrid else v.solution
     return ParetoResult(problem, ps, tuple(points))

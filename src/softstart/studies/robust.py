@@ -8,32 +8,29 @@ of each and the robust profile's penalty on the nominal problem.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .. import __version__, ocp
-from ..atomic import atomic_dir
-from ..errors import Infeasible, NumericalFailure, ProblemError
-from ..modes import modes
-from ..ocp.robust import solve_robust_verified
+from .. import ocp
+from ..errors import NumericalFailure
+from ..model import LOADS
 from ..plots import new_figure, save
-from ..reports import csv_text, problem_block, profile_csv, to_json
-from ..simulation import IntegrationFailed, LOADS, Simulator, Trajectory
-from .run import VerifiedStart, optimise
+from ..reports import SHORT, csv_text, profile_csv
+from ..results import Results, header
+from ..simulation import IntegrationFailed, Trajectory
+from ..starts import VERIFY_TOL, VerifiedStart, play, robust_start
 
-SHORT = {"rope_tension_N": "rope", "boom_force_N": "boom", "drive_torque_Nm": "torque"}
 PROFILES = ("robust", "optimal")
 
 
-def play(problem, law, T: float) -> list[Trajectory]:
+def play_scenarios(problem, law, T: float) -> list[Trajectory]:
     """``law`` simulated on every scenario of ``problem`` over [0, T + settle window]."""
-    s = ocp.verify_settings(problem.start, T)
     out = []
     for k, sc in enumerate(problem.scenarios):
         try:
-            out.append(Simulator(sc.params, law, s).run())
+            out.append(play(problem, law, T, sc.params))
         except IntegrationFailed as e:
             raise NumericalFailure(f"{problem.source}: scenarios: scenario {k} ({_label(sc)}): {e}") from None
     return out
@@ -53,11 +50,11 @@ def _label(sc) -> str:
 
 
 @dataclass(frozen=True)
-class RobustResult:
+class RobustResult(Results):
     """The robust start of a problem's scenarios, beside its nominal optimal start."""
 
     problem: object
-    solution: ocp.robust.RobustStart
+    solution: ocp.RobustStart
     trajectories: tuple     # the robust profile on each scenario (verified)
     nominal: VerifiedStart  # the nominal optimal start
     nominal_played: tuple   # the nominal optimal profile on each scenario (verified)
@@ -115,7 +112,7 @@ class RobustResult:
                 # can fall between two RK4 steps of the plan)
                 "max_excess_percent_by_load": {n: max(100.0 * (over["robust"][n][k] / planned[k][n] - 1.0)
                                                       for k in range(len(planned))) for n in LOADS},
-                "within_tolerance": self.within_tolerance, "tolerance_percent": 100.0 * ocp.VERIFY_TOL,
+                "within_tolerance": self.within_tolerance, "tolerance_percent": 100.0 * VERIFY_TOL,
                 "refinements": list(self.refinements)},
             "handover": {"window_after_T_s": sol.structure.n_post * self.T / sol.structure.N,
                          "command_rate_after_T_Nm_s": sol.profile().rate_after,
@@ -202,44 +199,19 @@ class RobustResult:
         return {"robust_solve_s": self.solution.solve_seconds, "robust_build_s": self.solution.build_seconds,
                 "nominal_solve_s": self.nominal.solution.solve_seconds}
 
-    def write(self, folder) -> Path:
-        """Atomically: ``profile.csv``, ``robust.csv``, ``robust.md``, figures and ``summary.json``."""
-        summary = self.summary()
-        mode_block = modes(self.problem.params)  # CasADi first: it would catch a Ctrl-C while writing
-        with atomic_dir(Path(folder)) as tmp:
-            (tmp / "profile.csv").write_text(self.profile_csv(), encoding="utf-8")
-            (tmp / "robust.csv").write_text(self.csv(), encoding="utf-8")
-            (tmp / "robust.md").write_text(self.markdown(), encoding="utf-8")
-            summary["figures"] = save(self.figures(), tmp)
-            (tmp / "summary.json").write_text(to_json({"softstart_version": __version__,
-                                                       "problem": problem_block(self.problem),
-                                                       "modes": mode_block, "robust": summary}),
-                                              encoding="utf-8")
-        return Path(folder)
+    def file_summary(self) -> dict:
+        return dict(header(self.problem), robust=self.summary())
+
+    def write_files(self, tmp: Path, summary: dict) -> None:
+        """``profile.csv``, ``robust.csv``, ``robust.md`` and the figures."""
+        (tmp / "profile.csv").write_text(self.profile_csv(), encoding="utf-8")
+        (tmp / "robust.csv").write_text(self.csv(), encoding="utf-8")
+        (tmp / "robust.md").write_text(self.markdown(), encoding="utf-8")
+        summary["robust"]["figures"] = save(self.figures(), tmp)
 
 
 def robust(problem, T: float | None = None, compiled: bool = True) -> RobustResult:
     """The verified robust start of the problem's scenarios (at ``T`` [s], else ``start.T_s``)."""
-    problem.require_paper_model("softstart robust")
-    if not problem.scenarios:
-        raise ProblemError(problem.source, "scenarios", "a scenarios section for the robust start (values per "
-                           "key path, nominal first, or a list of cases)")
-    T = problem.start.T if T is None else T
-    nominal = optimise(replace(problem, start=replace(problem.start, objective="minmax")), T)
-    st = replace(problem.start, objective="minmax", T=T)
-    ps = [sc.params for sc in problem.scenarios]
-    weights = [sc.weight for sc in problem.scenarios]
-    try:
-        sol, trs, notes, within = solve_robust_verified(ps, weights, st, T, nominal.solution.rate[:st.N],
-                                                        compiled=compiled)
-    except ocp.StartInfeasible:
-        raise Infeasible(f"{problem.source}: scenarios: infeasible: no one torque increment keeps every scenario "
-                         f"within the motor envelope{' and caps' if st.caps else ''} over T_s = {T:g} s; try a "
-                         "longer start (start.T_s), fewer or closer scenarios, or relax start.caps") from None
-    except ocp.SolverFailed as e:
-        raise NumericalFailure(f"{problem.source}: scenarios: Ipopt failed ({e.status}) on the robust start; try "
-                               "more intervals (start.N), a longer start (start.T_s) or closer scenarios") from None
-    except IntegrationFailed as e:
-        raise NumericalFailure(f"{problem.source}: scenarios: the robust profile's re-simulation failed: {e}") from None
-    played = play(problem, nominal.solution.profile().increment_of(problem.params), T)
+    nominal, sol, trs, notes, within = robust_start(problem, T, compiled)
+    played = play_scenarios(problem, nominal.solution.profile().increment_of(problem.params), sol.T)
     return RobustResult(problem, sol, tuple(trs), nominal, tuple(played), tuple(notes), within)

@@ -1,211 +1,39 @@
-"""The run study: abrupt baseline, verified optimal start, breakpoint table, valve ramp.
+"""The run study: the abrupt baseline, the verified optimal start, its breakpoint tables and controller exports,
+the valve ramp and every law of the registry side by side.
 
-Each result carries ``summary()`` (plain data, the blocks of ``summary.json``),
-``write(folder)`` (atomic) and ``plot()`` (matplotlib Figures). Summaries hold
-no timings, so committed results regenerate byte for byte; ``timings()``
-gives them separately.
+On the paper's model: the single-phase start, its re-optimised breakpoint table, the amplifier card's best
+setting and the comparison of laws (``RunResult``). With the model options (a slack or unilateral rope, static
+friction): the abrupt start with exact switching, the optimal multi-phase start (take-up, tensioning,
+acceleration), its tables, and a comparison of the paper's tight start, the unilateral rope, the problem's own
+abrupt start and its optimum (``SlackRunResult``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .. import __version__, ocp
-from ..atomic import atomic_dir
-from ..drives import DriveLaw, LinearRamp, TorqueProfile, make_law
-from ..exports import TABLE_POINTS, amplifier_settings, structured_text
-from ..errors import Failure, Infeasible, NumericalFailure
-from ..modes import modes
-from ..plots import overlay_figures, paper_figures, save
-from ..reports import breakpoints_csv, comparison, problem_block, profile_csv, table1, timeseries_csv, to_json
-from ..simulation import LOADS, IntegrationFailed, Trajectory, simulate
-
-
-#: subfolders of a results folder that other commands write, kept when run or simulate rewrite it
-KEEP = ("pareto", "compare", "robust", "map")
-
-
-def write_json(path: Path, obj) -> None:
-    path.write_text(to_json(obj), encoding="utf-8")
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    """A simulated start-up law on a problem, with its trajectory."""
-
-    problem: object
-    law: DriveLaw
-    trajectory: Trajectory
-
-    @property
-    def is_baseline(self) -> bool:
-        return self.law.name == "abrupt"
-
-    def summary(self) -> dict:
-        """The law's block: peak, steady, overload, settle time, the law's description."""
-        return dict(self.trajectory.summary(), drive=self.law.describe())
-
-    def plot(self, ax=None) -> list:
-        """The paper's Figs. 5-12 for this start, as Figures (``ax`` is not used: one figure each)."""
-        return list(paper_figures(self.trajectory, self.law.describe()).values())
-
-    def write_files(self, out: Path) -> dict:
-        """Time series, Table 1 and figures into ``out``; the summary block with the figure names."""
-        (out / "timeseries.csv").write_text(timeseries_csv(self.trajectory), encoding="utf-8")
-        if self.is_baseline and not self.problem.params.hybrid:  # the paper's Table 1 is of its own model's start
-            (out / "table1.md").write_text(table1(self.trajectory), encoding="utf-8")
-        block = self.summary()
-        block["figures"] = save(paper_figures(self.trajectory), out)
-        return block
-
-    def write(self, folder) -> Path:
-        """Atomically: ``summary.json`` (``"modes"``, ``"baseline"`` or ``"law"``), ``timeseries.csv``,
-        ``table1.md`` (the abrupt start only) and the figures."""
-        self.summary(), modes(self.problem.params)  # CasADi first: it would catch a Ctrl-C while writing
-        with atomic_dir(Path(folder), keep=KEEP) as tmp:
-            summary = {"softstart_version": __version__, "problem": problem_block(self.problem),
-                       "modes": modes(self.problem.params),
-                       ("baseline" if self.is_baseline else "law"): self.write_files(tmp)}
-            write_json(tmp / "summary.json", summary)
-        return Path(folder)
-
-
-def simulate_law(problem, law: str | DriveLaw = "abrupt", T: float | None = None, **options) -> SimulationResult:
-    """Simulate a law of the registry (or a ``DriveLaw``) for a start of T [s] (default ``start.T_s``).
-
-    The abrupt start runs over the problem's window and tolerances (the paper's figures);
-    any other law over its end plus ``start.settle_window_s``, sampled as a verification.
-    """
-    T = problem.start.T if T is None else T
-    if isinstance(law, str):
-        law = make_law(problem, law, T, options, where="--law")
-    if law.name == "abrupt":
-        return SimulationResult(problem, law, simulate(problem.params, law, problem.simulation))
-    return SimulationResult(problem, law, simulate(problem.params, law, ocp.verify_settings(
-        problem.start, max(T, float(getattr(law, "T", T))))))
-
-
-@dataclass(frozen=True)
-class VerifiedStart:
-    """An optimal start verified by re-simulation: the solution, its trajectory and the record."""
-
-    problem: object
-    solution: ocp.OptimalStart
-    trajectory: Trajectory
-    refinements: tuple
-    within_tolerance: bool
-
-    @property
-    def T(self) -> float:
-        return self.solution.T
-
-    def lower_bound(self) -> dict:
-        return ocp.lower_bound(self.problem.params, self.T)
-
-    def summary(self) -> dict:
-        """The ``"optimal"`` block: like the baseline's, plus the start's own figures."""
-        sol, st = self.solution, self.solution.settings
-        block = self.trajectory.summary()
-        lb = self.lower_bound()
-        planned = sol.planned_overload()
-        block.update({
-            "drive": f"optimal torque profile ({st.objective}), then motor characteristic",
-            "objective": st.objective,
-            "start_time_s": sol.T,
-            "lower_bound": lb,
-            "gap_percent": {n: 100.0 * (block["overload"][n] / lb[n] - 1.0) for n in LOADS},
-            "planned_overload": planned,
-            "verified_window_s": float(self.trajectory.t[-1]),
-            "verification": {
-                "max_excess_percent": max(100.0 * (block["overload"][n] / planned[n] - 1.0) for n in LOADS),
-                "within_tolerance": self.within_tolerance,
-                "tolerance_percent": 100.0 * ocp.VERIFY_TOL,
-                "refinements": list(self.refinements)},
-            "solver": {"status": sol.status, "iterations": sol.iterations},
-            "settings": {"N": st.N, "M": st.M, "torque_min_Nm": st.torque_min,
-                         "torque_rate_max_Nm_s": st.torque_rate_max, "weights": st.weights, "caps": st.caps},
-        })
-        return block
-
-    def timings(self) -> dict:
-        return {"solve_s": self.solution.solve_seconds, "build_s": self.solution.build_seconds}
-
-    def breakpoint_block(self) -> dict:
-        """A breakpoint table's ``"breakpoints"`` block: its points, verified and planned overloads."""
-        sol = self.solution
-        return {"points": len(sol.knots), "t_s": [float(sol.t[k]) for k in sol.knots],
-                "drum_torque_Nm": [float(sol.torque[k]) for k in sol.knots],
-                "overload": {n: self.trajectory.overload(n) for n in LOADS},
-                "planned_overload": sol.planned_overload(),
-                "solver": {"status": sol.status, "iterations": sol.iterations}}
-
-    def profile_csv(self) -> str:
-        return profile_csv(self.trajectory, self.T, self.solution.settings.export_period)
-
-    def plot(self, ax=None) -> list:
-        """The paper's Figs. 5-12 for the verified optimal start, as Figures."""
-        return list(paper_figures(self.trajectory, "optimal start").values())
-
-    def write(self, folder) -> Path:
-        """Atomically: ``summary.json`` (``"optimal"``), ``profile.csv``, ``optimal_timeseries.csv``."""
-        self.summary(), modes(self.problem.params)  # CasADi first: it would catch a Ctrl-C while writing
-        with atomic_dir(Path(folder)) as tmp:
-            (tmp / "profile.csv").write_text(self.profile_csv(), encoding="utf-8")
-            (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(self.trajectory), encoding="utf-8")
-            write_json(tmp / "summary.json", {"softstart_version": __version__,
-                                              "problem": problem_block(self.problem),
-                                              "modes": modes(self.problem.params), "optimal": self.summary()})
-        return Path(folder)
-
-
-def optimise(problem, T: float | None = None, warm: ocp.OptimalStart | None = None,
-             compiled: bool = False) -> VerifiedStart:
-    """The verified optimal start of ``problem`` (at ``T`` [s] if given); failures as one-line errors.
-
-    ``warm``: a neighbouring solution to start from; ``compiled``: see ``ocp.solve``.
-    """
-    problem.require_paper_model("this optimal start (Problem.optimise)")
-    p, st = problem.params, problem.start
-    if T is not None:
-        st = replace(st, T=T)
-    try:
-        sol, tr, notes, within = ocp.solve_verified(p, st, warm=warm, compiled=compiled)
-    except ocp.StartInfeasible:
-        try:
-            shortest = ocp.shortest_feasible(p, st)
-        except (ocp.StartInfeasible, ocp.SolverFailed):
-            raise Infeasible(f"{problem.source}: start: infeasible: no torque profile within the motor envelope "
-                             f"and caps {st.caps or '{}'} reaches the steady state; relax start.caps or "
-                             "start.torque_rate_max_Nm_s") from None
-        raise Infeasible(f"{problem.source}: start.T_s: infeasible: T_s = {st.T:g} s is too short for the motor "
-                         f"envelope{' and caps' if st.caps else ''}; the shortest feasible start is "
-                         f"{shortest:.4g} s") from None
-    except ocp.SolverFailed as e:
-        raise NumericalFailure(f"{problem.source}: start: Ipopt failed ({e.status}); try more intervals "
-                               "(start.N), a longer start (start.T_s) or a looser torque_rate_max_Nm_s") from None
-    return VerifiedStart(problem, sol, tr, tuple(notes), within)
-
-
-def breakpoint_table(problem, start: VerifiedStart, points: int | None = None) -> VerifiedStart:
-    """The ``points``-point (default ``start.breakpoints``) table for ``start``: min-max at its T, same caps."""
-    st = replace(problem.start, objective="minmax", T=start.T)
-    points = min(points or st.breakpoints, st.N + 1)
-    try:
-        sol, tr, notes, within = ocp.solve_verified(problem.params, st, knots=points, warm=start.solution)
-    except (ocp.StartInfeasible, ocp.SolverFailed) as e:
-        raise NumericalFailure(f"{problem.source}: start.breakpoints: no {points}-point table found "
-                               f"({e}); try more breakpoints") from None
-    return VerifiedStart(problem, sol, tr, tuple(notes), within)
-
-
-def valve_ramp(problem, T: float) -> SimulationResult:
-    """The conventional start to compare with: the torque limit ramped linearly over T [s]."""
-    p = problem.params
-    law = LinearRamp(T, p.r * p.S_initial, p.motor_drum_torque(0.0))
-    return SimulationResult(problem, law, simulate(p, law, ocp.verify_settings(problem.start, T)))
+from ..comparison import amplifier_settings, compare
+from ..drives import TorqueProfile
+from ..errors import Failure
+from ..exports import TABLE_POINTS, structured_text
+from ..model import LOADS
+from ..plots import overlay_figures, save
+from ..reports import SHORT, breakpoints_csv, comparison, csv_text, timeseries_csv
+from ..results import KEEP, Results, header
+from ..simulation import IntegrationFailed
+from ..starts import (
+    SimulationResult,
+    VerifiedPhasedStart,
+    VerifiedStart,
+    breakpoint_table,
+    optimise,
+    play,
+    simulate_law,
+    valve_ramp,
+)
 
 
 def st_export(problem, played: SimulationResult) -> str:
@@ -217,8 +45,7 @@ def st_export(problem, played: SimulationResult) -> str:
 
 
 def _played_st(problem, rounded: TorqueProfile, T: float) -> SimulationResult:
-    from .compare import run_law
-    played = SimulationResult(problem, rounded, run_law(problem, rounded, T))
+    played = SimulationResult(problem, rounded, play(problem, rounded, T))
     st_export(problem, played)  # it must fit the file, or it is a side part that failed
     return played
 
@@ -238,7 +65,7 @@ def side(what: str, make):
 
 
 @dataclass(frozen=True)
-class RunResult:
+class RunResult(Results):
     """Everything ``softstart run`` reports: baseline, optimal start, its table, the valve ramp, every law.
 
     Every part but the baseline and the optimal start may be a ``SideFailed`` (its error) instead."""
@@ -252,6 +79,7 @@ class RunResult:
     tables: dict  # points -> VerifiedStart (or SideFailed): the 11- and 32-point tables for PLC blocks
     st_table: SimulationResult | SideFailed  # the 11-point table rounded as profile_table.st holds it, played back
     amplifier: dict | SideFailed  # the amplifier card's best level and ramp
+    keep = KEEP
 
     def warnings(self) -> list[str]:
         """One line per side part that failed (the results hold its error in its place)."""
@@ -277,8 +105,8 @@ class RunResult:
 
     def summary(self) -> dict:
         laws = self.laws.summary()
-        return {"softstart_version": __version__, "problem": problem_block(self.problem),
-                "modes": laws.pop("modes"), "baseline": self.baseline.summary(),
+        laws.pop("modes")
+        return {**header(self.problem), "baseline": self.baseline.summary(),
                 "optimal": self.optimal.summary(),
                 "breakpoints": ({"error": self.table} if isinstance(self.table, SideFailed)
                                 else self.table.breakpoint_block()),
@@ -307,46 +135,42 @@ class RunResult:
             out["breakpoints"] = self.table.timings()
         return out
 
-    def write(self, folder) -> Path:
-        """Atomically: every file of ``softstart run``; a side part that failed has its error in the summary
-        and no file."""
-        summary = self.summary()  # every CasADi evaluation first: it would catch a Ctrl-C while writing
+    def file_summary(self) -> dict:
+        return self.summary()
+
+    def write_files(self, tmp: Path, summary: dict) -> None:
+        """Every file of ``softstart run``; a side part that failed has its error in the summary and no file."""
         st_text = None if isinstance(self.st_table, SideFailed) else st_export(self.problem, self.st_table)
-        with atomic_dir(Path(folder), keep=KEEP) as tmp:
-            summary["baseline"] = self.baseline.write_files(tmp)
-            k = summary["breakpoints"]
-            (tmp / "profile.csv").write_text(self.optimal.profile_csv(), encoding="utf-8")
-            if "error" not in k:
-                (tmp / "profile_breakpoints.csv").write_text(
-                    breakpoints_csv(self.problem.params, k["t_s"], k["drum_torque_Nm"]), encoding="utf-8")
-            (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(self.optimal.trajectory), encoding="utf-8")
-            summary["optimal"]["figures"] = save(self._overlays(), tmp)
-            summary["comparison"]["figures"] = save(self.laws.figures(), tmp)
-            for n in self.tables:
-                b = summary["exports"][f"profile_table_{n}"]
-                if b["file"]:
-                    (tmp / b["file"]).write_text(
-                        breakpoints_csv(self.problem.params, b["t_s"], b["drum_torque_Nm"]), encoding="utf-8")
-            if st_text is not None:
-                (tmp / "profile_table.st").write_text(st_text, encoding="utf-8")
-            (tmp / "comparison.csv").write_text(self.laws.csv(), encoding="utf-8")
-            failed = self.warnings()
-            (tmp / "comparison.md").write_text(comparison(summary) + "\n" + self.laws.markdown().replace(
-                "# Start-up laws side by side", "## Start-up laws side by side")
-                + ("\n## Parts that failed\n\n" + "".join(f"- {w}\n" for w in failed) if failed else ""),
-                encoding="utf-8")
-            write_json(tmp / "summary.json", summary)
-        return Path(folder)
+        summary["baseline"] = self.baseline.write_files(tmp)
+        k = summary["breakpoints"]
+        (tmp / "profile.csv").write_text(self.optimal.profile_csv(), encoding="utf-8")
+        if "error" not in k:
+            (tmp / "profile_breakpoints.csv").write_text(
+                breakpoints_csv(self.problem.params, k["t_s"], k["drum_torque_Nm"]), encoding="utf-8")
+        (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(self.optimal.trajectory), encoding="utf-8")
+        summary["optimal"]["figures"] = save(self._overlays(), tmp)
+        summary["comparison"]["figures"] = save(self.laws.figures(), tmp)
+        for n in self.tables:
+            b = summary["exports"][f"profile_table_{n}"]
+            if b["file"]:
+                (tmp / b["file"]).write_text(
+                    breakpoints_csv(self.problem.params, b["t_s"], b["drum_torque_Nm"]), encoding="utf-8")
+        if st_text is not None:
+            (tmp / "profile_table.st").write_text(st_text, encoding="utf-8")
+        (tmp / "comparison.csv").write_text(self.laws.csv(), encoding="utf-8")
+        failed = self.warnings()
+        (tmp / "comparison.md").write_text(comparison(summary) + "\n" + self.laws.markdown().replace(
+            "# Start-up laws side by side", "## Start-up laws side by side")
+            + ("\n## Parts that failed\n\n" + "".join(f"- {w}\n" for w in failed) if failed else ""),
+            encoding="utf-8")
 
 
 def run(problem) -> RunResult:
     """Baseline, verified optimal start, its breakpoint table and the valve ramp of the same T; with the
-    model options of issue 10, ``studies.slack.run_slack`` (a ``SlackRunResult``)."""
+    model options, ``run_slack`` (a ``SlackRunResult``)."""
     if problem.params.hybrid:
-        from .slack import run_slack
         return run_slack(problem)
     base = simulate_law(problem, "abrupt")
-    from .compare import compare, run_law
     opt = optimise(problem)
     table = side(f"the {problem.start.breakpoints}-point breakpoint table", lambda: breakpoint_table(problem, opt))
     tables = {k: side(f"export profile_table_{k}.csv", lambda k=k: breakpoint_table(problem, opt, k))
@@ -361,4 +185,134 @@ def run(problem) -> RunResult:
         st_table = side("export profile_table.st", lambda: _played_st(problem, rounded, opt.T))
     return RunResult(problem, base, opt, table, side("the valve ramp", lambda: valve_ramp(problem, opt.T)),
                      compare(problem, opt.T, optimal=opt), tables, st_table,
-                     side("the amplifier settings", lambda: amplifier_settings(problem, opt.T, run_law)))
+                     side("the amplifier settings", lambda: amplifier_settings(problem, opt.T)))
+
+
+def tables_of(problem, opt: VerifiedPhasedStart) -> dict:
+    """{points: (times [s], torques [N*m], played-back HybridTrajectory)}: the optimal profile's breakpoint tables
+    for PLC blocks, the nodes where its torque bends most (``ocp.select_knots``), not re-optimised; and the
+    11-point table rounded to ms and N*m as ``profile_table.st`` holds it (key ``"st"``)."""
+    sol = opt.solution
+
+    def played(t, M):
+        law = TorqueProfile(t, M, rate_after_Nm_s=sol.settings.torque_rate_max)
+        return side(f"export of the {len(t)}-point table", lambda: play(problem, law, sol.T))
+    out = {}
+    for k in TABLE_POINTS:
+        t, M = opt.table(k)
+        out[k] = (t, M, played(t, M))
+    t, M, tr = out[TABLE_POINTS[0]]
+    t_r, M_r = np.rint(1e3 * t) / 1e3, np.rint(M)
+    out["st"] = (t_r, M_r, SideFailed(f"the {TABLE_POINTS[0]}-point table it rounds: {tr}")
+                 if isinstance(tr, SideFailed) else played(t_r, M_r))
+    return out
+
+
+@dataclass(frozen=True)
+class SlackRunResult(Results):
+    """What ``softstart run`` reports for a problem with the model options of issue 10."""
+
+    problem: object
+    baseline: SimulationResult
+    optimal: VerifiedPhasedStart
+    rows: tuple             # (label, SimulationResult or VerifiedPhasedStart) of the comparison
+    tables: dict            # ``tables_of``
+    keep = KEEP
+
+    def exports(self) -> dict:
+        """The ``"exports"`` block: each controller file and the overloads it plays back to (switching model)."""
+        out = {}
+        for k, (t, M, tr) in self.tables.items():
+            name = "profile_table_st" if k == "st" else f"profile_table_{k}"
+            block = {"file": "profile_table.st" if k == "st" else f"{name}.csv", "points": int(len(t)),
+                     "t_s": [float(v) for v in t], "drum_torque_Nm": [float(v) for v in M],
+                     "chosen": "the phase ends and the nodes of the optimal profile where its torque bends most, "
+                               "not re-optimised"}
+            if isinstance(tr, SideFailed):
+                block.update(file=None, playback_failed=tr)
+            else:
+                block["overload"] = {n: tr.overload(n) for n in LOADS}
+            out[name] = block
+        return out
+
+    def table(self) -> dict:
+        cols = {"start": [label for label, _ in self.rows]}
+        for n in LOADS:
+            cols[f"{SHORT[n]}_overload"] = [r.trajectory.overload(n) for _, r in self.rows]
+        blocks = [r.trajectory.summary() for _, r in self.rows]
+        sw = [b.get("switching") for b in blocks]
+        cols["min_rope_tension_N"] = [b["min_rope_tension_N"] for b in blocks]
+        cols["first_taut_s"] = [s["first_taut_s"] if s else 0.0 for s in sw]
+        cols["breakaway_s"] = [s["breakaway_s"] if s else np.nan for s in sw]
+        return cols
+
+    def markdown(self) -> str:
+        tab = self.table()
+        o = self.optimal.summary()
+        lines = ["# Tight, unilateral and slack starts", "",
+                 f"Abrupt starts (the motor characteristic from t = 0) and the optimal start of T = {o['start_time_s']:.4g} s; "
+                 "overload = verified peak over the exact steady value. The paper's linear rope also pushes "
+                 "(negative tension); the unilateral rope never does.", "",
+                 "| start | rope | boom | torque | min tension [N] | rope taut at [s] | breakaway at [s] |",
+                 "|---|---|---|---|---|---|---|"]
+        for i, label in enumerate(tab["start"]):
+            ba = tab["breakaway_s"][i]
+            lines.append(f"| {label} | {tab['rope_overload'][i]:.4f} | {tab['boom_overload'][i]:.4f} | "
+                         f"{tab['torque_overload'][i]:.4f} | {tab['min_rope_tension_N'][i]:.4g} | "
+                         f"{tab['first_taut_s'][i]:.4g} | {'-' if ba != ba else f'{ba:.4g}'} |")
+        lb = o["lower_bound_acceleration"]
+        ph = ", ".join(f"{q['phase']} {q['duration_s']:.4g} s" for q in o["phases"])
+        lines += ["", f"Optimal start phases: {ph}. Lower bound of the rope over the acceleration phase: "
+                  f"{lb['rope_tension_N']:.4f} (mean over the phase {lb['mean_over_phase']:.4f}, tension at "
+                  f"breakaway {lb['at_breakaway']:.4f}); the verified optimum is {o['gap_percent']['rope_tension_N']:+.2f}% "
+                  "above it."]
+        return "\n".join(lines) + "\n"
+
+    def summary(self) -> dict:
+        return {**header(self.problem), "baseline": self.baseline.summary(),
+                "optimal": self.optimal.summary(),
+                "comparison": {label: {n: r.trajectory.overload(n) for n in LOADS} for label, r in self.rows},
+                "exports": self.exports()}
+
+    def timings(self) -> dict:
+        return {"optimal": {"solve_s": self.optimal.solution.solve_seconds}}
+
+    def file_summary(self) -> dict:
+        return self.summary()
+
+    def write_files(self, tmp: Path, summary: dict) -> None:
+        o = self.optimal
+        summary["baseline"] = self.baseline.write_files(tmp)
+        (tmp / "profile.csv").write_text(o.profile_csv(),
+                                         encoding="utf-8")
+        (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(o.trajectory), encoding="utf-8")
+        (tmp / "comparison.csv").write_text(csv_text(self.table()), encoding="utf-8")
+        for k in TABLE_POINTS:
+            t, M, tr = self.tables[k]
+            if not isinstance(tr, SideFailed):
+                (tmp / f"profile_table_{k}.csv").write_text(breakpoints_csv(self.problem.params, t, M),
+                                                            encoding="utf-8")
+        t, M, tr = self.tables["st"]
+        if not isinstance(tr, SideFailed):
+            (tmp / "profile_table.st").write_text(structured_text(
+                self.problem, "SOFTSTART", t, M, np.interp(t, tr.t, tr["drum_speed_rad_s"]),
+                self.optimal.solution.settings.torque_rate_max), encoding="utf-8")
+        (tmp / "comparison.md").write_text(self.markdown(), encoding="utf-8")
+        lb = {"rope_tension_N": summary["optimal"]["lower_bound_acceleration"]["rope_tension_N"]}
+        gap = {"rope_tension_N": summary["optimal"]["gap_percent"]["rope_tension_N"]}
+        summary["optimal"]["figures"] = save(overlay_figures(
+            {label: r.trajectory for label, r in self.rows}, o.T, lb, gap, window=o.trajectory.t[-1]), tmp)
+
+
+def run_slack(problem) -> SlackRunResult:
+    """Baseline with exact switching, the optimal multi-phase start, and the four-way comparison."""
+    base = simulate_law(problem, "abrupt")
+    opt = optimise(problem)
+    tight = problem.with_overrides({"rope.model": "linear", "initial.slack_m": 0.0, "log.f_static": None})
+    unilateral = problem.with_overrides({"rope.model": "unilateral", "initial.slack_m": 0.0, "log.f_static": None})
+    rows = [("paper's tight abrupt start", simulate_law(tight, "abrupt")),
+            ("tight abrupt start, unilateral rope", simulate_law(unilateral, "abrupt"))]
+    if problem.params.slack > 0 or problem.params.f_static is not None:
+        rows.append(("this problem's abrupt start", base))
+    rows.append((f"optimal start of {opt.T:.4g} s", opt))
+    return SlackRunResult(problem, base, opt, tuple(rows), tables_of(problem, opt))

@@ -14,7 +14,7 @@ A sweep file (YAML)::
 
 ``simulate`` plays the law by time as an increment over each point's holding
 torque (the convention of maps and robust starts), a chunk of points in one
-mapped CasADi call (``batch.Batch``). Work goes out in chunks of plain data
+mapped CasADi call (``simulation.Batch``). Work goes out in chunks of plain data
 (the base problem's document and the overrides) to local processes, or to a
 Dask cluster. Each finished point is appended to a journal beside the results
 folder (``.NAME.sweep.jsonl``), keyed by a hash of what defines it, so a rerun
@@ -34,10 +34,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..atomic import atomic_dir
+from .._version import __version__
+from ..console import quiet_numerics
+from ..drives import check_options, make_law
 from ..errors import Failure, ProblemError
-from ..reports import csv_text, to_json
+from ..problem import SCHEMA, Problem, read
+from ..reports import csv_text
+from ..results import Results
+from ..settings import MAX_START_S
+from ..simulation import overloads
+from ..starts import batch_settings, end_time
 
 STUDIES = ("simulate", "optimise")
 FIGURES = {"simulate": ("rope_overload", "boom_overload", "torque_overload"),
@@ -86,7 +92,6 @@ def _values(file, key, spec):
 
 def load_sweep(path) -> Sweep:
     """Read and validate a sweep file (``ProblemError`` naming the file and key on any fault)."""
-    from ..problem import SCHEMA, Problem, read
     path = Path(path)
     data = read(path)
     if not isinstance(data, dict):
@@ -100,17 +105,15 @@ def load_sweep(path) -> Sweep:
                            data.get("problem"))
     base_path = path.parent / data["problem"]
     base = Problem.from_yaml(base_path)  # its own errors name its file
-    base.require_paper_model("softstart sweep")
     study = data.get("study", "simulate")
     if study not in STUDIES:
         raise ProblemError(path, "study", f"one of {', '.join(STUDIES)}", study)
     law = data.get("law", "optimal")
     if study == "simulate":
-        from ..drives import check_options
         check_options(str(law), None, path, where="law")
     T = data.get("T_s")
-    if T is not None and (isinstance(T, bool) or not isinstance(T, (int, float)) or not 0 < T <= 100):
-        raise ProblemError(path, "T_s", "a start time in (0, 100] s", T)
+    if T is not None and (isinstance(T, bool) or not isinstance(T, (int, float)) or not 0 < T <= MAX_START_S):
+        raise ProblemError(path, "T_s", f"a start time in (0, {MAX_START_S:g}] s", T)
     if ("grid" in data) == ("points" in data):
         raise ProblemError(path, "grid", "either grid (every combination) or points (a list), one of them")
     if "grid" in data:
@@ -140,8 +143,6 @@ def load_sweep(path) -> Sweep:
 
 def run_chunk(task: dict) -> list[dict]:
     """Rows of a chunk of points (plain data in, plain data out: what crosses process boundaries)."""
-    from ..console import quiet_numerics
-    from ..problem import Problem
     base = Problem.from_dict(task["base"], task["base_source"])
     with quiet_numerics():
         if task["study"] == "optimise":
@@ -174,9 +175,6 @@ def _optimise_point(base, i, overrides, T):
 
 
 def _simulate_points(base, law_name, T, points):
-    from ..batch import Batch
-    from ..drives import make_law
-    from .maps import settings
     T = base.start.T if T is None else T
     key = (json.dumps(base.data, sort_keys=True, default=str), law_name, T)
     if key not in _LAWS:  # a worker makes the law once (an optimal profile is a solve)
@@ -190,7 +188,7 @@ def _simulate_points(base, law_name, T, points):
         if prob is not None:
             ps.append(prob.params)
             where.append(len(rows) - 1)
-    values, errors = Batch(law, settings(base, max(T, float(getattr(law, "T", T)))), threads=1).overloads(ps)
+    values, errors = overloads(law, batch_settings(base, end_time(law, T)), ps, threads=1)
     for k, r in enumerate(where):
         if errors[k]:
             rows[r]["error"] = errors[k]
@@ -201,7 +199,7 @@ def _simulate_points(base, law_name, T, points):
 
 
 @dataclass(frozen=True)
-class SweepResult:
+class SweepResult(Results):
     sweep: Sweep
     rows: tuple               # one dict per point, in point order
     computed: int             # points computed in this run (the rest came from the journal)
@@ -223,12 +221,12 @@ class SweepResult:
                 "study": sw.study, "law": sw.law if sw.study == "simulate" else None, "start_time_s": sw.T,
                 "keys": list(sw.keys), "points": len(self.rows), "failed_points": failed}
 
-    def write(self, folder) -> Path:
-        """Atomically: ``sweep.csv`` (a row per point) and ``summary.json``."""
-        with atomic_dir(Path(folder)) as tmp:
-            (tmp / "sweep.csv").write_text(csv_text(self.table()), encoding="utf-8")
-            (tmp / "summary.json").write_text(to_json(self.summary()), encoding="utf-8")
-        return Path(folder)
+    def file_summary(self) -> dict:
+        return self.summary()
+
+    def write_files(self, tmp: Path, summary: dict) -> None:
+        """``sweep.csv``: a row per point, beside ``summary.json``."""
+        (tmp / "sweep.csv").write_text(csv_text(self.table()), encoding="utf-8")
 
 
 def journal_path(folder: Path) -> Path:

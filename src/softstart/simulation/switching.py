@@ -25,52 +25,17 @@ import math
 import casadi as ca
 import numpy as np
 
-from . import model
-from .drives import DriveLaw
-from .drives.base import NUMPY
-from .parameters import Parameters
-from .simulation import IntegrationFailed, SimulationSettings, Simulator, Trajectory
+from .. import model
+from ..drives import DriveLaw
+from ..drives.base import NUMPY
+from ..model import power, rhs, rope_loads
+from ..parameters import Parameters
+from .tight import IntegrationFailed, SimulationSettings, Simulator, Trajectory
 
 MAX_EVENTS = 2000
 CHUNK = 50  # output samples integrated in one mode before its guards are checked
 ROOT_TOL = 1e-12  # [s] width of the final bracket of a switching time
 POWER = ("motor_work_J", "rope_dissipation_J", "resistance_work_J", "boom_input_work_J", "boom_dissipation_J")
-
-
-def rope_loads(p: Parameters, q, rope: str):
-    """(S, boom load c*delta*cos(theta) [N], delta [m], delta_dot [m/s]) in a rope mode."""
-    delta, delta_dot = model.stretch(p, q)
-    if rope == "slack":
-        return 0 * delta, 0 * delta, delta, delta_dot
-    return p.c * delta + p.b * delta_dot, p.c * delta * math.cos(p.theta), delta, delta_dot
-
-
-def rhs(p: Parameters, q, M, mode):
-    """dq/dt in ``mode`` = (rope, log) for drum torque M [N*m]."""
-    rope, log = mode
-    S, boom, _, _ = rope_loads(p, q, rope)
-    ca_ = math.cos(p.alpha)
-    beta_dd = (M - S * p.r) / p.J
-    u_dd = (boom - p.c_n * q[1] - p.b_n * q[4]) / p.m_n
-    gravity = p.m * p.g * math.sin(p.lam)
-    if log == "stuck":
-        x_d, x_dd = 0 * q[5], 0 * q[5]
-    else:
-        sign = 1.0 if log == "forward" else -1.0
-        x_d, x_dd = q[5], (S / ca_ - gravity - sign * p.F0) / p.m
-    return ca.vertcat(q[3], q[4], x_d, beta_dd, u_dd, x_dd)
-
-
-def power(p: Parameters, q, M, mode):
-    """Power terms [W] of the energy balance in ``mode``: the rope dissipates (S - c*delta+)*delta_dot, so that
-    with its stored c*delta+^2/2 (delta+ = max(delta, 0)) the balance closes in every mode."""
-    rope, log = mode
-    S, boom, delta, delta_dot = rope_loads(p, q, rope)
-    elastic = p.c * delta if rope == "taut" else p.c * ca.fmax(delta, 0)  # a slack rope still unloads its stretch
-    moving = 0.0 if log == "stuck" else 1.0
-    sign = -1.0 if log == "backward" else 1.0
-    return ca.vertcat(M * q[3], (S - elastic) * delta_dot, moving * sign * p.F0 * q[5], boom * q[4],
-                      p.b_n * q[4] ** 2)
 
 
 def guards(p: Parameters, q, mode):

@@ -1,4 +1,4 @@
-"""Simulation of a start-up law with CasADi's CVODES integrator, and its trajectory.
+"""The paper's (tight) model simulated with CasADi's CVODES integrator, and its trajectory.
 
 The integrator runs over the whole output grid in one call, restarted only
 where the drive law's torque may jump (``DriveLaw.discontinuities``). The
@@ -16,16 +16,12 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from . import model
-from .drives import DRIVES, DriveLaw
-from .drives.base import NUMPY
-from .parameters import DERIVED, VECTOR, Parameters, SymbolicParameters
+from .. import model
+from ..drives import DriveLaw
+from ..drives.base import NUMPY
+from ..model import REPORTED
+from ..parameters import DERIVED, VECTOR, Parameters, SymbolicParameters
 
-#: the quantities reported in summaries, with their SI units in the names
-REPORTED = ("drive_torque_Nm", "rope_tension_N", "boom_force_N", "drum_speed_rad_s",
-            "log_speed_m_s", "boom_deflection_m", "boom_speed_m_s", "rope_stretch_m")
-#: quantities whose overload factor (peak over exact steady) is a design figure
-LOADS = ("drive_torque_Nm", "rope_tension_N", "boom_force_N")
 SETTLE_BAND = 0.02  # +-2 % band around the exact steady value
 
 
@@ -44,7 +40,7 @@ _CACHE: dict = {}
 _CACHE_SIZE = 16
 
 
-def _cached(key, build):
+def cached(key, build):
     """CasADi integrators are costly to build: keep the last few, keyed by what defines them."""
     if key not in _CACHE:
         if len(_CACHE) >= _CACHE_SIZE:
@@ -71,7 +67,7 @@ def _symbolic(drive: DriveLaw):
         M = drive.torque(ps, t, q, u)
         power = model.power_flows(ps, q, M)
         return t, q, u, P, model.ode(ps, q, M), tuple(power), ca.vertcat(*power.values())
-    return _cached(("symbolic", drive.cache_key(), drive.n_u), build)
+    return cached(("symbolic", drive.cache_key(), drive.n_u), build)
 
 
 class Simulator:
@@ -165,7 +161,7 @@ class Simulator:
         dae = {"x": q, "t": t, "u": u, "p": P, "ode": self._ode}
         if energy:
             dae["quad"] = self._power
-        F = _cached(("sim", self._key, energy, tg.tobytes()),
+        F = cached(("sim", self._key, energy, tg.tobytes()),
                     lambda: ca.integrator("sim", "cvodes", dae, float(tg[0]), tg, self._opts()))
         # CasADi applies column k of u on (t_{k-1}, t_k]; column 0 is unused
         U = np.zeros((tg.size, self.drive.n_u))
@@ -194,11 +190,11 @@ class Simulator:
             dae = {"x": q, "t": tau, "p": ca.vertcat(t0, h, u, P), "ode": ode}
             grid = np.linspace(0.0, 1.0, self.settings.refine + 1)
             return ca.integrator("refine", "cvodes", dae, 0.0, grid, self._opts())
-        one = _cached(("refine", self._key), build)
-        return one if n == 1 else _cached(("refine", self._key, n), lambda: one.map(n))
+        one = cached(("refine", self._key), build)
+        return one if n == 1 else cached(("refine", self._key, n), lambda: one.map(n))
 
 
-def _vertex(t, y) -> tuple[float, float]:
+def vertex(t, y) -> tuple[float, float]:
     """Maximum of samples ``y(t)``, sharpened by the parabola through the top three."""
     j = int(np.argmax(y))
     if 0 < j < y.size - 1:
@@ -274,7 +270,7 @@ class Trajectory:
                 for k in (i - 1, i):
                     tf, yf = self._fine[k]
                     yk = sign * yf[n]
-                    cand = _vertex(tf, yk)
+                    cand = vertex(tf, yk)
                     if cand[1] > best[1]:
                         best = cand
             self._peaks[(n, sign)] = (best[0], sign * best[1])
@@ -354,20 +350,3 @@ class Trajectory:
         out = dict(w)
         out.update({"delta_" + k: e_end[k] - e_0[k] for k in e_end})
         return out
-
-
-def simulate(p: Parameters, drive: DriveLaw | str = "abrupt", settings: SimulationSettings | None = None,
-             energy: bool = False, **law_options) -> Trajectory:
-    """Simulate a start-up law on the system ``p`` from the initial state of eq. (21).
-
-    ``drive``: a ``DriveLaw``, or a name in ``drives.DRIVES`` built with ``law_options``
-    (``simulate(p, "profile", times_s=..., torques_Nm=...)``).
-    """
-    if isinstance(drive, str):
-        if drive not in DRIVES:
-            raise ValueError(f"unknown drive law {drive!r}; known: {', '.join(DRIVES)}")
-        drive = DRIVES[drive](**law_options)
-    if p.hybrid:  # a slack rope or a sticking log: exact switching
-        from .hybrid import HybridSimulator
-        return HybridSimulator(p, drive, settings or SimulationSettings()).run(energy=energy)
-    return Simulator(p, drive, settings or SimulationSettings()).run(energy=energy)

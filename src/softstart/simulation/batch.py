@@ -1,6 +1,6 @@
 """One drive law on many parameter sets at once: CVODES mapped over the parameter vectors, in threads.
 
-The integrator of ``simulation.Simulator`` already takes the physical
+The integrator of ``simulation.tight.Simulator`` already takes the physical
 parameters as its input, so one integrator per law serves every point. Here
 it is wrapped with the loads on the output grid and mapped over the points
 (``Function.map(n, "thread", threads)``): one CasADi call per segment between
@@ -15,10 +15,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from . import model
-from .drives import DriveLaw
-from .parameters import Parameters, SymbolicParameters
-from .simulation import LOADS, SimulationSettings, Simulator, _cached, _vertex
+from .. import model
+from ..drives import DriveLaw
+from ..model import LOADS
+from ..parameters import Parameters, SymbolicParameters
+from .tight import SimulationSettings, Simulator, cached, vertex
 
 CHUNK = 100  # points per mapped call
 
@@ -58,7 +59,7 @@ class Batch:
                 return ca.Function("segment", [x0, Ps, Ui, Uo], [X[:, -1], Y])
             Ui = np.zeros((self.law.n_u, g.size))
             Ui[:, 1:] = U_left[:, a:b]  # CasADi applies column k on (t_k-1, t_k]
-            segs.append((g, _cached(key, build), Ui, U_left[:, a:b + 1], key))
+            segs.append((g, cached(key, build), Ui, U_left[:, a:b + 1], key))
         return segs
 
     def overloads(self, ps: list[Parameters]) -> tuple[dict, list]:
@@ -97,7 +98,7 @@ class Batch:
         P = np.array([p.vector() for p in ps]).T
         best = [dict.fromkeys(LOADS, -np.inf) for _ in ps]
         for g, seg, Ui, Uo, key in segs:
-            F = seg if m == 1 else _cached(("batch_map", key, m, self.threads),
+            F = seg if m == 1 else cached(("batch_map", key, m, self.threads),
                                             lambda seg=seg: seg.map(m, "thread", self.threads))
             xe, Y = F(x, P, Ui, Uo)
             x, Y = np.array(xe), np.array(Y)
@@ -107,5 +108,5 @@ class Batch:
                     y = Yk[j]
                     if not np.all(np.isfinite(y)):
                         raise RuntimeError("non-finite states")
-                    best[k][name] = max(best[k][name], _vertex(g, y)[1])
+                    best[k][name] = max(best[k][name], vertex(g, y)[1])
         return best

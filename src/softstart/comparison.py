@@ -1,4 +1,6 @@
-"""Start-up laws side by side: every law at the same T, and the shortest T at which each meets the caps.
+"""Start-up laws side by side: every law at the same T, the shortest T at which each meets the caps, and the
+best setting of an amplifier card. It sits beside ``starts``, below the studies: ``softstart compare`` is this,
+and ``softstart run`` includes it.
 
 Every overload is from a verified re-simulation over [0, end of the law +
 settle window]. ``time_to_cap_s`` is found by a root search on the law's T:
@@ -8,7 +10,10 @@ rope and boom overloads are both at or under the caps, then bisection to
 for the breakpoint table, bisection below that shortest start (``TABLE_RTOL``).
 A start time whose simulation fails counts as over the caps and is noted. A law
 that fails at the comparison's T is a row with its error, not a failure of the
-comparison.
+comparison. With the model options (a slack or unilateral rope, static
+friction) every law plays through the switching simulator, the optimised laws
+are the multi-phase start and its table, and the rope's gap is to the bound
+over an acceleration phase of T (``ocp.lower_bound_acceleration``).
 """
 
 from __future__ import annotations
@@ -18,14 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__, ocp
-from ..atomic import atomic_dir
-from ..drives import LAWS, make_law
-from ..errors import Failure
-from ..modes import modes
-from ..plots import OVERLAYS, TIME_HISTORIES, new_figure, save
-from ..reports import csv_text, problem_block, to_json
-from ..simulation import IntegrationFailed, Trajectory, simulate
+from . import ocp
+from .drives import LAWS, make_law
+from .drives.amplifier import holding_share
+from .errors import Failure
+from .modes import modes
+from .plots import OVERLAYS, TIME_HISTORIES, new_figure, save
+from .reports import csv_text
+from .results import Results, header
+from .simulation import IntegrationFailed, Trajectory
+from .starts import end_time, optimise, play
 
 COLUMNS = ("law", "start_time_s", "rope_overload", "boom_overload", "torque_overload", "settle_time_s",
            "rope_gap_percent", "time_to_cap_s", "min_drum_speed_rad_s", "drum_backwards_s", "error")
@@ -34,16 +41,7 @@ T_SCAN_MIN, T_SCAN_MAX, T_SCAN_FACTOR = 0.1, 30.0, 1.25
 T_RTOL = 0.005        # bisection stops at 0.5 % of T
 TABLE_BRACKET, TABLE_RTOL = 0.9, 0.02  # a breakpoint table costs a solve or more a try: a tight bracket, 2 %
 CAPPED = ("rope_tension_N", "boom_force_N")
-
-
-def end_time(law, T: float) -> float:
-    """When the law hands over to the characteristic [s] (T where it has no own end)."""
-    return max(T, float(getattr(law, "T", T)))
-
-
-def run_law(problem, law, T: float) -> Trajectory:
-    """The law made for T [s], simulated over [0, its end + settle window], sampled as a verification."""
-    return simulate(problem.params, law, ocp.verify_settings(problem.start, end_time(law, T)))
+LEVEL_STEPS, RAMP_STEPS = 12, 8   # the amplifier card's search grid, refined once around the best
 
 
 def caps_of(problem) -> dict:
@@ -62,12 +60,11 @@ def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list) -> f
     backwards) counts as not meeting the caps, and is recorded in ``notes``.
     """
     if name == "abrupt":  # no start time: the same start for every T
-        return T_SCAN_MIN if _within(run_law(problem, make_law(problem, name, 1.0, options), 1.0), caps) else None
+        return T_SCAN_MIN if _within(play(problem, make_law(problem, name, 1.0, options), 1.0), caps) else None
     if LAWS[name].optimised:
-        st = replace(problem.start, objective="shortest", caps=dict(caps))
         try:
-            shortest = ocp.solve_verified(problem.params, st)[0]
-        except (ocp.StartInfeasible, ocp.SolverFailed):
+            shortest = optimise(replace(problem, start=replace(problem.start, objective="shortest", caps=dict(caps))))
+        except Failure:
             return None
         if name == "optimal":  # the optimiser's shortest start under the caps itself
             return shortest.T
@@ -75,7 +72,7 @@ def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list) -> f
 
     def ok(T):
         try:
-            return _within(run_law(problem, make_law(problem, name, T, options), T), caps)
+            return _within(play(problem, make_law(problem, name, T, options), T), caps)
         except IntegrationFailed as e:
             notes.append((name, T, f"the simulation failed ({e})"))
             return False
@@ -101,7 +98,7 @@ def _table_time_to_cap(problem, shortest, caps: dict, notes: list) -> float | No
     of each T), bracketed from the shortest optimal start, which a table cannot miss by much."""
     def ok(T):
         try:
-            return _within(run_law(problem, make_law(problem, "breakpoints", T), T), caps)
+            return _within(play(problem, make_law(problem, "breakpoints", T), T), caps)
         except Failure as e:
             notes.append(("breakpoints", T, f"no table ({e})"))
             return False
@@ -121,6 +118,11 @@ def _table_time_to_cap(problem, shortest, caps: dict, notes: list) -> float | No
     return hi
 
 
+def rope_bound(p, T: float) -> float:
+    """The rope's lower bound for a start of T [s]: the paper's model's, or over an acceleration phase of T."""
+    return (ocp.lower_bound_acceleration(p, T) if p.hybrid else ocp.lower_bound(p, T))["rope_tension_N"]
+
+
 @dataclass(frozen=True)
 class LawResult:
     name: str
@@ -136,7 +138,7 @@ class LawResult:
         if tr is None:
             return {c: None for c in COLUMNS} | {"law": self.name, "start_time_s": self.T, "error": self.error,
                                                   "time_to_cap_s": self.time_to_cap}
-        lb = ocp.lower_bound(problem.params, self.T)["rope_tension_N"]
+        lb = rope_bound(problem.params, self.T)
         s = tr.summary()
         return {"law": self.name, "start_time_s": self.T, "rope_overload": tr.overload("rope_tension_N"),
                 "boom_overload": tr.overload("boom_force_N"), "torque_overload": tr.overload("drive_torque_Nm"),
@@ -153,7 +155,7 @@ class LawResult:
 
 
 @dataclass(frozen=True)
-class Comparison:
+class Comparison(Results):
     """Every law of the problem's ``laws:`` set at the same T, verified, with its time to the caps."""
 
     problem: object
@@ -217,6 +219,11 @@ class Comparison:
         never = [r["law"] for r in rows if r["time_to_cap_s"] is None]
         if never:
             lines.append(f"Laws that never meet the caps within {T_SCAN_MAX:g} s: {', '.join(never)}.")
+        floor = rope_bound(self.problem.params, T_SCAN_MAX)
+        if "rope_tension_N" in self.caps and self.caps["rope_tension_N"] < floor:
+            lines.append(f"The rope's cap {self.caps['rope_tension_N']:g} lies below its lower bound for a start of "
+                         f"{T_SCAN_MAX:g} s, {floor:.4f}" + (" (the tension at breakaway)" if self.problem.params.hybrid
+                                                             else "") + ": no start meets it.")
         if self.notes:
             lines += ["", "Start times that failed during the search for the time to cap (counted as over the caps):",
                       ""]
@@ -256,28 +263,22 @@ class Comparison:
     def plot(self, ax=None) -> list:
         return list(self.figures().values())
 
-    def write_files(self, out: Path) -> dict:
+    def file_summary(self) -> dict:
+        block = self.summary()
+        block.pop("modes")
+        return dict(header(self.problem), comparison=block)
+
+    def write_files(self, out: Path, summary: dict | None = None) -> dict:
+        """``comparison.csv``, ``comparison.md`` and the figures; the comparison's block with the figure names."""
         (out / "comparison.csv").write_text(self.csv(), encoding="utf-8")
         (out / "comparison.md").write_text(self.markdown(), encoding="utf-8")
-        block = self.summary()
+        block = summary["comparison"] if summary is not None else self.summary()
         block["figures"] = save(self.figures(), out)
         return block
-
-    def write(self, folder) -> Path:
-        """Atomically: ``summary.json`` (``"modes"``, a block per law), ``comparison.csv``, ``comparison.md``, figures."""
-        self.summary(), modes(self.problem.params)  # CasADi first: it would catch a Ctrl-C while writing
-        with atomic_dir(Path(folder)) as tmp:
-            block = self.write_files(tmp)
-            (tmp / "summary.json").write_text(to_json({"softstart_version": __version__,
-                                                       "problem": problem_block(self.problem),
-                                                       "modes": block.pop("modes"), "comparison": block}),
-                                              encoding="utf-8")
-        return Path(folder)
 
 
 def compare(problem, T: float | None = None, optimal=None) -> Comparison:
     """Every law of ``problem.laws`` at T [s] (default ``start.T_s``); ``optimal``: a verified start to reuse."""
-    problem.require_paper_model("softstart compare")
     T = problem.start.T if T is None else T
     caps = caps_of(problem)
     results, notes = [], []
@@ -288,10 +289,41 @@ def compare(problem, T: float | None = None, optimal=None) -> Comparison:
                 law, tr = optimal.solution.profile(), optimal.trajectory
             else:
                 law = make_law(problem, name, T, options)
-                tr = run_law(problem, law, T)
+                tr = play(problem, law, T)
         except (Failure, IntegrationFailed) as e:  # one law's failure is its row, not the comparison's
             error = f"law {name} at T = {T:.4g} s: {e}"
         results.append(LawResult(name, law.describe() if law is not None else LAWS[name].description, T,
                                  end_time(law, T) if law is not None else T, tr,
                                  time_to_cap(problem, name, options, caps, notes), error))
     return Comparison(problem, T, caps, tuple(results), tuple(notes))
+
+
+def amplifier_settings(problem, T: float) -> dict:
+    """The amplifier card's level (share of the characteristic) and ramp time [s] with the least min-max
+    overload (worse of rope and boom) at start time T: a grid over level in [holding share, 1) and ramp in
+    (0, T], refined once around the best. Settings whose simulation fails count as infinitely bad."""
+    lo = holding_share(problem, T)
+    failures = []
+
+    def cost(level, ramp):
+        try:
+            tr = play(problem, make_law(problem, "amplifier", T, {"level": level, "ramp_s": ramp}), T)
+        except IntegrationFailed as e:
+            failures.append(str(e))
+            return np.inf, None
+        return max(tr.overload("rope_tension_N"), tr.overload("boom_force_N")), tr
+
+    levels = np.linspace(lo, 1.0, LEVEL_STEPS + 1)[:-1]
+    ramps = np.linspace(T / RAMP_STEPS, T, RAMP_STEPS)
+    best = min(((cost(a, r)[0], a, r) for a in levels for r in ramps), key=lambda x: x[0])
+    da, dr = levels[1] - levels[0], ramps[1] - ramps[0]
+    fine = [(cost(a, r)[0], a, r) for a in np.linspace(max(lo, best[1] - da), min(best[1] + da, 1 - 1e-3), 5)
+            for r in np.linspace(max(dr / 4, best[2] - dr), min(best[2] + dr, T), 5)]
+    value, level, ramp = min([best] + fine, key=lambda x: x[0])
+    if not np.isfinite(value):
+        raise ValueError(f"no level and ramp of the search grid simulates (the first: {failures[0]})")
+    _, tr = cost(level, ramp)
+    return {"level_share": float(level), "ramp_ms": float(1e3 * ramp), "start_time_s": T,
+            "overload": {n: tr.overload(n) for n in ("rope_tension_N", "boom_force_N", "drive_torque_Nm")},
+            "search": f"grid {LEVEL_STEPS} levels x {RAMP_STEPS} ramps, refined 5 x 5 around the best",
+            "holding_share": lo}

@@ -1,0 +1,36 @@
+"""One Ipopt call and its outcome: a solution, ``StartInfeasible`` or ``SolverFailed``.
+
+``starts`` turns these into the user's ``Infeasible`` and ``NumericalFailure``.
+"""
+
+from __future__ import annotations
+
+import time
+
+INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed", "Local_Infeasibility")
+
+
+class StartInfeasible(RuntimeError):
+    """No admissible torque profile for the requested start."""
+
+
+class SolverFailed(RuntimeError):
+    """Ipopt stopped without a solution for another reason (``status``)."""
+
+    def __init__(self, message: str, status: str):
+        super().__init__(message)
+        self.status = status
+
+
+def ipopt(solver, **args):
+    """(solution, stats, seconds) of one Ipopt call; ``StartInfeasible`` or ``SolverFailed`` if it has none."""
+    t0 = time.perf_counter()
+    sol = solver(**args)
+    seconds = time.perf_counter() - t0
+    stats = solver.stats()
+    status = stats["return_status"]
+    if status in INFEASIBLE:
+        raise StartInfeasible(f"Ipopt: {status}")
+    if not stats["success"]:
+        raise SolverFailed(f"Ipopt stopped with status {status} after {stats['iter_count']} iterations", status)
+    return sol, stats, seconds

@@ -1,0 +1,48 @@
+"""Results folders: the header every summary file opens with, and one way to write a folder atomically.
+
+``Results.write(folder)`` evaluates the summary first (CasADi would catch a
+Ctrl-C inside its own calls while the folder is being written), then writes
+the result's files and the summary file into a folder that appears all at
+once (``atomic.atomic_dir``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ._version import __version__
+from .atomic import atomic_dir
+from .modes import modes
+from .reports import problem_block, to_json
+
+#: subfolders of a results folder that other commands write, kept when run or simulate rewrite it
+KEEP = ("pareto", "compare", "robust", "map")
+
+
+def header(problem, with_modes: bool = True) -> dict:
+    """``softstart_version``, ``problem`` and (``with_modes``) ``modes``: the opening keys of a summary file."""
+    out = {"softstart_version": __version__, "problem": problem_block(problem)}
+    if with_modes:
+        out["modes"] = modes(problem.params)
+    return out
+
+
+def write_json(path: Path, obj) -> None:
+    path.write_text(to_json(obj), encoding="utf-8")
+
+
+class Results:
+    """Base of a result that writes a folder. A subclass gives ``problem``, ``file_summary()`` (the whole summary
+    file, opening with ``header``) and ``write_files(tmp, summary)``, which writes its other files and may add
+    to ``summary`` (the figure names)."""
+
+    keep: tuple = ()              # subfolders of the target kept on rewrite
+    summary_file = "summary.json"
+
+    def write(self, folder) -> Path:
+        """Atomically: the result's files and its summary file."""
+        summary = self.file_summary()  # every CasADi evaluation first: it would catch a Ctrl-C while writing
+        with atomic_dir(Path(folder), keep=self.keep) as tmp:
+            self.write_files(tmp, summary)
+            write_json(tmp / self.summary_file, summary)
+        return Path(folder)

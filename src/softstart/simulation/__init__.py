@@ -1,0 +1,82 @@
+"""Simulation of a start-up law: the paper's tight model (``tight``), exact switching for the model options
+(``switching``), and one law on many parameter sets at once (``batch``).
+
+``simulate`` picks the simulator the model needs; ``overloads`` plays one law on many parameter sets.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..drives import DRIVES, DriveLaw
+from ..model import LOADS, REPORTED
+from ..parameters import Parameters
+from .batch import Batch
+from .switching import HybridSimulator, HybridTrajectory
+from .tight import (
+    SETTLE_BAND,
+    IntegrationFailed,
+    SimulationSettings,
+    Simulator,
+    Trajectory,
+    clear_cache,
+)
+
+__all__ = ["Batch", "HybridSimulator", "HybridTrajectory", "IntegrationFailed", "LOADS", "REPORTED", "SETTLE_BAND",
+           "SimulationSettings", "Simulator", "Trajectory", "clear_cache", "overloads", "simulate", "simulator", "verify_settings"]
+
+
+def simulator(p: Parameters, drive: DriveLaw, settings: SimulationSettings | None = None) -> Simulator:
+    """The simulator the model needs: exact switching for a slack rope, a unilateral rope or a sticking log."""
+    cls = HybridSimulator if p.hybrid else Simulator
+    return cls(p, drive, settings or SimulationSettings())
+
+
+def simulate(p: Parameters, drive: DriveLaw | str = "abrupt", settings: SimulationSettings | None = None,
+             energy: bool = False, **law_options) -> Trajectory:
+    """Simulate a start-up law on the system ``p`` from the initial state of eq. (21).
+
+    ``drive``: a ``DriveLaw``, or a name in ``drives.DRIVES`` built with ``law_options``
+    (``simulate(p, "profile", times_s=..., torques_Nm=...)``).
+    """
+    if isinstance(drive, str):
+        if drive not in DRIVES:
+            raise ValueError(f"unknown drive law {drive!r}; known: {', '.join(DRIVES)}")
+        drive = DRIVES[drive](**law_options)
+    return simulator(p, drive, settings).run(energy=energy)
+
+
+def verify_settings(settings, T: float) -> SimulationSettings:
+    """A verification of a start of the optimiser's ``settings`` (``StartSettings``) handing over at T [s]: over
+    [0, T + settle window], output at least every RK4 step (1 ms at most), tight tolerances."""
+    dt = min(1e-3, T / settings.N / settings.M)
+    t_end = T + settings.settle_window
+    return SimulationSettings(t_end=round(t_end / dt) * dt, dt_out=dt, rtol=1e-9, atol=1e-10)
+
+
+def overloads(law: DriveLaw, settings: SimulationSettings, ps: list, threads: int = 2) -> tuple[dict, list]:
+    """({load: overload of each point}, [error or None of each point]) of ``law`` on the systems ``ps``.
+
+    Points of the paper's model go in mapped batches (``Batch``: one CVODES call per chunk and segment); points
+    with model options one at a time through the switching simulator, since each switches at its own instants
+    (a failed point's overloads are NaN, its error a line).
+    """
+    n = len(ps)
+    out = {name: np.full(n, np.nan) for name in LOADS}
+    errors: list = [None] * n
+    tight = [i for i, p in enumerate(ps) if not p.hybrid]
+    if tight:
+        values, errs = Batch(law, settings, threads).overloads([ps[i] for i in tight])
+        for k, i in enumerate(tight):
+            errors[i] = errs[k]
+            for name in LOADS:
+                out[name][i] = values[name][k]
+    for i in (i for i, p in enumerate(ps) if p.hybrid):
+        try:
+            tr = HybridSimulator(ps[i], law, settings).run()
+        except IntegrationFailed as e:
+            errors[i] = str(e)
+            continue
+        for name in LOADS:
+            out[name][i] = tr.overload(name)
+    return out, errors

@@ -1,0 +1,441 @@
+"""The starts layer: every study and the API make and verify their starts here.
+
+- ``optimise(problem, T)``: the verified optimal start, single-phase on the
+  paper's model, multi-phase (take-up, tensioning, acceleration) where the
+  model options need it;
+- ``verified``: the one verification loop (re-simulate, refine the RK4 steps,
+  re-solve) of single, robust and phased starts;
+- ``solved``: the one place where the solver's outcome becomes the user's
+  ``Infeasible`` or ``NumericalFailure``;
+- ``play(problem, law, T)``: a law simulated over [0, its end + settle
+  window], sampled as a verification, with exact switching where the model
+  needs it; ``simulate_law`` wraps it as a ``SimulationResult``.
+
+Each result carries ``summary()`` (plain data), ``write(folder)`` (atomic) and
+``plot()`` (matplotlib Figures). Summaries hold no timings, so committed
+results regenerate byte for byte; ``timings()`` gives them separately.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import ocp
+from .drives import DriveLaw, LinearRamp, TorqueProfile, make_law
+from .errors import Infeasible, NumericalFailure, ProblemError
+from .model import LOADS
+from .plots import paper_figures, save
+from .problem import VERBS
+from .reports import profile_csv, table1, timeseries_csv
+from .results import KEEP, Results, header
+from .simulation import IntegrationFailed, Trajectory, simulate, verify_settings
+
+VERIFY_TOL = 0.005    # a verified peak may exceed the optimiser's by at most 0.5 %
+MAX_REFINEMENTS = 3   # times the RK4 steps per interval may be doubled to pass verification
+GUESS_ENDS = {3: (0.1, 0.35), 2: (0.3,), 1: ()}  # phase ends of the multi-phase initial guess, shares of T
+MAP_DT, MAP_RTOL, MAP_ATOL = 2e-3, 1e-7, 1e-9     # a law played on many systems (maps, sweeps): output period [s], tolerances
+
+
+def end_time(law, T: float) -> float:
+    """When the law hands over to the characteristic [s] (T where it has no own end)."""
+    return max(T, float(getattr(law, "T", T)))
+
+
+def play(problem, law: DriveLaw, T: float, params=None) -> Trajectory:
+    """The law made for T [s], simulated on the problem (or on ``params``, a scenario's) over [0, its end + settle
+    window], sampled as a verification."""
+    return simulate(problem.params if params is None else params, law,
+                    verify_settings(problem.start, end_time(law, T)))
+
+
+def batch_settings(problem, T_end: float):
+    """Simulation settings of a law handing over at T_end [s] played on many systems (``simulation.overloads``):
+    the verification window, sampled every ``MAP_DT`` at ``MAP_RTOL``."""
+    return replace(verify_settings(problem.start, T_end), dt_out=MAP_DT, rtol=MAP_RTOL, atol=MAP_ATOL)
+
+
+def minmax(problem):
+    """The problem with the min-max objective: the start of a given T, within the caps, whatever the file asks."""
+    return replace(problem, start=replace(problem.start, objective="minmax"))
+
+
+@dataclass(frozen=True)
+class SimulationResult(Results):
+    """A simulated start-up law on a problem, with its trajectory."""
+
+    problem: object
+    law: DriveLaw
+    trajectory: Trajectory
+    keep = KEEP
+
+    @property
+    def is_baseline(self) -> bool:
+        return self.law.name == "abrupt"
+
+    def summary(self) -> dict:
+        """The law's block: peak, steady, overload, settle time, the law's description."""
+        return dict(self.trajectory.summary(), drive=self.law.describe())
+
+    def plot(self, ax=None) -> list:
+        """The paper's Figs. 5-12 for this start, as Figures (``ax`` is not used: one figure each)."""
+        return list(paper_figures(self.trajectory, self.law.describe()).values())
+
+    def file_summary(self) -> dict:
+        return dict(header(self.problem), **{("baseline" if self.is_baseline else "law"): self.summary()})
+
+    def write_files(self, out: Path, summary: dict | None = None) -> dict:
+        """Time series, Table 1 (the paper's model's abrupt start) and figures into ``out``; the summary block
+        with the figure names."""
+        (out / "timeseries.csv").write_text(timeseries_csv(self.trajectory), encoding="utf-8")
+        if self.is_baseline and not self.problem.params.hybrid:  # the paper's Table 1 is of its own model's start
+            (out / "table1.md").write_text(table1(self.trajectory), encoding="utf-8")
+        block = self.summary()
+        block["figures"] = save(paper_figures(self.trajectory), out)
+        if summary is not None:
+            summary["baseline" if self.is_baseline else "law"] = block
+        return block
+
+
+def simulate_law(problem, law: str | DriveLaw = "abrupt", T: float | None = None, **options) -> SimulationResult:
+    """Simulate a law of the registry (or a ``DriveLaw``) for a start of T [s] (default ``start.T_s``).
+
+    The abrupt start runs over the problem's window and tolerances (the paper's figures);
+    any other law over its end plus ``start.settle_window_s``, sampled as a verification.
+    """
+    T = problem.start.T if T is None else T
+    if isinstance(law, str):
+        law = make_law(problem, law, T, options, where="--law")
+    if law.name == "abrupt":
+        return SimulationResult(problem, law, simulate(problem.params, law, problem.simulation))
+    return SimulationResult(problem, law, play(problem, law, T))
+
+
+def valve_ramp(problem, T: float) -> SimulationResult:
+    """The conventional start to compare with: the torque limit ramped linearly over T [s]."""
+    p = problem.params
+    law = LinearRamp(T, p.r * p.S_initial, p.motor_drum_torque(0.0))
+    return SimulationResult(problem, law, play(problem, law, T))
+
+
+def solved(problem, solve, infeasible: str | None, failed: str):
+    """``solve()``, with the solver's outcome as the user's error, ``problem.source`` first.
+
+    ``infeasible``: the message where Ipopt finds no admissible profile, or a function that makes it (None: that
+    is a failure too, with Ipopt's words); ``failed``: the message where Ipopt stops otherwise (``{status}`` and ``{error}`` are filled
+    in). An interrupted solve stays an interrupt.
+    """
+    try:
+        return solve()
+    except ocp.StartInfeasible as e:
+        if infeasible is None:
+            raise NumericalFailure(f"{problem.source}: {failed.format(status='infeasible', error=e)}") from None
+        raise Infeasible(f"{problem.source}: {infeasible() if callable(infeasible) else infeasible}") from None
+    except ocp.SolverFailed as e:
+        raise NumericalFailure(f"{problem.source}: {failed.format(status=e.status, error=e)}") from None
+
+
+def verified(solve, st, max_refinements: int | None = None, tol: float | None = None):
+    """The verification loop: ``solve(st, previous)`` -> a solution whose ``verify_all()`` gives
+    [(label, planned overloads, trajectory)]; while a verified peak of a weighted or capped load exceeds the
+    optimiser's by more than ``VERIFY_TOL``, solve again with twice the RK4 steps per interval (up to
+    ``MAX_REFINEMENTS`` times). Returns (solution, trajectories, refinement notes, within tolerance)."""
+    max_refinements = MAX_REFINEMENTS if max_refinements is None else max_refinements
+    tol = VERIFY_TOL if tol is None else tol
+    sol, notes = solve(st, None), []
+    judged = tuple(n for n in LOADS if st.weights.get(n, 0) > 0 or n in st.caps)
+    while True:
+        checks = sol.verify_all()
+        worst = max((tr.overload(n) / planned[n] - 1.0, n, label) for label, planned, tr in checks for n in judged)
+        within = worst[0] <= tol
+        if within or len(notes) == max_refinements:
+            if not within:
+                notes.append(f"verified {worst[1]} peak{worst[2]} still {100 * worst[0]:.2f}% above the optimiser's "
+                             f"after {max_refinements} refinements: the reported (verified) overloads stand; try "
+                             "more intervals (start.N)")
+            return sol, [tr for _, _, tr in checks], notes, within
+        notes.append(f"verified {worst[1]} peak{worst[2]} {100 * worst[0]:.2f}% above the optimiser's with "
+                     f"M = {st.M}; refined to M = {2 * st.M}")
+        st = replace(st, M=2 * st.M)
+        sol = solve(st, sol)
+
+
+class _One:
+    """A single solution's verification: one trajectory, no label (``settings``: its simulation settings, else
+    the solution's own window)."""
+
+    def __init__(self, sol, settings=None):
+        self.sol, self.settings = sol, settings
+
+    def verify_all(self):
+        return [("", self.sol.planned_overload(), self.sol.verify(self.settings))]
+
+
+def _single(p, knots, warm, compiled):
+    """``solve(st, previous)`` of the single start, for ``verified``."""
+    idx = ocp.select_knots(warm.torque, knots) if knots is not None else None
+
+    def solve(st, previous):
+        if previous is None:
+            return _One(ocp.solve(p, st, st.T, knots=idx, warm=warm, compiled=compiled))
+        sol = previous.sol
+        try:
+            return _One(ocp.solve(p, st, sol.T, knots=idx, warm=sol, compiled=compiled))
+        except (ocp.StartInfeasible, ocp.SolverFailed):  # the warm start can mislead Ipopt: once more from the guess
+            return _One(ocp.solve(p, st, sol.T, knots=idx, compiled=compiled))
+    return solve
+
+
+def solve_verified(p, st, knots: int | None = None, warm=None, compiled: bool = False):
+    """Solve the single start, re-simulate and refine until verified: (solution, trajectory, notes, within).
+
+    ``knots``: restrict the torque to that many linear breakpoints (PLC ramp blocks), placed where the ``warm``
+    solution's torque bends most (``ocp.select_knots``), their torques optimised again.
+    """
+    one, trs, notes, within = verified(_single(p, knots, warm, compiled), st)
+    return one.sol, trs[0], notes, within
+
+
+@dataclass(frozen=True)
+class VerifiedStart(Results):
+    """An optimal start verified by re-simulation: the solution, its trajectory and the record."""
+
+    problem: object
+    solution: ocp.OptimalStart
+    trajectory: Trajectory
+    refinements: tuple
+    within_tolerance: bool
+
+    @property
+    def T(self) -> float:
+        return self.solution.T
+
+    def lower_bound(self) -> dict:
+        return ocp.lower_bound(self.problem.params, self.T)
+
+    def verification(self, planned: dict, overload: dict) -> dict:
+        return {"max_excess_percent": max(100.0 * (overload[n] / planned[n] - 1.0) for n in LOADS),
+                "within_tolerance": self.within_tolerance, "tolerance_percent": 100.0 * VERIFY_TOL,
+                "refinements": list(self.refinements)}
+
+    def summary(self) -> dict:
+        """The ``"optimal"`` block: like the baseline's, plus the start's own figures."""
+        sol, st = self.solution, self.solution.settings
+        block = self.trajectory.summary()
+        lb = self.lower_bound()
+        planned = sol.planned_overload()
+        block.update({
+            "drive": f"optimal torque profile ({st.objective}), then motor characteristic",
+            "objective": st.objective,
+            "start_time_s": sol.T,
+            "lower_bound": lb,
+            "gap_percent": {n: 100.0 * (block["overload"][n] / lb[n] - 1.0) for n in LOADS},
+            "planned_overload": planned,
+            "verified_window_s": float(self.trajectory.t[-1]),
+            "verification": self.verification(planned, block["overload"]),
+            "solver": {"status": sol.status, "iterations": sol.iterations},
+            "settings": {"N": st.N, "M": st.M, "torque_min_Nm": st.torque_min,
+                         "torque_rate_max_Nm_s": st.torque_rate_max, "weights": st.weights, "caps": st.caps},
+        })
+        return block
+
+    def timings(self) -> dict:
+        return {"solve_s": self.solution.solve_seconds, "build_s": getattr(self.solution, "build_seconds", 0.0)}
+
+    def breakpoint_block(self) -> dict:
+        """A breakpoint table's ``"breakpoints"`` block: its points, verified and planned overloads."""
+        sol = self.solution
+        return {"points": len(sol.knots), "t_s": [float(sol.t[k]) for k in sol.knots],
+                "drum_torque_Nm": [float(sol.torque[k]) for k in sol.knots],
+                "overload": {n: self.trajectory.overload(n) for n in LOADS},
+                "planned_overload": sol.planned_overload(),
+                "solver": {"status": sol.status, "iterations": sol.iterations}}
+
+    def profile_csv(self) -> str:
+        """``profile.csv``: the command the controller plays (the law's), with the trajectory's speeds."""
+        return profile_csv(self.trajectory, self.T, self.solution.settings.export_period)
+
+    def plot(self, ax=None) -> list:
+        """The paper's Figs. 5-12 for the verified optimal start, as Figures."""
+        return list(paper_figures(self.trajectory, "optimal start").values())
+
+    def file_summary(self) -> dict:
+        return dict(header(self.problem), optimal=self.summary())
+
+    def write_files(self, tmp: Path, summary: dict) -> None:
+        """``profile.csv`` and ``optimal_timeseries.csv``."""
+        (tmp / "profile.csv").write_text(self.profile_csv(), encoding="utf-8")
+        (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(self.trajectory), encoding="utf-8")
+
+
+@dataclass(frozen=True)
+class VerifiedPhasedStart(VerifiedStart):
+    """The verified optimal multi-phase start (take-up, tensioning, acceleration: ``ocp.phases``)."""
+
+    def lower_bound(self) -> dict:
+        """The bound of the rope over the acceleration phase (``ocp.lower_bound_acceleration``)."""
+        return ocp.lower_bound_acceleration(self.solution.p, self.solution.durations[-1])
+
+    def summary(self) -> dict:
+        sol, tr = self.solution, self.trajectory
+        block = tr.summary()
+        planned = sol.planned_overload()
+        lb = self.lower_bound()
+        sw = block["switching"]
+        ends = dict(zip(sol.phases, sol.phase_ends))
+        block.update({
+            "drive": f"optimal multi-phase torque profile ({sol.settings.objective}), then motor characteristic",
+            "objective": sol.settings.objective,
+            "start_time_s": sol.T,
+            "phases": [{"phase": ph, "duration_s": d, "end_s": e, "intervals": n}
+                       for ph, d, e, n in zip(sol.phases, sol.durations, sol.phase_ends, sol.counts)],
+            "phase_ends_verified_s": {"take_up": sw["first_taut_s"] if "take_up" in ends else None,
+                                      "tensioning": sw["breakaway_s"] if "tensioning" in ends else None},
+            "lower_bound_acceleration": lb,
+            "gap_percent": {"rope_tension_N": 100.0 * (block["overload"]["rope_tension_N"] / lb["rope_tension_N"]
+                                                       - 1.0)},
+            "planned_overload": planned,
+            "verified_window_s": float(tr.t[-1]),
+            "verification": self.verification(planned, block["overload"]),
+            "solver": {"status": sol.status, "iterations": sol.iterations},
+            "settings": {"N_per_phase": list(sol.counts), "M": sol.M, "torque_min_Nm": sol.settings.torque_min,
+                         "torque_rate_max_Nm_s": sol.settings.torque_rate_max, "weights": sol.settings.weights,
+                         "caps": sol.settings.caps},
+        })
+        return block
+
+    def table(self, points: int):
+        """The ``points``-point breakpoint table of the profile: the phase ends and the nodes where the torque
+        bends most (``ocp.select_knots``), not re-optimised: (times [s], torques [N*m])."""
+        sol = self.solution
+        knots = list(ocp.select_knots(sol.torque, points, forced=np.cumsum(sol.counts)[:-1]))
+        return sol.t[knots], sol.torque[knots]
+
+
+def _phased(problem, T):
+    """``solve(st, previous)`` of the multi-phase start, for ``verified``: each solve starts from the abrupt
+    start's trajectory with the phase ends of the previous solution (or shares of T)."""
+    p = problem.params
+    phases = ocp.phases_of(p)
+    guess_tr = play(problem, make_law(problem, "abrupt", T), T)
+
+    def solve(st, previous):
+        tx = ocp.PhasedTranscription(p, st, T, phases)
+        ends = [e * T for e in GUESS_ENDS[len(phases)]] if previous is None else list(previous.sol.phase_ends[:-1])
+        return _One(tx.solve(tx.guess(guess_tr, ends)), verify_settings(st, T))
+    return solve
+
+
+def _too_short(p, st) -> str:
+    """Why the single start of ``st`` is infeasible: too short (with the shortest feasible T), or none at all."""
+    try:
+        shortest = ocp.shortest_feasible(p, st)
+    except (ocp.StartInfeasible, ocp.SolverFailed):
+        return ("start: infeasible: no torque profile within the motor envelope and caps "
+                f"{st.caps or '{}'} reaches the steady state; relax start.caps or start.torque_rate_max_Nm_s")
+    return (f"start.T_s: infeasible: T_s = {st.T:g} s is too short for the motor envelope"
+            f"{' and caps' if st.caps else ''}; the shortest feasible start is {shortest:.4g} s")
+
+
+def optimise(problem, T: float | None = None, warm=None, compiled: bool = False) -> VerifiedStart:
+    """The verified optimal start of ``problem`` (at ``T`` [s] if given); failures as one-line errors.
+
+    On the paper's model, the single-phase start (``warm``: a neighbouring solution to start from;
+    ``compiled``: see ``ocp.solve``); with a slack or unilateral rope or static friction, the multi-phase start
+    through the phases the initial state needs (a ``VerifiedPhasedStart``).
+    """
+    p, st = problem.params, problem.start
+    if T is not None:
+        st = replace(st, T=T)
+    try:
+        if p.hybrid:
+            sol, trs, notes, within = solved(
+                problem, lambda: verified(_phased(problem, st.T), st),
+                f"start.T_s: infeasible: no torque profile within the motor envelope{' and caps' if st.caps else ''} "
+                f"takes up the slack, breaks the log away and reaches the steady state in T_s = {st.T:g} s; try a "
+                "longer start or a higher start.torque_rate_max_Nm_s",
+                "start: Ipopt failed ({status}) on the multi-phase start; try more intervals (start.N) or a longer "
+                "start (start.T_s)")
+            return VerifiedPhasedStart(problem, sol.sol, trs[0], tuple(notes), within)
+        sol, tr, notes, within = solved(
+            problem, lambda: solve_verified(p, st, warm=warm, compiled=compiled), lambda: _too_short(p, st),
+            "start: Ipopt failed ({status}); try more intervals (start.N), a longer start (start.T_s) or a looser "
+            "torque_rate_max_Nm_s")
+    except IntegrationFailed as e:
+        raise NumericalFailure(f"{problem.source}: the optimal start's verification failed: {e}") from None
+    return VerifiedStart(problem, sol, tr, tuple(notes), within)
+
+
+def breakpoint_table(problem, start: VerifiedStart, points: int | None = None) -> VerifiedStart:
+    """The ``points``-point (default ``start.breakpoints``) table for ``start``: min-max at its T, same caps."""
+    st = replace(problem.start, objective="minmax", T=start.T)
+    points = min(points or st.breakpoints, st.N + 1)
+    sol, tr, notes, within = solved(
+        problem, lambda: solve_verified(problem.params, st, knots=points, warm=start.solution), None,
+        f"start.breakpoints: no {points}-point table found ({{error}}); try more breakpoints")
+    return VerifiedStart(problem, sol, tr, tuple(notes), within)
+
+
+def table_law(problem, start: VerifiedStart, points: int | None = None) -> TorqueProfile:
+    """The breakpoint table of ``start`` as the drive law a PLC plays: re-optimised on the paper's model, the
+    phase ends and bends of the profile for a multi-phase start."""
+    if isinstance(start, VerifiedPhasedStart):
+        t, M = start.table(points or problem.start.breakpoints)
+    else:
+        sol = breakpoint_table(problem, start, points).solution
+        t, M = sol.t[list(sol.knots)], sol.torque[list(sol.knots)]
+    return TorqueProfile(t, M, rate_after_Nm_s=problem.start.torque_rate_max)
+
+
+class _Scenarios:
+    """A robust solution's verification: every scenario, labelled."""
+
+    def __init__(self, sol):
+        self.sol = sol
+
+    def verify_all(self):
+        return [(f" of scenario {k}", s.planned_overload(), tr)
+                for k, (s, tr) in enumerate(zip(self.sol.starts, self.sol.verify()))]
+
+
+def robust_start(problem, T: float | None = None, compiled: bool = True):
+    """The nominal optimal start, then the robust start of the problem's scenarios at T [s] (else ``start.T_s``),
+    verified on every scenario: (nominal ``VerifiedStart``, ``ocp.RobustStart``, trajectories, refinement notes,
+    within tolerance); failures as one-line errors."""
+    if not problem.scenarios:
+        raise ProblemError(problem.source, "scenarios", "a scenarios section for the robust start (values per "
+                           "key path, nominal first, or a list of cases)")
+    if problem.params.hybrid:
+        raise ProblemError(problem.source, "scenarios", "the paper's tight rope for a robust start (one torque "
+                           "increment shared by every scenario is transcribed for a single phase; with a slack or "
+                           "unilateral rope or static friction each scenario has its own phase ends, which the "
+                           "multi-phase transcription cannot share yet)")
+    T = problem.start.T if T is None else T
+    nominal = optimise(minmax(problem), T)
+    st = replace(problem.start, objective="minmax", T=T)
+    ps = [sc.params for sc in problem.scenarios]
+    weights = [sc.weight for sc in problem.scenarios]
+    rates = nominal.solution.rate[:st.N]
+
+    def solve(st_, previous):
+        if previous is None:
+            return _Scenarios(ocp.solve_robust(ps, weights, st_, T, rates, compiled=compiled))
+        sol = previous.sol
+        return _Scenarios(ocp.solve_robust(ps, weights, st_, T, sol.starts[0].rate[:st_.N],
+                                           X_guess=[s.X for s in sol.starts], compiled=compiled))
+    try:
+        wrapped, trs, notes, within = solved(
+            problem, lambda: verified(solve, st),
+            "scenarios: infeasible: no one torque increment keeps every scenario within the motor envelope"
+            f"{' and caps' if st.caps else ''} over T_s = {T:g} s; try a longer start (start.T_s), fewer or "
+            "closer scenarios, or relax start.caps",
+            "scenarios: Ipopt failed ({status}) on the robust start; try more intervals (start.N), a longer start "
+            "(start.T_s) or closer scenarios")
+    except IntegrationFailed as e:
+        raise NumericalFailure(f"{problem.source}: scenarios: the robust profile's re-simulation failed: {e}") from None
+    return nominal, wrapped.sol, trs, notes, within
+
+
+VERBS.update(simulate=simulate_law, optimise=optimise)  # Problem.simulate and Problem.optimise

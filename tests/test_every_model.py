@@ -1,0 +1,149 @@
+"""Every command and the API on the model options (issue 15): a slack unilateral rope with static friction.
+
+The claims are replayed through ``replay.py`` (scipy, no softstart code): a profile's overloads, a map's point,
+a comparison's rows. A study that has no meaning on the model says why, in one line.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from replay import crane, play, table_command
+
+import softstart
+from softstart.cli import main
+from softstart.comparison import compare
+from softstart.model import LOADS
+from softstart.starts import VerifiedPhasedStart
+from softstart.studies.maps import Axis, robustness_map
+from softstart.studies.pareto import pareto
+from softstart.studies.sweep import load_sweep, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+SLACK = ROOT / "problems" / "slack_start.yaml"
+REL = 5e-3  # the verification's tolerance: 0.5 %
+CAPS = {"rope_tension_N": 1.25, "boom_force_N": 1.25}
+
+
+def replayed(k: dict, law, t_end: float, rate_after: float) -> dict:
+    cmd, breaks = table_command(law.times, law.torques, rate_after)
+    return play(k, t_end, command=cmd, breaks=breaks)
+
+
+@pytest.fixture(scope="module")
+def slack():
+    return softstart.Problem.from_yaml(SLACK)
+
+
+@pytest.fixture(scope="module")
+def phased(slack):
+    return slack.optimise()
+
+
+def test_problem_optimise_is_the_verified_phased_start(slack, phased):
+    assert isinstance(phased, VerifiedPhasedStart) and phased.within_tolerance
+    assert [q["phase"] for q in phased.summary()["phases"]] == ["take_up", "tensioning", "acceleration"]
+    got = replayed(crane(SLACK), phased.solution.profile(), float(phased.trajectory.t[-1]),
+                   slack.start.torque_rate_max)
+    for n in LOADS:
+        assert got[n] == pytest.approx(phased.trajectory.overload(n), rel=REL), n
+
+
+def test_pareto_front_of_a_slack_start(slack):
+    front = pareto(slack, T_grid=[1.2, 2.0])
+    k = crane(SLACK)
+    assert [pt.T for pt in front.points] == [1.2, 2.0]
+    for pt in front.points:
+        assert not pt.infeasible and pt.within_tolerance
+        assert pt.overload["rope_tension_N"] >= pt.lower_bound["rope_tension_N"]
+        got = replayed(k, pt.profile, pt.T + slack.start.settle_window, slack.start.torque_rate_max)
+        for n in LOADS:
+            assert got[n] == pytest.approx(pt.overload[n], rel=REL), (pt.T, n)
+        # from a slack rope the rope's bound is its tension at breakaway: these starts stay within 3 % of it
+        assert pt.overload["rope_tension_N"] <= 1.03 * pt.lower_bound["rope_tension_N"]
+
+
+def test_compare_on_a_slack_start(slack, phased):
+    # HC1's 1.15 lies below the rope's tension at breakaway (1.17 of steady): no start from slack meets it
+    problem = replace(slack.with_overrides({"start.caps": CAPS}), laws={"abrupt": {}, "linear": {}, "optimal": {}})
+    result = compare(problem, optimal=phased)
+    rows = {r["law"]: r for r in result.rows()}
+    assert set(rows) == {"abrupt", "linear", "optimal"} and not any(r["error"] for r in rows.values())
+    k = crane(SLACK)
+    p = slack.params
+    T = slack.start.T
+    ramp = replayed(k, softstart.drives.TorqueProfile([0.0, T], [0.0, p.motor_drum_torque(0.0)]),
+                    T + slack.start.settle_window, 0.0)
+    assert ramp["rope_tension_N"] == pytest.approx(rows["linear"]["rope_overload"], rel=REL)
+    assert rows["optimal"]["rope_overload"] == pytest.approx(phased.trajectory.overload("rope_tension_N"))
+    assert rows["optimal"]["rope_overload"] < rows["linear"]["rope_overload"] < rows["abrupt"]["rope_overload"]
+    # the time to the caps: at it the ramp meets them, a little below it not (through the independent model)
+    caps = result.caps
+    ttc = rows["linear"]["time_to_cap_s"]
+    for Tc, within in ((ttc, True), (0.98 * ttc, False)):
+        got = replayed(k, softstart.drives.TorqueProfile([0.0, Tc], [0.0, p.motor_drum_torque(0.0)]),
+                       Tc + slack.start.settle_window, 0.0)
+        assert all(got[n] <= cap * (1 + 1e-3) for n, cap in caps.items()) == within, Tc
+    # the optimal start's time to the caps is the shortest multi-phase start under them: no law is quicker
+    assert rows["optimal"]["time_to_cap_s"] <= ttc
+
+
+def test_map_of_a_slack_start(slack, phased):
+    x, y = Axis("log.m_kg", (1000.0, 1600.0)), Axis("log.f0", (0.6, 0.8))
+    result = robustness_map(slack, x, y, laws=["optimal"])
+    assert not result.errors
+    law = result.laws["optimal"]
+    for i, f0 in enumerate(y.values):
+        for j, m in enumerate(x.values):
+            got = replayed(crane(SLACK, {"log.m_kg": m, "log.f0": f0}), law,
+                           slack.start.T + slack.start.settle_window, slack.start.torque_rate_max)
+            for n in LOADS:
+                assert got[n] == pytest.approx(result.overload["optimal"][n][i, j], rel=REL), (m, f0, n)
+
+
+def test_sweep_over_a_slack_problem(tmp_path):
+    (tmp_path / "s.yaml").write_text(f"problem: {SLACK}\nstudy: simulate\nlaw: linear\n"
+                                     "points:\n  - {log.m_kg: 900}\n  - {log.m_kg: 1800}\n", encoding="utf-8")
+    result = run_sweep(load_sweep(tmp_path / "s.yaml"), tmp_path / "out", workers=1, progress=False)
+    result.write(tmp_path / "out")
+    rows = result.rows
+    assert not any(r["error"] for r in rows)
+    T = softstart.Problem.from_yaml(SLACK).start.T
+    for r, m in zip(rows, (900, 1800)):
+        k = crane(SLACK, {"log.m_kg": m})
+        p = softstart.Problem.from_yaml(SLACK).with_overrides({"log.m_kg": m}).params
+        got = replayed(k, softstart.drives.TorqueProfile([0.0, T], [0.0, p.motor_drum_torque(0.0)]),
+                       T + 3.0, 0.0)
+        assert got["rope_tension_N"] == pytest.approx(r["rope_overload"], rel=REL)
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["failed_points"] == 0
+
+
+def test_robust_on_a_slack_start_says_why_not(tmp_path, capsys):
+    text = SLACK.read_text(encoding="utf-8") + "scenarios:\n  values:\n    log.m_kg: [1280, 600]\n"
+    (tmp_path / "p.yaml").write_text(text, encoding="utf-8")
+    out = tmp_path / "r"
+    assert main(["robust", str(tmp_path / "p.yaml"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "scenarios: expected the paper's tight rope for a robust start" in err[0]
+    assert not out.exists()
+
+
+def test_cli_pareto_and_compare_on_a_slack_start(tmp_path, capsys):
+    data = yaml.safe_load(SLACK.read_text(encoding="utf-8"))
+    data["start"]["caps"] = CAPS
+    data.update(pareto={"T_min_s": 1.4, "T_max_s": 1.6, "points": 2}, laws={"abrupt": {}, "s-curve": {}})
+    text = yaml.safe_dump(data)
+    (tmp_path / "p.yaml").write_text(text, encoding="utf-8")
+    assert main(["pareto", str(tmp_path / "p.yaml"), "--out", str(tmp_path / "pf")]) == 0
+    front = json.loads((tmp_path / "pf" / "pareto.json").read_text())["pareto"]
+    assert [pt["start_time_s"] for pt in front["points"]] == [1.4, 1.6]
+    assert front["all_verified_within_tolerance"] is True
+    assert main(["compare", str(tmp_path / "p.yaml"), "--out", str(tmp_path / "c")]) == 0
+    laws = json.loads((tmp_path / "c" / "summary.json").read_text())["comparison"]["laws"]
+    assert set(laws) == {"abrupt", "s-curve"} and all("error" not in b for b in laws.values())
+    assert np.isfinite(laws["s-curve"]["time_to_cap_s"])
