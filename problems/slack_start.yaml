@@ -53,3 +53,7 @@ start:
   settle_window_s: 3.0
   export_period_s: 0.01
   breakpoints: 8
+pareto:
+  T_min_s: 1.2          # shorter: 1.0 s took Ipopt over 5 minutes here; 0.5 s is infeasible at the rate limit
+  T_max_s: 3.0
+  points: 7

@@ -27,7 +27,9 @@ from softstart.studies.sweep import load_sweep, run_sweep
 ROOT = Path(__file__).resolve().parents[1]
 SLACK = ROOT / "problems" / "slack_start.yaml"
 REL = 5e-3  # the verification's tolerance: 0.5 %
-CAPS = {"rope_tension_N": 1.25, "boom_force_N": 1.25}
+#: caps a valve ramp from a slack rope can meet: after breakaway the boom swings up to 2.3 of steady even under a
+#: 10-s ramp, and HC1's 1.15 lies below the rope's tension at breakaway (1.17 of steady)
+CAPS = {"rope_tension_N": 1.6, "boom_force_N": 2.6}
 
 
 def replayed(k: dict, law, t_end: float, rate_after: float) -> dict:
@@ -69,7 +71,6 @@ def test_pareto_front_of_a_slack_start(slack):
 
 
 def test_compare_on_a_slack_start(slack, phased):
-    # HC1's 1.15 lies below the rope's tension at breakaway (1.17 of steady): no start from slack meets it
     problem = replace(slack.with_overrides({"start.caps": CAPS}), laws={"abrupt": {}, "linear": {}, "optimal": {}})
     result = compare(problem, optimal=phased)
     rows = {r["law"]: r for r in result.rows()}

@@ -18,13 +18,14 @@ over an acceleration phase of T (``ocp.lower_bound_acceleration``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from . import ocp
-from .drives import LAWS, make_law
+from .drives import LAWS, TorqueProfile, make_law
 from .drives.amplifier import holding_share
 from .errors import Failure
 from .modes import modes
@@ -32,7 +33,7 @@ from .plots import OVERLAYS, TIME_HISTORIES, new_figure, save
 from .reports import csv_text
 from .results import Results, header
 from .simulation import IntegrationFailed, Trajectory
-from .starts import end_time, optimise, play
+from .starts import end_time, minmax, optimise, play, table_law
 
 COLUMNS = ("law", "start_time_s", "rope_overload", "boom_overload", "torque_overload", "settle_time_s",
            "rope_gap_percent", "time_to_cap_s", "min_drum_speed_rad_s", "drum_backwards_s", "error")
@@ -277,24 +278,44 @@ class Comparison(Results):
         return block
 
 
-def compare(problem, T: float | None = None, optimal=None) -> Comparison:
-    """Every law of ``problem.laws`` at T [s] (default ``start.T_s``); ``optimal``: a verified start to reuse."""
+def compare(problem, T: float | None = None, optimal=None, table=None) -> Comparison:
+    """Every law of ``problem.laws`` at T [s] (default ``start.T_s``).
+
+    ``optimal``: a verified start of T to reuse as the ``optimal`` row; ``table``: its verified breakpoint table
+    (a ``VerifiedStart`` of ``start.breakpoints`` knots) to reuse as the ``breakpoints`` law, so that ``run``
+    solves neither twice. With caps below the rope's lower bound for the longest start searched, no time to
+    the caps is searched: none exists (``comparison.md`` says so).
+    """
     T = problem.start.T if T is None else T
     caps = caps_of(problem)
+    reachable = caps.get("rope_tension_N", math.inf) >= rope_bound(problem.params, T_SCAN_MAX)
     results, notes = [], []
+    solved = {}  # the min-max optimal start of T, solved once for both optimised laws
+
+    def optimal_start():
+        if "start" not in solved:
+            solved["start"] = optimal if optimal is not None and optimal.T == T else optimise(minmax(problem), T)
+        return solved["start"]
     for name, options in problem.laws.items():
         law, tr, error = None, None, None
         try:
-            if name == "optimal" and optimal is not None and optimal.T == T:
-                law, tr = optimal.solution.profile(), optimal.trajectory
+            if name == "optimal":
+                law, tr = optimal_start().solution.profile(), optimal_start().trajectory
             else:
-                law = make_law(problem, name, T, options)
+                if name == "breakpoints" and table is not None and table.T == T:
+                    knots = list(table.solution.knots)
+                    law = TorqueProfile(table.solution.t[knots], table.solution.torque[knots],
+                                        rate_after_Nm_s=problem.start.torque_rate_max)
+                elif name == "breakpoints" and optimal is None:
+                    law = table_law(minmax(problem), optimal_start())
+                else:
+                    law = make_law(problem, name, T, options)
                 tr = play(problem, law, T)
         except (Failure, IntegrationFailed) as e:  # one law's failure is its row, not the comparison's
             error = f"law {name} at T = {T:.4g} s: {e}"
         results.append(LawResult(name, law.describe() if law is not None else LAWS[name].description, T,
                                  end_time(law, T) if law is not None else T, tr,
-                                 time_to_cap(problem, name, options, caps, notes), error))
+                                 time_to_cap(problem, name, options, caps, notes) if reachable else None, error))
     return Comparison(problem, T, caps, tuple(results), tuple(notes))
 
 

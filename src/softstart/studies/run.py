@@ -165,6 +165,12 @@ class RunResult(Results):
             encoding="utf-8")
 
 
+def _reusable(problem, table):
+    """The run's table as the comparison's ``breakpoints`` law, which is the table of the min-max start of T: the
+    same table where the file's objective is min-max (for 'shortest' the comparison makes its own)."""
+    return None if isinstance(table, SideFailed) or problem.start.objective != "minmax" else table
+
+
 def run(problem) -> RunResult:
     """Baseline, verified optimal start, its breakpoint table and the valve ramp of the same T; with the
     model options, ``run_slack`` (a ``SlackRunResult``)."""
@@ -184,7 +190,8 @@ def run(problem) -> RunResult:
                                 rate_after_Nm_s=problem.start.torque_rate_max)
         st_table = side("export profile_table.st", lambda: _played_st(problem, rounded, opt.T))
     return RunResult(problem, base, opt, table, side("the valve ramp", lambda: valve_ramp(problem, opt.T)),
-                     compare(problem, opt.T, optimal=opt), tables, st_table,
+                     compare(problem, opt.T, optimal=opt, table=_reusable(problem, table)),
+                     tables, st_table,
                      side("the amplifier settings", lambda: amplifier_settings(problem, opt.T)))
 
 
