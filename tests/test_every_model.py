@@ -10,7 +10,6 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import pytest
 import yaml
 from replay import crane, play, table_command
@@ -137,7 +136,7 @@ def test_robust_on_a_slack_start_says_why_not(tmp_path, capsys):
 def test_cli_pareto_and_compare_on_a_slack_start(tmp_path, capsys):
     data = yaml.safe_load(SLACK.read_text(encoding="utf-8"))
     data["start"]["caps"] = CAPS
-    data.update(pareto={"T_min_s": 1.4, "T_max_s": 1.6, "points": 2}, laws={"abrupt": {}, "s-curve": {}})
+    data.update(pareto={"T_min_s": 1.4, "T_max_s": 1.6, "points": 2}, laws={"abrupt": {}})  # time to caps: above
     text = yaml.safe_dump(data)
     (tmp_path / "p.yaml").write_text(text, encoding="utf-8")
     assert main(["pareto", str(tmp_path / "p.yaml"), "--out", str(tmp_path / "pf")]) == 0
@@ -146,5 +145,28 @@ def test_cli_pareto_and_compare_on_a_slack_start(tmp_path, capsys):
     assert front["all_verified_within_tolerance"] is True
     assert main(["compare", str(tmp_path / "p.yaml"), "--out", str(tmp_path / "c")]) == 0
     laws = json.loads((tmp_path / "c" / "summary.json").read_text())["comparison"]["laws"]
-    assert set(laws) == {"abrupt", "s-curve"} and all("error" not in b for b in laws.values())
-    assert np.isfinite(laws["s-curve"]["time_to_cap_s"])
+    assert set(laws) == {"abrupt"} and "error" not in laws["abrupt"]
+    assert laws["abrupt"]["overload"]["rope_tension_N"] > 2 and laws["abrupt"]["time_to_cap_s"] is None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["pareto", "compare"])
+def test_committed_slack_studies_regenerate(command, tmp_path, monkeypatch):
+    """results/slack_start/pareto/ (3 minutes) and compare/ regenerate byte for byte."""
+    monkeypatch.chdir(ROOT)
+    out = tmp_path / command
+    assert main([command, "problems/slack_start.yaml", "--out", str(out)]) == 0
+    committed = ROOT / "results" / "slack_start" / command
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed.iterdir())
+    for f in out.iterdir():
+        assert f.read_bytes() == (committed / f.name).read_bytes(), f.name
+
+
+def test_committed_slack_front_sits_on_the_breakaway_bound():
+    """The committed front of the slack start: every point verified, its rope within 0.5 % of the tension at
+    breakaway, and far below the valve ramp of the same T."""
+    s = json.loads((ROOT / "results" / "slack_start" / "pareto" / "pareto.json").read_text())["pareto"]
+    assert s["all_verified_within_tolerance"] and not s["infeasible_start_times_s"]
+    for pt in s["points"]:
+        assert 1.0 <= pt["overload"]["rope_tension_N"] / pt["lower_bound"]["rope_tension_N"] < 1.005
+        assert pt["valve_ramp_overload"]["rope_tension_N"] > 1.2 * pt["overload"]["rope_tension_N"]
