@@ -63,12 +63,27 @@ def draw(i: int) -> dict:
     return d
 
 
-def problem_file(i: int, folder: Path) -> Path:
-    """Crane ``i`` written as a problem file (PyYAML's dump: its numbers are numbers to every YAML reader),
-    with start.M raised where the fastest mode needs it."""
+def draw_slack(i: int) -> dict:
+    """Crane ``i`` starting from a slack unilateral rope with its log held by static friction (issue 15): slack
+    1 to 10 cm, f_static 1.05 to 1.3 times f0, T 1.2 to 2.5 s, and twice the rate limit (from a slack rope the
+    tension must rise from zero past the breakaway pull, as ``problems/slack_start.yaml`` sets it)."""
+    d = draw(i)
+    rng = np.random.default_rng(2000 + i)
+    d["name"] = f"slack_crane_{i:02d}"
+    d["description"] = f"crane {i} drawn at random around the paper's, from a slack rope (tests/cranes.py)"
+    d["rope"]["model"] = "unilateral"
+    d["log"]["f_static"] = float(d["log"]["f0"] * rng.uniform(1.05, 1.3))
+    d["initial"] = {"slack_m": float(rng.uniform(0.01, 0.1))}
+    d["start"].update(T_s=float(rng.uniform(1.2, 2.5)), torque_rate_max_Nm_s=2 * d["start"]["torque_rate_max_Nm_s"])
+    return d
+
+
+def problem_file(i: int, folder: Path, slack: bool = False) -> Path:
+    """Crane ``i`` (``slack``: from a slack rope, ``draw_slack``) written as a problem file (PyYAML's dump: its
+    numbers are numbers to every YAML reader), with start.M raised where the fastest mode needs it."""
     from softstart import Problem
     from softstart.errors import ProblemError
-    d = draw(i)
+    d = draw_slack(i) if slack else draw(i)
     path = Path(folder) / f"{d['name']}.yaml"
     for M in (4, 8, 16, 32):
         d["start"]["M"] = M

@@ -12,11 +12,13 @@ from pathlib import Path
 
 import pytest
 import yaml
+from cranes import problem_file
 from replay import crane, play, table_command
 
 import softstart
 from softstart.cli import main
 from softstart.comparison import compare
+from softstart.errors import Infeasible
 from softstart.model import LOADS
 from softstart.starts import VerifiedPhasedStart
 from softstart.studies.maps import Axis, robustness_map
@@ -170,3 +172,42 @@ def test_committed_slack_front_sits_on_the_breakaway_bound():
     for pt in s["points"]:
         assert 1.0 <= pt["overload"]["rope_tension_N"] / pt["lower_bound"]["rope_tension_N"] < 1.005
         assert pt["valve_ramp_overload"]["rope_tension_N"] > 1.2 * pt["overload"]["rope_tension_N"]
+
+
+def check_slack_crane(i: int, folder: Path) -> dict:
+    """Crane ``i`` from a slack rope: its verified multi-phase start, replayed through the independent model,
+    above the acceleration phase's bound and below the abrupt start; and the valve ramp of the same T compared."""
+    path = problem_file(i, folder, slack=True)
+    problem = softstart.Problem.from_yaml(path)
+    try:
+        start = problem.optimise()
+    except Infeasible:  # too short for this crane's motor and rate limit: the start of twice the time
+        problem = problem.with_overrides({"start.T_s": round(2 * problem.start.T, 3)})
+        start = problem.optimise()
+    assert isinstance(start, VerifiedPhasedStart)
+    s = start.summary()
+    got = replayed(crane(path), start.solution.profile(), float(start.trajectory.t[-1]),
+                   problem.start.torque_rate_max)
+    for n in LOADS:
+        assert got[n] == pytest.approx(start.trajectory.overload(n), rel=REL), (i, n)
+    rope, bound = s["overload"]["rope_tension_N"], s["lower_bound_acceleration"]["rope_tension_N"]
+    assert rope >= bound * (1 - 1e-6), i
+    abrupt = problem.simulate("abrupt").trajectory
+    ramp = problem.simulate("linear").trajectory
+    worst = max(s["overload"]["rope_tension_N"], s["overload"]["boom_force_N"])
+    assert worst < max(abrupt.overload("rope_tension_N"), abrupt.overload("boom_force_N")), i
+    return {"crane": i, "T_s": problem.start.T, "phases": [q["phase"] for q in s["phases"]], "rope": rope,
+            "bound": bound, "boom": s["overload"]["boom_force_N"], "within": start.within_tolerance,
+            "ramp_worst": max(ramp.overload("rope_tension_N"), ramp.overload("boom_force_N"))}
+
+
+@pytest.mark.parametrize("i", [0, 1])
+def test_slack_cranes(i, tmp_path):
+    """Random cranes from a slack rope (tests/cranes.py, ``draw_slack``): two in the default suite."""
+    check_slack_crane(i, tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("i", range(2, 7))  # crane 7's solve ran over 4 minutes (README, random cranes)
+def test_more_slack_cranes(i, tmp_path):
+    check_slack_crane(i, tmp_path)
