@@ -124,8 +124,8 @@ def solved(problem, solve, infeasible: str | None, failed: str):
     """``solve()``, with the solver's outcome as the user's error, ``problem.source`` first.
 
     ``infeasible``: the message where Ipopt finds no admissible profile, or a function that makes it (None: that
-    is a failure too, with Ipopt's words); ``failed``: the message where Ipopt stops otherwise (``{status}`` and ``{error}`` are filled
-    in). An interrupted solve stays an interrupt.
+    is a failure too, with Ipopt's words); ``failed``: the message where Ipopt stops otherwise (``{status}`` and
+    ``{error}`` are filled in).
     """
     try:
         return solve()
@@ -137,13 +137,12 @@ def solved(problem, solve, infeasible: str | None, failed: str):
         raise NumericalFailure(f"{problem.source}: {failed.format(status=e.status, error=e)}") from None
 
 
-def verified(solve, st, max_refinements: int | None = None, tol: float | None = None):
+def verified(solve, st):
     """The verification loop: ``solve(st, previous)`` -> a solution whose ``verify_all()`` gives
     [(label, planned overloads, trajectory)]; while a verified peak of a weighted or capped load exceeds the
     optimiser's by more than ``VERIFY_TOL``, solve again with twice the RK4 steps per interval (up to
     ``MAX_REFINEMENTS`` times). Returns (solution, trajectories, refinement notes, within tolerance)."""
-    max_refinements = MAX_REFINEMENTS if max_refinements is None else max_refinements
-    tol = VERIFY_TOL if tol is None else tol
+    max_refinements, tol = MAX_REFINEMENTS, VERIFY_TOL  # read at the call: tests patch them
     sol, notes = solve(st, None), []
     judged = tuple(n for n in LOADS if st.weights.get(n, 0) > 0 or n in st.caps)
     while True:
