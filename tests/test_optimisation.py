@@ -205,7 +205,10 @@ def test_verification_excess_triggers_refinement(paper, monkeypatch):
 def test_refinement_is_reported_loudly(paper_copy, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(starts, "VERIFY_TOL", -1.0)
     monkeypatch.setattr(starts, "MAX_REFINEMENTS", 1)
-    paper_copy.write_text(paper_copy.read_text().replace("N: 100 ", "N: 20 ").replace("M: 4 ", "M: 5 "))
+    # one law in the comparison: the refinements reported are the optimal start's, and every other solve of the
+    # comparison would refine too (about 80 s of the suite)
+    paper_copy.write_text(paper_copy.read_text().replace("N: 100 ", "N: 20 ").replace("M: 4 ", "M: 5 ")
+                          + "laws: [abrupt]\n")
     out = tmp_path / "out"
     assert main(["run", str(paper_copy), "--out", str(out)]) == 0
     err = capsys.readouterr().err
