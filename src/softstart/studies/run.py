@@ -75,7 +75,7 @@ class RunResult(Results):
     optimal: VerifiedStart
     table: VerifiedStart | SideFailed
     ramp: SimulationResult | SideFailed
-    laws: object  # a studies.compare.Comparison
+    laws: object  # a comparison.Comparison
     tables: dict  # points -> VerifiedStart (or SideFailed): the 11- and 32-point tables for PLC blocks
     st_table: SimulationResult | SideFailed  # the 11-point table rounded as profile_table.st holds it, played back
     amplifier: dict | SideFailed  # the amplifier card's best level and ramp
