@@ -112,3 +112,31 @@ def test_a_side_part_that_fails_is_a_row_and_a_warning_not_a_failure(tmp_path, m
     for f in ("profile.csv", "profile_table_11.csv", "profile_table_32.csv", "profile_table.st", "comparison.md"):
         assert (out / f).exists(), f
     assert "## Parts that failed" in (out / "comparison.md").read_text()
+
+
+def test_progress_shows_on_a_terminal_only(tmp_path):
+    """``console.progress`` (pareto, compare, map; sweep has its own bar) draws on a terminal's stderr and writes
+    nothing to a pipe."""
+    import os
+    import pty
+    import subprocess
+    import sys
+    code = ("import sys, time\nfrom softstart.console import progress, quiet_numerics\nwith quiet_numerics():\n"
+            "    for _ in progress(range(3), 'pareto', 'start'):\n        time.sleep(0.05)\n")
+    piped = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert piped.returncode == 0 and piped.stderr == "" and piped.stdout == ""
+    leader, follower = pty.openpty()
+    proc = subprocess.Popen([sys.executable, "-c", code], stdin=follower, stdout=follower, stderr=follower)
+    os.close(follower)
+    seen = b""
+    while True:
+        try:
+            chunk = os.read(leader, 4096)
+        except OSError:  # the child closed the terminal
+            break
+        if not chunk:
+            break
+        seen += chunk
+    assert proc.wait(timeout=60) == 0
+    os.close(leader)
+    assert b"pareto" in seen and b"/3 [" in seen  # the bar, cleared at the end (leave=False)

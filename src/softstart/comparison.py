@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from . import ocp
+from .console import progress
 from .drives import LAWS, TorqueProfile, make_law
 from .drives.amplifier import holding_share
 from .errors import Failure
@@ -296,7 +297,7 @@ def compare(problem, T: float | None = None, optimal=None, table=None) -> Compar
         if "start" not in solved:
             solved["start"] = optimal if optimal is not None and optimal.T == T else optimise(minmax(problem), T)
         return solved["start"]
-    for name, options in problem.laws.items():
+    for name, options in progress(problem.laws.items(), "compare", "law", total=len(problem.laws)):
         law, tr, error = None, None, None
         try:
             if name == "optimal":

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..console import progress
 from ..drives import check_options, make_law
 from ..errors import ProblemError
 from ..model import LOADS
@@ -163,7 +164,7 @@ def robustness_map(problem, x: Axis, y: Axis, laws=None, T: float | None = None,
                 errors[(i, j)] = f"not a valid problem: {e.key}: expected {e.expected}"
     shape = (len(y.values), len(x.values))
     overload = {}
-    for name, law in played.items():
+    for name, law in progress(played.items(), "map", "law", total=len(played)):
         values, errs = overloads(law, batch_settings(problem, end_time(law, T)), ps, threads)
         overload[name] = {n: np.full(shape, np.nan) for n in LOADS}
         for k, (i, j) in enumerate(where):

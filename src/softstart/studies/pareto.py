@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import ocp
+from ..console import progress
 from ..errors import Infeasible
 from ..model import LOADS
 from ..plots import new_figure, save
@@ -142,7 +143,7 @@ def pareto(problem, T_grid=None) -> ParetoResult:
         ps = ParetoSettings(T_min=float(T_grid.min()), T_max=float(T_grid.max()), points=int(T_grid.size))
     mm, hybrid = minmax(problem), problem.params.hybrid
     points, warm = [], None
-    for T in np.sort(T_grid):
+    for T in progress(np.sort(T_grid), "pareto", "start"):
         t0 = time.perf_counter()
         ramp = valve_ramp(mm, float(T)).trajectory
         bound = ({"rope_tension_N": ocp.lower_bound_acceleration(problem.params, float(T))["rope_tension_N"]}
