@@ -211,3 +211,16 @@ def test_slack_cranes(i, tmp_path):
 @pytest.mark.parametrize("i", range(2, 7))  # crane 7's solve ran over 4 minutes (README, random cranes)
 def test_more_slack_cranes(i, tmp_path):
     check_slack_crane(i, tmp_path)
+
+
+if __name__ == "__main__":  # python tests/test_every_model.py [N]: the slack cranes' lines for the README
+    import sys
+    import tempfile
+
+    for i in range(int(sys.argv[1]) if len(sys.argv) > 1 else 7):
+        with tempfile.TemporaryDirectory() as d:
+            r = check_slack_crane(i, Path(d))
+            drawn = softstart.Problem.from_yaml(problem_file(i, Path(d), slack=True)).start.T
+        again = "" if r["T_s"] == drawn else f"infeasible at {drawn:.3f} s; "
+        print(f"crane {i}: {again}T {r['T_s']:.3f} s, rope {r['rope']:.4f} (bound {r['bound']:.4f}), boom "
+              f"{r['boom']:.4f}, valve ramp's worse {r['ramp_worst']:.4f}", flush=True)

@@ -34,7 +34,7 @@ from .plots import OVERLAYS, TIME_HISTORIES, new_figure, save
 from .reports import csv_text
 from .results import Results, header
 from .simulation import IntegrationFailed, Trajectory
-from .starts import end_time, minmax, optimise, play, table_law
+from .starts import end_time, minmax, optimise, play, table_law, verified_start
 
 COLUMNS = ("law", "start_time_s", "rope_overload", "boom_overload", "torque_overload", "settle_time_s",
            "rope_gap_percent", "time_to_cap_s", "min_drum_speed_rad_s", "drum_backwards_s", "error")
@@ -64,9 +64,10 @@ def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list) -> f
     if name == "abrupt":  # no start time: the same start for every T
         return T_SCAN_MIN if _within(play(problem, make_law(problem, name, 1.0, options), 1.0), caps) else None
     if LAWS[name].optimised:
-        try:
-            shortest = optimise(replace(problem, start=replace(problem.start, objective="shortest", caps=dict(caps))))
-        except Failure:
+        try:  # only whether a start exists under the caps: no second solve for the user's message
+            shortest = verified_start(replace(problem, start=replace(problem.start, objective="shortest",
+                                                                       caps=dict(caps))))
+        except (ocp.StartInfeasible, ocp.SolverFailed, IntegrationFailed):
             return None
         if name == "optimal":  # the optimiser's shortest start under the caps itself
             return shortest.T
@@ -291,12 +292,12 @@ def compare(problem, T: float | None = None, optimal=None, table=None) -> Compar
     caps = caps_of(problem)
     reachable = caps.get("rope_tension_N", math.inf) >= rope_bound(problem.params, T_SCAN_MAX)
     results, notes = [], []
-    solved = {}  # the min-max optimal start of T, solved once for both optimised laws
+    once = {}  # the min-max optimal start of T, solved once for both optimised laws
 
     def optimal_start():
-        if "start" not in solved:
-            solved["start"] = optimal if optimal is not None and optimal.T == T else optimise(minmax(problem), T)
-        return solved["start"]
+        if "start" not in once:
+            once["start"] = optimal if optimal is not None and optimal.T == T else optimise(minmax(problem), T)
+        return once["start"]
     for name, options in progress(problem.laws.items(), "compare", "law", total=len(problem.laws)):
         law, tr, error = None, None, None
         try:

@@ -338,6 +338,19 @@ def _too_short(p, st) -> str:
             f"{' and caps' if st.caps else ''}; the shortest feasible start is {shortest:.4g} s")
 
 
+def verified_start(problem, T: float | None = None, warm=None, compiled: bool = False) -> VerifiedStart:
+    """``optimise`` without the user's wording: ``ocp.StartInfeasible``, ``ocp.SolverFailed`` and
+    ``IntegrationFailed`` propagate as they are (a search that only asks whether a start exists)."""
+    p, st = problem.params, problem.start
+    if T is not None:
+        st = replace(st, T=T)
+    if p.hybrid:
+        one, trs, notes, within = verified(_phased(problem, st.T), st)
+        return VerifiedPhasedStart(problem, one.sol, trs[0], tuple(notes), within)
+    sol, tr, notes, within = solve_verified(p, st, warm=warm, compiled=compiled)
+    return VerifiedStart(problem, sol, tr, tuple(notes), within)
+
+
 def optimise(problem, T: float | None = None, warm=None, compiled: bool = False) -> VerifiedStart:
     """The verified optimal start of ``problem`` (at ``T`` [s] if given); failures as one-line errors.
 
@@ -345,26 +358,22 @@ def optimise(problem, T: float | None = None, warm=None, compiled: bool = False)
     ``compiled``: see ``ocp.solve``); with a slack or unilateral rope or static friction, the multi-phase start
     through the phases the initial state needs (a ``VerifiedPhasedStart``).
     """
-    p, st = problem.params, problem.start
-    if T is not None:
-        st = replace(st, T=T)
+    st = problem.start if T is None else replace(problem.start, T=T)
+    caps = " and caps" if st.caps else ""
+    if problem.params.hybrid:
+        infeasible = (f"start.T_s: infeasible: no torque profile within the motor envelope{caps} takes up the "
+                      f"slack, breaks the log away and reaches the steady state in T_s = {st.T:g} s; try a longer "
+                      "start or a higher start.torque_rate_max_Nm_s")
+        failed = ("start: Ipopt failed ({status}) on the multi-phase start; try more intervals (start.N) or a "
+                  "longer start (start.T_s)")
+    else:
+        infeasible = lambda: _too_short(problem.params, st)  # noqa: E731 -- a solve: only where needed
+        failed = ("start: Ipopt failed ({status}); try more intervals (start.N), a longer start (start.T_s) or a "
+                  "looser torque_rate_max_Nm_s")
     try:
-        if p.hybrid:
-            sol, trs, notes, within = solved(
-                problem, lambda: verified(_phased(problem, st.T), st),
-                f"start.T_s: infeasible: no torque profile within the motor envelope{' and caps' if st.caps else ''} "
-                f"takes up the slack, breaks the log away and reaches the steady state in T_s = {st.T:g} s; try a "
-                "longer start or a higher start.torque_rate_max_Nm_s",
-                "start: Ipopt failed ({status}) on the multi-phase start; try more intervals (start.N) or a longer "
-                "start (start.T_s)")
-            return VerifiedPhasedStart(problem, sol.sol, trs[0], tuple(notes), within)
-        sol, tr, notes, within = solved(
-            problem, lambda: solve_verified(p, st, warm=warm, compiled=compiled), lambda: _too_short(p, st),
-            "start: Ipopt failed ({status}); try more intervals (start.N), a longer start (start.T_s) or a looser "
-            "torque_rate_max_Nm_s")
+        return solved(problem, lambda: verified_start(problem, T, warm, compiled), infeasible, failed)
     except IntegrationFailed as e:
         raise NumericalFailure(f"{problem.source}: the optimal start's verification failed: {e}") from None
-    return VerifiedStart(problem, sol, tr, tuple(notes), within)
 
 
 def breakpoint_table(problem, start: VerifiedStart, points: int | None = None) -> VerifiedStart:
