@@ -71,6 +71,7 @@ def test_pareto_front_of_a_slack_start(slack):
         assert pt.overload["rope_tension_N"] <= 1.03 * pt.lower_bound["rope_tension_N"]
 
 
+@pytest.mark.slow  # 30 s; compare on the slack start runs in the default suite through the CLI (below)
 def test_compare_on_a_slack_start(slack, phased):
     problem = replace(slack.with_overrides({"start.caps": CAPS}), laws={"abrupt": {}, "linear": {}, "optimal": {}})
     result = compare(problem, optimal=phased)
@@ -201,14 +202,14 @@ def check_slack_crane(i: int, folder: Path) -> dict:
             "ramp_worst": max(ramp.overload("rope_tension_N"), ramp.overload("boom_force_N"))}
 
 
-@pytest.mark.parametrize("i", [0, 1])
+@pytest.mark.parametrize("i", [0])
 def test_slack_cranes(i, tmp_path):
-    """Random cranes from a slack rope (tests/cranes.py, ``draw_slack``): two in the default suite."""
+    """Random cranes from a slack rope (tests/cranes.py, ``draw_slack``): one in the default suite."""
     check_slack_crane(i, tmp_path)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("i", range(2, 7))  # crane 7's solve ran over 4 minutes (README, random cranes)
+@pytest.mark.parametrize("i", range(1, 7))  # crane 7's solve ran over 4 minutes (README, random cranes)
 def test_more_slack_cranes(i, tmp_path):
     check_slack_crane(i, tmp_path)
 
