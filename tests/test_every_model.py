@@ -71,7 +71,7 @@ def test_pareto_front_of_a_slack_start(slack):
         assert pt.overload["rope_tension_N"] <= 1.03 * pt.lower_bound["rope_tension_N"]
 
 
-@pytest.mark.slow  # 30 s; compare on the slack start runs in the default suite through the CLI (below)
+@pytest.mark.slow  # compare on the slack start runs in the default suite through the CLI (below)
 def test_compare_on_a_slack_start(slack, phased):
     problem = replace(slack.with_overrides({"start.caps": CAPS}), laws={"abrupt": {}, "linear": {}, "optimal": {}})
     result = compare(problem, optimal=phased)

@@ -145,7 +145,7 @@ def test_summary_optimal_contract(run_out):
     assert (run_out / "comparison.md").read_text().count("|") > 20
 
 
-# paper_shortest's run takes 100 s (its comparison solves shortest starts under caps): slow; the other
+# paper_shortest's run is the dearest (its comparison solves shortest starts under caps): slow; the other
 # committed runs regenerate in the default suite
 @pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.stem == "paper_shortest" else p
                                   for p in PROBLEMS], ids=[p.stem for p in PROBLEMS])
@@ -160,7 +160,7 @@ def test_run_regenerates_committed_results(tmp_path_factory, path):
         assert f.read_bytes() == (committed_dir / f.name).read_bytes(), f.name
 
 
-@pytest.mark.slow  # a second run (40 s); the default suite's byte-for-byte regeneration is the stronger check
+@pytest.mark.slow  # a second whole run; the default suite's byte-for-byte regeneration is the stronger check
 def test_run_is_deterministic(paper, run_out, tmp_path, monkeypatch):
     from test_cli import ROOT
     monkeypatch.chdir(ROOT)
