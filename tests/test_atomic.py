@@ -71,7 +71,7 @@ def test_signal_during_a_real_run(previous, sig, slow_writer):
     assert _wait_for_partial(proc, previous), "the run never started writing"
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 128 + sig, err  # 130 for SIGINT, 143 for SIGTERM
     assert "Traceback" not in err
     assert (previous / "summary.json").read_text() == '{"previous": true}\n'
     assert [p.name for p in previous.iterdir()] == ["summary.json"]

@@ -13,12 +13,30 @@ Every result has ``.summary()`` (plain data), ``.write(folder)`` (atomic) and
 ``.plot()`` (matplotlib Figures). Importing softstart sets no matplotlib backend.
 """
 
-from ._version import __version__  # noqa: E402
-from .errors import Failure, Infeasible, NumericalFailure  # noqa: E402
-from .problem import Problem, ProblemError  # noqa: E402
-from .studies.pareto import ParetoResult, pareto  # noqa: E402
-from .studies.robust import RobustResult, robust  # noqa: E402
-from .studies.run import RunResult, SimulationResult, VerifiedStart, run  # noqa: E402
+import importlib
 
-__all__ = ["__version__", "Problem", "ProblemError", "Failure", "Infeasible", "NumericalFailure", "pareto", "run", "robust",
-           "ParetoResult", "RobustResult", "RunResult", "SimulationResult", "VerifiedStart"]
+from . import interrupts
+from ._version import __version__
+
+interrupts.install()  # Ctrl-C inside a CasADi call raises KeyboardInterrupt, never a solver failure
+
+#: the public names and the modules that hold them, imported on first use (PEP 562): ``import softstart`` and
+#: the command line start at once, and a Ctrl-C while they load is the CLI's to handle
+FACE = {"Problem": "problem", "ProblemError": "problem", "Failure": "errors", "Infeasible": "errors",
+        "NumericalFailure": "errors", "pareto": "studies.pareto", "ParetoResult": "studies.pareto",
+        "robust": "studies.robust", "RobustResult": "studies.robust", "run": "studies.run",
+        "RunResult": "studies.run", "SimulationResult": "studies.run", "VerifiedStart": "studies.run"}
+
+__all__ = ["__version__", *FACE]
+
+
+def __getattr__(name: str):
+    if name not in FACE:
+        raise AttributeError(f"module 'softstart' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{FACE[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(FACE))

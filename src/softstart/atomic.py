@@ -15,6 +15,8 @@ import os
 import shutil
 from pathlib import Path
 
+from . import interrupts
+
 
 class OutputError(OSError):
     """The results folder cannot be used (``--out`` names a file, say)."""
@@ -50,17 +52,18 @@ def atomic_dir(target: Path, keep: tuple = ()):
     try:
         yield tmp
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        with interrupts.deferred():  # a second Ctrl-C does not leave half a folder behind
+            shutil.rmtree(tmp, ignore_errors=True)
         raise
     old = target.parent / f".{target.name}.old-{os.getpid()}"
-    with _locked(target):
+    with interrupts.deferred(), _locked(target):  # an interrupt lands before the swap or after it, not inside
         for name in keep:
             if (target / name).is_dir() and not (tmp / name).exists():
                 (target / name).rename(tmp / name)
         if target.exists():
             target.rename(old)
         tmp.rename(target)
-    shutil.rmtree(old, ignore_errors=True)
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def remove_stale(target: Path) -> None:

@@ -2,29 +2,31 @@
 
 The CLI parses, delegates to the studies, maps failures to exit codes and
 handles signals. Exit codes: 0 done, 2 bad input (one line on stderr, nothing
-written), 3 infeasible, 4 a numerical failure. SOFTSTART_DEBUG=1 shows the
-traceback of a numerical failure instead.
+written), 3 infeasible, 4 a numerical failure, 130 interrupted (SIGINT, Ctrl-C)
+and 143 stopped (SIGTERM), the previous results left in place (``interrupts``).
+SOFTSTART_DEBUG=1 shows the traceback of a numerical failure instead.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
+import time
 from pathlib import Path
 
-import numpy as np
-
+from . import interrupts
 from ._version import __version__
-from .console import quiet_numerics
 from .errors import EXIT_BAD_INPUT, EXIT_SOLVER, Failure
-from .problem import ProblemError, load
-from .simulation import IntegrationFailed
+
+# The command's own modules (problem, solvers, studies, numpy, matplotlib) load inside ``main``, after the
+# signal handlers are in place: a Ctrl-C while they load is an interrupt like any other.
 
 
-def _terminate(signum, frame):
-    raise KeyboardInterrupt  # unwind, so that partial results are removed
+def _quiet():
+    """The numerics' own chatter kept off the terminal (``console.quiet_numerics``)."""
+    from .console import quiet_numerics
+    return quiet_numerics()
 
 
 def _overloads(block: dict, names=("drive_torque_Nm", "rope_tension_N", "boom_force_N")) -> str:
@@ -32,7 +34,7 @@ def _overloads(block: dict, names=("drive_torque_Nm", "rope_tension_N", "boom_fo
 
 
 def cmd_simulate(problem, out: Path, law: str = "abrupt", T: float | None = None) -> None:
-    with quiet_numerics():
+    with _quiet():
         result = problem.simulate(law, T=T)
     result.write(out)
     what = "baseline (abrupt start)" if law == "abrupt" else f"law {law} ({result.law.describe()})"
@@ -41,7 +43,7 @@ def cmd_simulate(problem, out: Path, law: str = "abrupt", T: float | None = None
 
 def cmd_compare(problem, out: Path) -> None:
     from .comparison import compare
-    with quiet_numerics():
+    with _quiet():
         result = compare(problem)
     result.write(out)
     for line in result.warnings():
@@ -74,7 +76,7 @@ def cmd_modes(problem, out: Path | None) -> None:
 
 def cmd_run_slack(problem, out: Path) -> None:
     from .studies.run import run_slack
-    with quiet_numerics():
+    with _quiet():
         result = run_slack(problem)
     for note in result.optimal.refinements:
         print(f"softstart: WARNING: {note}", file=sys.stderr)
@@ -96,7 +98,7 @@ def cmd_run(problem, out: Path) -> None:
     if problem.params.hybrid:
         return cmd_run_slack(problem, out)
     from .studies.run import run
-    with quiet_numerics():
+    with _quiet():
         result = run(problem)
     for note in list(result.optimal.refinements) + result.warnings():
         print(f"softstart: WARNING: {note}", file=sys.stderr)
@@ -112,8 +114,10 @@ def cmd_run(problem, out: Path) -> None:
 
 
 def cmd_pareto(problem, out: Path) -> None:
+    import numpy as np
+
     from .studies.pareto import pareto
-    with quiet_numerics():
+    with _quiet():
         result = pareto(problem)
     result.write(out)
     tab = result.table()
@@ -133,7 +137,7 @@ def cmd_pareto(problem, out: Path) -> None:
 
 def cmd_robust(problem, out: Path) -> None:
     from .studies.robust import robust
-    with quiet_numerics():
+    with _quiet():
         result = robust(problem)
     for note in result.refinements:
         print(f"softstart: WARNING: {note}", file=sys.stderr)
@@ -154,7 +158,7 @@ def cmd_map(problem, out: Path, x: str, y: str, laws: str | None) -> None:
     names = None if laws is None else [n.strip() for n in laws.split(",") if n.strip()]
     import time
     t0 = time.perf_counter()
-    with quiet_numerics():
+    with _quiet():
         result = robustness_map(problem, ax, ay, names)
     seconds = time.perf_counter() - t0
     result.write(out)
@@ -202,6 +206,7 @@ def _source(args) -> str:
 
 def check_start_time(problem, T):
     """``--T``: a positive start time within the optimiser's range, else a one-line error."""
+    from .problem import ProblemError
     from .settings import MAX_START_S
     if T is not None and not (0 < T <= MAX_START_S):
         raise ProblemError(problem.source, "--T", f"a start time in (0, {MAX_START_S:g}] s", T)
@@ -232,9 +237,23 @@ def main(argv=None) -> int:
     sp.add_argument("--dask", default=None, help="address of a Dask scheduler (default: local processes)")
     sp.add_argument("--workers", type=int, default=2, help="local worker processes (default: 2)")
     args = parser.parse_args(argv)
-    import matplotlib
-    matplotlib.use("Agg")  # the CLI only writes files
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    began = time.monotonic()
+    with interrupts.terminating():
+        try:
+            import matplotlib
+            matplotlib.use("Agg")  # the CLI only writes files
+            return _dispatch(args, began)
+        except KeyboardInterrupt as e:  # unwound: partial results removed, the previous ones in place
+            stop = e if isinstance(e, interrupts.Interrupted) else interrupts.Interrupted(interrupts.SIGINT)
+            print(f"softstart: interrupted ({stop}); previous results left untouched", file=sys.stderr)
+            return stop.exit_code
+
+
+def _dispatch(args, began: float) -> int:
+    """Run the command; failures as exit codes, unless the user interrupted the job since ``began``
+    (``time.monotonic()``): CasADi can take an interrupt for a failure."""
+    from .problem import ProblemError, load
+    from .simulation import IntegrationFailed
     try:
         if args.command == "sweep":
             if args.workers < 1:
@@ -255,18 +274,19 @@ def main(argv=None) -> int:
         else:
             COMMANDS[args.command][0](problem, out)
     except ProblemError as e:
+        interrupts.since(began)
         print(f"softstart: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Failure as e:
+        interrupts.since(began)
         print(f"softstart: error: {e}", file=sys.stderr)
         return e.code
-    except KeyboardInterrupt:
-        print("softstart: interrupted; previous results left untouched", file=sys.stderr)
-        return 130
     except IntegrationFailed as e:
+        interrupts.since(began)
         print(f"softstart: error: {_source(args)}: the simulation failed: {e}", file=sys.stderr)
         return EXIT_SOLVER
     except RuntimeError as e:  # CasADi: an integrator or solver that gave up
+        interrupts.since(began)
         if os.environ.get("SOFTSTART_DEBUG"):
             raise
         first = " ".join(str(e).split())[:300]
@@ -274,10 +294,9 @@ def main(argv=None) -> int:
               "problem's parameters and simulation tolerances", file=sys.stderr)
         return EXIT_SOLVER
     except OSError as e:
+        interrupts.since(began)
         print(f"softstart: error: cannot write results: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     return 0
 
 

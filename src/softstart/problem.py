@@ -136,8 +136,9 @@ BOOM_REDUCED = ("m_n_kg", "c_n_N_per_m")
 BOOM_GEOMETRY = ("L_m", "a_m", "m_c_kg", "EI_N_m2")
 
 
-#: the verbs a ``Problem`` forwards to (``simulate``, ``optimise``): the starts layer above registers them when the
-#: package is imported (``starts.py``, last lines), so this module imports nothing above itself
+#: the verbs a ``Problem`` forwards to (``simulate``, ``optimise``): the starts layer above registers them as it
+#: loads (``starts.py``, last lines; ``_verb`` loads it on first use), so this module imports nothing above itself
+#: at its top
 VERBS: dict = {}
 
 
@@ -190,7 +191,7 @@ class Problem:
         """Simulate a start-up law of the registry for a start of T [s] (default ``start.T_s``): a
         ``SimulationResult``. Options as in the ``laws:`` section; the abrupt start over the problem's
         window, any other law over its end plus ``start.settle_window_s``."""
-        return VERBS["simulate"](self, law, T, **options)
+        return _verb("simulate")(self, law, T, **options)
 
     def modes(self) -> dict:
         """Natural frequencies [rad/s, Hz], damping ratios and mode shapes about the steady state."""
@@ -199,7 +200,14 @@ class Problem:
     def optimise(self, T: float | None = None):
         """The verified optimal start (at ``T`` [s], else ``start.T_s``): a ``VerifiedStart``, or with a slack or
         unilateral rope or static friction the multi-phase ``VerifiedPhasedStart``."""
-        return VERBS["optimise"](self, T)
+        return _verb("optimise")(self, T)
+
+
+def _verb(name: str):
+    """The registered verb ``name``, the starts layer loaded first if it is not yet."""
+    if name not in VERBS:
+        from . import starts  # noqa: F401  the layer above registers the verbs as it loads (imported on first use)
+    return VERBS[name]
 
 
 def _fail_unknown(file, path, key, allowed):

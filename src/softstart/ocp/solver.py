@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import time
 
+from .. import interrupts
+
 INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed", "Local_Infeasibility")
 
 
@@ -23,10 +25,12 @@ class SolverFailed(RuntimeError):
 
 
 def ipopt(solver, **args):
-    """(solution, stats, seconds) of one Ipopt call; ``StartInfeasible`` or ``SolverFailed`` if it has none."""
-    t0 = time.perf_counter()
+    """(solution, stats, seconds) of one Ipopt call; ``StartInfeasible`` or ``SolverFailed`` if it has none, and
+    ``interrupts.Interrupted`` if the user interrupted it."""
+    t0, began = time.perf_counter(), time.monotonic()
     sol = solver(**args)
     seconds = time.perf_counter() - t0
+    interrupts.since(began)  # CasADi took an interrupt inside Ipopt for an exception: it is the user's
     stats = solver.stats()
     status = stats["return_status"]
     if status in INFEASIBLE:

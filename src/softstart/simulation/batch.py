@@ -12,10 +12,12 @@ is evaluated point by point, so that a failing point is reported alone.
 
 from __future__ import annotations
 
+import time
+
 import casadi as ca
 import numpy as np
 
-from .. import model
+from .. import interrupts, model
 from ..drives import DriveLaw
 from ..model import LOADS
 from ..parameters import Parameters, SymbolicParameters
@@ -72,6 +74,7 @@ class Batch:
         segs = self._segments(ps[0])
         for i0 in range(0, n, CHUNK):
             idx = list(range(i0, min(n, i0 + CHUNK)))
+            began = time.monotonic()
             try:
                 peaks = self._run(segs, [ps[i] for i in idx])
             except RuntimeError:
@@ -80,8 +83,10 @@ class Batch:
                     try:
                         peaks.append(self._run(segs, [ps[i]])[0])
                     except RuntimeError as e:
+                        interrupts.since(began)  # CasADi took the user's interrupt for an integrator error
                         errors[i] = "CVODES failed: " + " ".join(str(e).split())[:120]
                         peaks.append(None)
+            interrupts.since(began)  # nor is a point the interrupt left unfinished a failed point
             for i, pk in zip(idx, peaks):
                 if pk is None or not all(np.isfinite(v) for v in pk.values()):
                     errors[i] = errors[i] or "the simulation diverged"

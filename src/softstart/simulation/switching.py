@@ -21,11 +21,12 @@ smoothed. Switching functions (a switch when one becomes positive):
 from __future__ import annotations
 
 import math
+import time
 
 import casadi as ca
 import numpy as np
 
-from .. import model
+from .. import interrupts, model
 from ..drives import DriveLaw
 from ..drives.base import NUMPY
 from ..model import power, rhs, rope_loads
@@ -169,9 +170,11 @@ class HybridSimulator(Simulator):
         F = self._integrator(mode, tg, energy)
         Uc = np.zeros((self.drive.n_u, tg.size))
         Uc[:, 1:] = U[:, :-1]
+        began = time.monotonic()
         try:
             out = F(x0=q0, u=Uc)
         except RuntimeError:
+            interrupts.since(began)  # CasADi took the user's interrupt for an integrator error
             raise IntegrationFailed(f"CVODES gave up in mode {mode} after t = {tg[0]:.4g} s; check the problem's "
                                     "parameters and simulation tolerances") from None
         Q = np.array(out["xf"]).T

@@ -11,12 +11,13 @@ hide between two samples.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from .. import model
+from .. import interrupts, model
 from ..drives import DriveLaw
 from ..drives.base import NUMPY
 from ..model import REPORTED
@@ -123,12 +124,16 @@ class Simulator:
         cuts = [0] + [int(np.argmin(np.abs(tg - tj))) for tj in self.drive.discontinuities()
                       if tg[0] < tj < tg[-1]] + [tg.size - 1]
         for a, b in zip(cuts[:-1], cuts[1:]):
+            began = time.monotonic()
             try:
                 self._integrate(tg[a:b + 1], U_left[:, a:b], Q[a:b + 1], None if W is None else W[a:b + 1])
                 if not np.all(np.isfinite(Q[a:b + 1])):
                     raise RuntimeError("non-finite states")
             except RuntimeError:
-                raise IntegrationFailed(self._diagnose(tg[a:b + 1], U_left[:, a:b], Q[a])) from None
+                interrupts.since(began)  # CasADi took the user's interrupt for an integrator error
+                why = self._diagnose(tg[a:b + 1], U_left[:, a:b], Q[a])
+                interrupts.since(began)
+                raise IntegrationFailed(why) from None
         return Trajectory(self, tg, Q, U_left, W)
 
     def _diagnose(self, tg, U_left, q0, chunk: int = 50) -> str:

@@ -1,0 +1,131 @@
+"""Ctrl-C belongs to the user (issue 19): SIGINT or SIGTERM at any moment of a command stops it within
+``GRACE_S``, with exit 130 or 143. The target folder stays byte for byte as it was, nothing partial is left beside
+it, and its lock is free. An interrupt is never a solver failure, in the CLI or the API."""
+
+import fcntl
+import hashlib
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from softstart import Problem, interrupts
+from softstart.ocp import robust as ocp_robust
+from softstart.starts import robust_start
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+SEED = ROOT / "results" / "paper"  # any earlier results: the interrupted command must leave them as they are
+GRACE_S = 2.0  # from the signal to the exit (the issue's acceptance)
+
+
+def tree(folder: Path) -> dict:
+    """{relative path: sha256} of every file under ``folder``."""
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+class Job:
+    """``softstart ARGS --out X`` over a copy of ``seed`` (X's files before: ``before``)."""
+
+    def __init__(self, tmp: Path, args: list, seed: Path = SEED):
+        self.out = tmp / "X"
+        shutil.copytree(seed, self.out)
+        self.before = tree(self.out)
+        self.args = args
+        self.proc = subprocess.Popen([sys.executable, "-m", "softstart.cli", *args, "--out", str(self.out)],
+                                     cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.started = time.monotonic()
+        self.watcher = threading.Thread(target=self._watch)
+        self.watcher.start()
+
+    def _watch(self):
+        _, self.err = self.proc.communicate()
+        self.ended = time.monotonic()
+
+    def signal_at(self, at_s: float, sig=signal.SIGINT) -> bool:
+        """Send ``sig`` ``at_s`` after the start, unless the job ended first (then False)."""
+        self.watcher.join(max(0.0, self.started + at_s - time.monotonic()))
+        if not self.watcher.is_alive():
+            return False
+        self.proc.send_signal(sig)
+        self.sent = time.monotonic()
+        return True
+
+    def check_stopped(self, sig=signal.SIGINT) -> None:
+        self.watcher.join(60)
+        if self.watcher.is_alive():
+            self.proc.kill()
+            pytest.fail(f"{self.args}: still running 60 s after {sig.name}")
+        err = self.err
+        waited = self.ended - self.sent
+        at = self.sent - self.started
+        assert self.proc.returncode == 128 + sig, f"{self.args} at {at:.1f} s: exit {self.proc.returncode}: {err}"
+        assert waited <= GRACE_S, f"{self.args} at {at:.1f} s: {waited:.2f} s to stop"
+        assert "Traceback" not in err and f"interrupted ({sig.name})" in err, err
+        assert tree(self.out) == self.before, f"{self.args} at {at:.1f} s: the folder changed"
+        beside = [p.name for p in self.out.parent.iterdir() if p.name not in ("X", ".X.lock")]
+        assert beside == [], f"{self.args} at {at:.1f} s: left {beside}"
+        lock = self.out.parent / ".X.lock"
+        if lock.exists():
+            with open(lock) as fh:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # raises if the lock is still held
+
+
+def test_every_command_stops_at_once(tmp_path):
+    """run (early and in the law comparison), compare, pareto and robust on SIGINT, and run on SIGTERM; the
+    jobs run side by side, each over its own copy of earlier results."""
+    cases = [(["run", str(PROBLEMS / "paper.yaml")], 1.5, signal.SIGINT),
+             (["run", str(PROBLEMS / "paper.yaml")], 9.0, signal.SIGINT),
+             (["compare", str(PROBLEMS / "paper.yaml")], 4.0, signal.SIGINT),
+             (["pareto", str(PROBLEMS / "paper.yaml")], 3.0, signal.SIGINT),
+             (["robust", str(PROBLEMS / "paper_robust.yaml")], 4.0, signal.SIGINT),
+             (["run", str(PROBLEMS / "paper.yaml")], 3.0, signal.SIGTERM)]
+    jobs = []
+    for i, (args, at, sig) in enumerate(cases):
+        (tmp_path / str(i)).mkdir()
+        jobs.append((Job(tmp_path / str(i), args), at, sig))
+    for job, at, sig in sorted(jobs, key=lambda j: j[1]):
+        assert job.signal_at(at, sig), f"{job.args} ended before {at} s: choose an earlier moment"
+    for job, _, sig in jobs:
+        job.check_stopped(sig)
+
+
+@pytest.mark.slow
+def test_run_stops_at_every_moment(tmp_path):
+    """A full run gives the earlier results and the job's length; then SIGINT at 10 moments spread over it."""
+    t0 = time.monotonic()
+    first = subprocess.run([sys.executable, "-m", "softstart.cli", "run", str(PROBLEMS / "paper.yaml"), "--out",
+                            str(tmp_path / "seed")], cwd=ROOT, capture_output=True, text=True)
+    length = time.monotonic() - t0
+    assert first.returncode == 0, first.stderr
+    for k, share in enumerate([0.02, 0.05, 0.1, 0.18, 0.27, 0.37, 0.48, 0.6, 0.73, 0.86]):
+        (tmp_path / str(k)).mkdir()
+        job = Job(tmp_path / str(k), ["run", str(PROBLEMS / "paper.yaml")], tmp_path / "seed")
+        assert job.signal_at(share * length), f"run ended before {share * length:.1f} s"
+        job.check_stopped()
+
+
+def test_api_interrupt_is_keyboardinterrupt(monkeypatch):
+    """Ctrl-C inside Ipopt (the robust start's solve) raises KeyboardInterrupt, not a NumericalFailure; CasADi
+    alone reports it as the status NonIpopt_Exception_Thrown."""
+    real = ocp_robust.ipopt
+
+    def interrupted_inside(solver, **args):
+        timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+        timer.start()
+        try:
+            return real(solver, **args)
+        finally:
+            timer.cancel()
+
+    monkeypatch.setattr(ocp_robust, "ipopt", interrupted_inside)
+    with pytest.raises(KeyboardInterrupt) as caught:
+        robust_start(Problem.from_yaml(PROBLEMS / "paper_robust.yaml"))
+    assert isinstance(caught.value, interrupts.Interrupted) and caught.value.exit_code == 130
