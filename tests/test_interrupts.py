@@ -97,19 +97,29 @@ def test_every_command_stops_at_once(tmp_path):
         job.check_stopped(sig)
 
 
+SHARES = (0.02, 0.05, 0.1, 0.17, 0.25, 0.34, 0.44, 0.55, 0.67, 0.8)  # moments, as shares of the job's length
+
+
 @pytest.mark.slow
-def test_run_stops_at_every_moment(tmp_path):
-    """A full run gives the earlier results and the job's length; then SIGINT at 10 moments spread over it."""
+@pytest.mark.parametrize("args, sig, shares", [
+    (["run", "paper.yaml"], signal.SIGINT, SHARES),
+    (["compare", "paper.yaml"], signal.SIGINT, SHARES),
+    (["pareto", "paper.yaml"], signal.SIGINT, SHARES),
+    (["robust", "paper_robust.yaml"], signal.SIGINT, SHARES),
+    (["run", "paper.yaml"], signal.SIGTERM, SHARES[::3])], ids=["run", "compare", "pareto", "robust", "run-SIGTERM"])
+def test_stops_at_every_moment(tmp_path, args, sig, shares):
+    """A full job gives the earlier results and the job's length; then the signal at moments spread over it."""
+    args = [args[0], str(PROBLEMS / args[1])]
     t0 = time.monotonic()
-    first = subprocess.run([sys.executable, "-m", "softstart.cli", "run", str(PROBLEMS / "paper.yaml"), "--out",
-                            str(tmp_path / "seed")], cwd=ROOT, capture_output=True, text=True)
+    first = subprocess.run([sys.executable, "-m", "softstart.cli", *args, "--out", str(tmp_path / "seed")],
+                           cwd=ROOT, capture_output=True, text=True)
     length = time.monotonic() - t0
     assert first.returncode == 0, first.stderr
-    for k, share in enumerate([0.02, 0.05, 0.1, 0.18, 0.27, 0.37, 0.48, 0.6, 0.73, 0.86]):
+    for k, share in enumerate(shares):
         (tmp_path / str(k)).mkdir()
-        job = Job(tmp_path / str(k), ["run", str(PROBLEMS / "paper.yaml")], tmp_path / "seed")
-        assert job.signal_at(share * length), f"run ended before {share * length:.1f} s"
-        job.check_stopped()
+        job = Job(tmp_path / str(k), args, tmp_path / "seed")
+        assert job.signal_at(share * length, sig), f"{args} ended before {share * length:.1f} s"
+        job.check_stopped(sig)
 
 
 def test_api_interrupt_is_keyboardinterrupt(monkeypatch):

@@ -56,6 +56,7 @@ def atomic_dir(target: Path, keep: tuple = ()):
             shutil.rmtree(tmp, ignore_errors=True)
         raise
     old = target.parent / f".{target.name}.old-{os.getpid()}"
+    interrupts.check()  # an interrupt the job received (a library may have swallowed it) stops it here
     with interrupts.deferred(), _locked(target):  # an interrupt lands before the swap or after it, not inside
         for name in keep:
             if (target / name).is_dir() and not (tmp / name).exists():

@@ -156,7 +156,6 @@ def cmd_map(problem, out: Path, x: str, y: str, laws: str | None) -> None:
     from .studies.maps import parse_axis, robustness_map
     ax, ay = parse_axis(problem.source, "--x", x), parse_axis(problem.source, "--y", y)
     names = None if laws is None else [n.strip() for n in laws.split(",") if n.strip()]
-    import time
     t0 = time.perf_counter()
     with _quiet():
         result = robustness_map(problem, ax, ay, names)
@@ -173,7 +172,6 @@ def cmd_map(problem, out: Path, x: str, y: str, laws: str | None) -> None:
 
 
 def cmd_sweep(path: str, out: str | None, dask: str | None, workers: int) -> None:
-    import time
 
     from .studies.sweep import load_sweep, run_sweep
     sweep = load_sweep(path)
@@ -237,14 +235,17 @@ def main(argv=None) -> int:
     sp.add_argument("--dask", default=None, help="address of a Dask scheduler (default: local processes)")
     sp.add_argument("--workers", type=int, default=2, help="local worker processes (default: 2)")
     args = parser.parse_args(argv)
-    began = time.monotonic()
-    with interrupts.terminating():
+    with interrupts.job() as began:
         try:
             import matplotlib
             matplotlib.use("Agg")  # the CLI only writes files
-            return _dispatch(args, began)
-        except KeyboardInterrupt as e:  # unwound: partial results removed, the previous ones in place
-            stop = e if isinstance(e, interrupts.Interrupted) else interrupts.Interrupted(interrupts.SIGINT)
+            code = _dispatch(args, began)
+            interrupts.check()  # one that a library swallowed, and that no later check met
+            return code
+        except BaseException as e:  # unwound: partial results removed, the previous ones in place
+            stop = interrupts.of(e, began)
+            if stop is None:
+                raise
             print(f"softstart: interrupted ({stop}); previous results left untouched", file=sys.stderr)
             return stop.exit_code
 

@@ -1,17 +1,22 @@
 """Interrupts belong to the user: SIGINT (Ctrl-C) and SIGTERM stop a job at once, and are never a solver's outcome.
 
-CasADi catches an interrupt that lands inside Ipopt, MUMPS or an integrator
-and reports it as a solver status (``NonIpopt_Exception_Thrown``) or a
-``RuntimeError``. So the handler records when each signal came, and every
-place that turns such an outcome into a failure first calls ``since(t0)``
-with the time its CasADi call began: an interrupt that came during the call
-is raised instead of the failure.
+The handler raises ``Interrupted`` (a ``KeyboardInterrupt``) and records when
+the signal came. Two things can hide it:
 
-Importing softstart puts the handler on SIGINT if Python's own is there
-(it raises ``KeyboardInterrupt`` as Python's does, as ``Interrupted``); the
-command line also puts it on SIGTERM (``terminating``). ``deferred`` holds
-both signals over a results folder's swap, so that a signal lands before or
-after it, never inside.
+- CasADi catches an interrupt that lands inside Ipopt, MUMPS or an integrator
+  and reports it as a solver status (``NonIpopt_Exception_Thrown``) or a
+  ``RuntimeError``. So every place that turns such an outcome into a failure
+  first calls ``since(t0)`` with the time its CasADi call began.
+- A library's bare ``except:`` (CasADi's ``SX.__hash__``, run a million times
+  while a transcription is built) swallows it. So during a job (``job``: the
+  command line's) ``check()`` at every solver call, every simulation, every
+  block of an NLP and before a results folder's swap raises any interrupt the
+  job received.
+
+Importing softstart puts the handler on SIGINT if Python's own is there;
+``job`` also puts it on SIGTERM. ``deferred`` holds an interrupt over a
+results folder's swap, so that it lands before or after the swap, never
+inside.
 """
 
 from __future__ import annotations
@@ -23,7 +28,9 @@ import time
 
 SIGINT, SIGTERM = signal.SIGINT, signal.SIGTERM
 SIGNALS = (SIGINT, SIGTERM)
-_last: list = [None]  # (time.monotonic(), signal number) of the latest signal
+_last: list = [None]   # (time.monotonic(), signal number) of the latest signal
+_job: list = [None]    # time.monotonic() when the command line's job began (None outside one)
+_held: list = [False]  # inside ``deferred``: record the signal, raise it at the block's end
 
 
 class Interrupted(KeyboardInterrupt):
@@ -41,7 +48,8 @@ class Interrupted(KeyboardInterrupt):
 
 def _handler(signum, frame):
     _last[0] = (time.monotonic(), signum)
-    raise Interrupted(signum)
+    if not _held[0]:
+        raise Interrupted(signum)
 
 
 def since(t0: float) -> None:
@@ -49,6 +57,26 @@ def since(t0: float) -> None:
     last = _last[0]
     if last is not None and last[0] >= t0:
         raise Interrupted(last[1])
+
+
+def of(error: BaseException, t0: float) -> Interrupted | None:
+    """The interrupt behind ``error``: itself, or one that came since ``t0`` and that a C extension turned into
+    another error as it unwound (numpy: ``SystemError: ... returned a result with an exception set``)."""
+    if isinstance(error, Interrupted):
+        return error
+    if isinstance(error, KeyboardInterrupt):
+        return Interrupted(SIGINT)
+    try:
+        since(t0)
+    except Interrupted as stop:
+        return stop
+    return None
+
+
+def check() -> None:
+    """Inside a job, raise any interrupt it received (a library may have swallowed it)."""
+    if _job[0] is not None:
+        since(_job[0])
 
 
 def install() -> None:
@@ -59,24 +87,27 @@ def install() -> None:
 
 
 @contextlib.contextmanager
-def terminating():
-    """SIGTERM (a batch scheduler's stop) and SIGINT both raise ``Interrupted`` in the block."""
+def job():
+    """A command line's job: SIGINT and SIGTERM raise ``Interrupted``, and ``check()`` watches for them. Yields
+    the job's start (``time.monotonic()``)."""
     previous = [signal.signal(s, _handler) for s in SIGNALS]
+    _job[0] = time.monotonic()
     try:
-        yield
+        yield _job[0]
     finally:
+        _job[0] = None
         for s, h in zip(SIGNALS, previous):
             signal.signal(s, h)
 
 
 @contextlib.contextmanager
 def deferred():
-    """Hold SIGINT and SIGTERM over the block; one that came meanwhile is delivered after it."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, SIGNALS)
+    """Hold an interrupt over the block (the handler only records it); raise it at the block's end."""
+    held, _held[0] = _held[0], True
+    began = time.monotonic()
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _held[0] = held
+    if not held:
+        since(began)

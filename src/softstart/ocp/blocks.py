@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .. import interrupts
 from .compiled import compiled
 
 
@@ -83,6 +84,7 @@ def structured_nlp(nw: int, p: ca.MX, blocks: list[Block], f_fun: ca.Function, n
     g_parts, g_fast, j_vals, j_rows, j_cols, h_vals, h_rows, h_cols = [], [], [], [], [], [], [], []
     row0 = 0
     for b in blocks:
+        interrupts.check()  # building derivatives hashes SX a million times, and SX.__hash__ has a bare except
         phi, jac, hess = _local_derivatives(b.phi, compile_blocks)
         idx = b.var_index
         V = ca.reshape(w[idx.ravel(order="F").tolist()], idx.shape[0], b.n)

@@ -27,6 +27,7 @@ class SolverFailed(RuntimeError):
 def ipopt(solver, **args):
     """(solution, stats, seconds) of one Ipopt call; ``StartInfeasible`` or ``SolverFailed`` if it has none, and
     ``interrupts.Interrupted`` if the user interrupted it."""
+    interrupts.check()
     t0, began = time.perf_counter(), time.monotonic()
     sol = solver(**args)
     seconds = time.perf_counter() - t0

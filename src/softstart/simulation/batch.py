@@ -74,6 +74,7 @@ class Batch:
         segs = self._segments(ps[0])
         for i0 in range(0, n, CHUNK):
             idx = list(range(i0, min(n, i0 + CHUNK)))
+            interrupts.check()
             began = time.monotonic()
             try:
                 peaks = self._run(segs, [ps[i] for i in idx])

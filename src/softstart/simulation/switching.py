@@ -170,6 +170,7 @@ class HybridSimulator(Simulator):
         F = self._integrator(mode, tg, energy)
         Uc = np.zeros((self.drive.n_u, tg.size))
         Uc[:, 1:] = U[:, :-1]
+        interrupts.check()
         began = time.monotonic()
         try:
             out = F(x0=q0, u=Uc)

@@ -124,6 +124,7 @@ class Simulator:
         cuts = [0] + [int(np.argmin(np.abs(tg - tj))) for tj in self.drive.discontinuities()
                       if tg[0] < tj < tg[-1]] + [tg.size - 1]
         for a, b in zip(cuts[:-1], cuts[1:]):
+            interrupts.check()
             began = time.monotonic()
             try:
                 self._integrate(tg[a:b + 1], U_left[:, a:b], Q[a:b + 1], None if W is None else W[a:b + 1])
