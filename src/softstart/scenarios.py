@@ -43,6 +43,11 @@ class Scenario:
     def params(self):
         return self.problem.params
 
+    @property
+    def label(self) -> str:
+        """``key = value, ...``: the scenario as messages and legends name it."""
+        return ", ".join(f"{k} = {v:g}" for k, v in self.values)
+
 
 def _number(file, key, v, words="a finite number"):
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):

@@ -408,6 +408,31 @@ class _Scenarios:
                 for k, (s, tr) in enumerate(zip(self.sol.starts, self.sol.verify()))]
 
 
+def _robust_phased(problem, nominal, ps, weights, T):
+    """``solve(st, previous)`` of the robust multi-phase start, for ``verified``: the nominal optimal profile,
+    as an increment, played on every scenario gives the order of their switching events and the first guess."""
+    law = nominal.solution.profile().increment_of(problem.params)
+    trs = play_scenarios(problem, law, T)
+    bounds = ocp.robust_phases.boundaries(ps, trs, T)
+
+    def solve(st, previous):
+        return _Scenarios(ocp.solve_robust_phased(ps, weights, st, T, law, trs, bounds,
+                                                  None if previous is None else previous.sol))
+    return solve
+
+
+def play_scenarios(problem, law, T: float) -> list[Trajectory]:
+    """``law`` simulated on every scenario of ``problem`` over [0, T + settle window]; a failure names its
+    scenario."""
+    out = []
+    for k, sc in enumerate(problem.scenarios):
+        try:
+            out.append(play(problem, law, T, sc.params))
+        except IntegrationFailed as e:
+            raise NumericalFailure(f"{problem.source}: scenarios: scenario {k} ({sc.label}): {e}") from None
+    return out
+
+
 def robust_start(problem, T: float | None = None, compiled: bool = True):
     """The nominal optimal start, then the robust start of the problem's scenarios at T [s] (else ``start.T_s``),
     verified on every scenario: (nominal ``VerifiedStart``, ``ocp.RobustStart``, trajectories, refinement notes,
@@ -415,24 +440,22 @@ def robust_start(problem, T: float | None = None, compiled: bool = True):
     if not problem.scenarios:
         raise ProblemError(problem.source, "scenarios", "a scenarios section for the robust start (values per "
                            "key path, nominal first, or a list of cases)")
-    if problem.params.hybrid:
-        raise ProblemError(problem.source, "scenarios", "the paper's tight rope for a robust start (one torque "
-                           "increment shared by every scenario is transcribed for a single phase; with a slack or "
-                           "unilateral rope or static friction each scenario has its own phase ends, which the "
-                           "multi-phase transcription cannot share yet)")
     T = problem.start.T if T is None else T
     nominal = optimise(minmax(problem), T)
     st = replace(problem.start, objective="minmax", T=T)
     ps = [sc.params for sc in problem.scenarios]
     weights = [sc.weight for sc in problem.scenarios]
-    rates = nominal.solution.rate[:st.N]
+    if problem.params.hybrid:
+        solve = _robust_phased(problem, nominal, ps, weights, T)
+    else:
+        rates = nominal.solution.rate[:st.N]
 
-    def solve(st_, previous):
-        if previous is None:
-            return _Scenarios(ocp.solve_robust(ps, weights, st_, T, rates, compiled=compiled))
-        sol = previous.sol
-        return _Scenarios(ocp.solve_robust(ps, weights, st_, T, sol.starts[0].rate[:st_.N],
-                                           X_guess=[s.X for s in sol.starts], compiled=compiled))
+        def solve(st_, previous):
+            if previous is None:
+                return _Scenarios(ocp.solve_robust(ps, weights, st_, T, rates, compiled=compiled))
+            sol = previous.sol
+            return _Scenarios(ocp.solve_robust(ps, weights, st_, T, sol.starts[0].rate[:st_.N],
+                                               X_guess=[s.X for s in sol.starts], compiled=compiled))
     try:
         wrapped, trs, notes, within = solved(
             problem, lambda: verified(solve, st),

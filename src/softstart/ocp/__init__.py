@@ -1,4 +1,5 @@
-"""Optimal soft start as NLPs on a parameter vector: the single start, the robust start and the multi-phase start,
+"""Optimal soft start as NLPs on a parameter vector: the single start, the robust start, the multi-phase start
+and the robust multi-phase start,
 their solutions and the lower bounds. This face only hands names on; the verification loop is ``starts``'.
 """
 
@@ -10,10 +11,11 @@ from .phases import (
            phases_of,
 )
 from .robust import RobustStart, solve_robust
+from .robust_phases import RobustPhasedStart, solve_robust_phased
 from .single import shortest_feasible, solve, structure_of
 from .solution import OptimalStart, Solution, select_knots
 from .solver import SolverFailed, StartInfeasible
 
-__all__ = ["OptimalStart", "PhasedStart", "PhasedTranscription", "RobustStart", "Solution", "SolverFailed",
+__all__ = ["OptimalStart", "PhasedStart", "PhasedTranscription", "RobustPhasedStart", "RobustStart", "Solution", "SolverFailed",
            "StartInfeasible", "lower_bound", "lower_bound_acceleration", "phases_of", "select_knots",
-           "shortest_bound", "shortest_feasible", "solve", "solve_robust", "structure_of"]
+           "shortest_bound", "shortest_feasible", "solve", "solve_robust", "solve_robust_phased", "structure_of"]

@@ -61,7 +61,35 @@ def breakaway_force(p: Parameters) -> float:
     return p.F_static + p.m * p.g * math.sin(p.lam)
 
 
-def _loads(p, x, mode):
+def surface(p, ph, x):
+    """The switching function that ends phase ``ph`` (take-up or tensioning) at the augmented state ``x``, scaled;
+    zero on the surface."""
+    if ph == "take_up":
+        return (x[0] * p.r - x[2] / math.cos(p.alpha)) / max(p.slack, 1e-3)
+    S = phase_loads(p, x, MODE[ph])[0]["rope_tension_N"]
+    return (S / math.cos(p.alpha) - breakaway_force(p)) / p.steady["rope_tension_N"]
+
+
+def guard_terms(p, ph, x, loads, delta, D, envelope: bool = True) -> list:
+    """Path terms (each >= 0) at one step of phase ``ph``: the motor envelope (unless the drum gets
+    min(command, characteristic): ``envelope=False``), a drum that never runs backwards, then the phase's own: a
+    slack rope, a tension that never pushes, a log that is held, a log that does not slide back. ``D``: the state
+    scales."""
+    ss = p.steady
+    terms = [(p.motor_drum_torque(x[3]) - x[6]) / ss["drive_torque_Nm"]] if envelope else []
+    terms.append(x[3] / D[3])
+    if ph == "take_up":
+        terms.append(-delta / max(p.slack, 1e-3))
+    else:
+        terms.append(loads["rope_tension_N"] / ss["rope_tension_N"])
+    if ph == "tensioning":
+        terms.append((breakaway_force(p) - loads["rope_tension_N"] / math.cos(p.alpha)) / ss["rope_tension_N"])
+    if ph == "acceleration":
+        terms.append(x[5] / ss["log_speed_m_s"])
+    return terms
+
+
+def phase_loads(p, x, mode):
     """({load: value}, stretch delta [m]) at the augmented state x (torque in x[6]) in a mode."""
     S, _, delta, _ = rope_loads(p, x, mode[0])
     return {"drive_torque_Nm": x[6], "rope_tension_N": S, "boom_force_N": p.c_n * x[1]}, delta
@@ -113,7 +141,7 @@ class PhasedStart(Solution):
         for ph, n_i, d in zip(self.phases, self.counts, self.durations):
             x, r = ca.SX.sym("x", NX), ca.SX.sym("r")
             h = d / (n_i * self.M)
-            steps = ca.Function("steps", [x, r], [ca.horzcat(*rk4_steps(_augmented(self.p, MODE[ph]), x, r, h,
+            steps = ca.Function("steps", [x, r], [ca.horzcat(*rk4_steps(augmented(self.p, MODE[ph]), x, r, h,
                                                                          self.M))]).map(n_i)
             Xs.append(np.array(steps(self.X[k0:k0 + n_i].T, self.rate[None, k0:k0 + n_i])).T)
             ts.append(t0 + h * np.arange(1, n_i * self.M + 1))
@@ -123,14 +151,14 @@ class PhasedStart(Solution):
         X = np.vstack(Xs)
         ys = {n: np.empty(X.shape[0]) for n in LOADS}
         for i, (xi, mode) in enumerate(zip(X, modes)):
-            loads, _ = _loads(self.p, xi, mode)
+            loads, _ = phase_loads(self.p, xi, mode)
             for n in LOADS:
                 ys[n][i] = loads[n]
         return np.concatenate(ts), ys
 
 
 
-def _augmented(p, mode):
+def augmented(p, mode):
     def f(x, rate):
         return ca.vertcat(rhs(p, x[:6], x[6], mode), rate)
     return f
@@ -163,13 +191,7 @@ class PhasedTranscription:
             k0 += n_i
             if ph != "acceleration":  # the phase ends on its switching surface
                 v = ca.SX.sym("v", NX)
-                x = self.D * v
-                if ph == "take_up":
-                    g = (x[0] * p.r - x[2] / math.cos(p.alpha)) / max(p.slack, 1e-3)
-                else:
-                    loads, _ = _loads(p, x, MODE[ph])
-                    g = (loads["rope_tension_N"] / math.cos(p.alpha) - breakaway_force(p)) / ss["rope_tension_N"]
-                blocks.append(Block(ca.Function(f"end_{ph}", [v, ca.SX.sym("p", 1)], [g]),
+                blocks.append(Block(ca.Function(f"end_{ph}", [v, ca.SX.sym("p", 1)], [surface(p, ph, self.D * v)]),
                                     np.array([[NX * k0 + j] for j in range(NX)])))
                 lbg.append([0.0]), ubg.append([0.0])
         self.shortest = st.objective == "shortest"
@@ -197,21 +219,12 @@ class PhasedTranscription:
         xk, xn, u, z, Ti = (ca.SX.sym("xk", NX), ca.SX.sym("xn", NX), ca.SX.sym("u"), ca.SX.sym("z"),
                             ca.SX.sym("Ti"))
         h = Ti * self.T / (n_i * M)
-        steps = rk4_steps(_augmented(p, mode), D * xk, u * self.rate_scale, h, M)
+        steps = rk4_steps(augmented(p, mode), D * xk, u * self.rate_scale, h, M)
         g, lb, ub = [xn - steps[-1] / D], [np.zeros(NX)], [np.zeros(NX)]
         weighted = [] if st.objective == "shortest" else [n for n in LOADS if st.weights.get(n, 0) > 0]
         for x in steps[:-1] + [D * xn]:
-            loads, delta = _loads(p, x, mode)
-            char = p.motor_drum_torque(x[3])
-            terms = [(char - x[6]) / ss["drive_torque_Nm"], x[3] / D[3]]
-            if ph == "take_up":
-                terms.append(-delta / max(p.slack, 1e-3))
-            else:
-                terms.append(loads["rope_tension_N"] / ss["rope_tension_N"])
-            if ph == "tensioning":
-                terms.append((breakaway_force(p) - loads["rope_tension_N"] / math.cos(p.alpha)) / ss["rope_tension_N"])
-            if ph == "acceleration":
-                terms.append(x[5] / ss["log_speed_m_s"])
+            loads, delta = phase_loads(p, x, mode)
+            terms = guard_terms(p, ph, x, loads, delta, D)
             n_lead = len(terms)
             terms += [z - st.weights[n] * loads[n] / ss[n] for n in weighted]
             caps = [n for n in LOADS if n in st.caps]

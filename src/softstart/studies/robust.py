@@ -14,26 +14,14 @@ from pathlib import Path
 import numpy as np
 
 from .. import ocp
-from ..errors import NumericalFailure
 from ..model import LOADS
 from ..plots import new_figure, save
 from ..reports import SHORT, csv_text, profile_csv
 from ..results import Results, header
-from ..simulation import IntegrationFailed, Trajectory
-from ..starts import VERIFY_TOL, VerifiedStart, play, robust_start
+from ..simulation import Trajectory
+from ..starts import VERIFY_TOL, VerifiedStart, play_scenarios, robust_start
 
 PROFILES = ("robust", "optimal")
-
-
-def play_scenarios(problem, law, T: float) -> list[Trajectory]:
-    """``law`` simulated on every scenario of ``problem`` over [0, T + settle window]."""
-    out = []
-    for k, sc in enumerate(problem.scenarios):
-        try:
-            out.append(play(problem, law, T, sc.params))
-        except IntegrationFailed as e:
-            raise NumericalFailure(f"{problem.source}: scenarios: scenario {k} ({_label(sc)}): {e}") from None
-    return out
 
 
 def meets_characteristic(tr: Trajectory, T: float) -> float | None:
@@ -43,10 +31,6 @@ def meets_characteristic(tr: Trajectory, T: float) -> float | None:
     gap = tr.sim.drive.command(tr.p, t) - tr.p.motor_drum_torque(np.interp(t, tr.t, tr["drum_speed_rad_s"]))
     hit = np.flatnonzero(gap >= 0)
     return float(t[hit[0]]) if hit.size else None
-
-
-def _label(sc) -> str:
-    return ", ".join(f"{k} = {v:g}" for k, v in sc.values)
 
 
 @dataclass(frozen=True)
@@ -185,7 +169,7 @@ class RobustResult(Results):
         fig, ax = new_figure((8, 4.5))
         for k, (tr, sc) in enumerate(zip(self.trajectories, self.problem.scenarios)):
             ax.plot(tr.t, tr["rope_tension_N"] / tr.steady["rope_tension_N"], lw=1.2 if k == 0 else 0.7,
-                    label=_label(sc) if k < 10 else None)
+                    label=sc.label if k < 10 else None)
         ax.axvline(self.T, color="k", lw=0.6, ls=":")
         ax.set_xlabel("t [s]"), ax.set_ylabel("rope tension / steady [-]")
         ax.set_title("Robust profile: rope tension in every scenario"), ax.grid(True), ax.legend(fontsize=6)
