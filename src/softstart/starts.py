@@ -409,15 +409,19 @@ class _Scenarios:
 
 
 def _robust_phased(problem, nominal, ps, weights, T):
-    """``solve(st, previous)`` of the robust multi-phase start, for ``verified``: the nominal optimal profile,
-    as an increment, played on every scenario gives the order of their switching events and the first guess."""
-    law = nominal.solution.profile().increment_of(problem.params)
+    """``solve(st, previous)`` of the robust multi-phase start, for ``verified``. The first guess is the optimal
+    start of the scenario that takes the most pull to break away (the nominal one on a tie), as an increment:
+    it breaks every log away before T, so its simulation on every scenario gives an order of their switching
+    events with every breakaway in it. A refinement starts from the previous robust profile."""
+    k = max(range(len(ps)), key=lambda i: (ocp.phases.breakaway_force(ps[i]), -i))
+    first = nominal if k == 0 else optimise(replace(minmax(problem), params=ps[k]), T)
+    law = first.solution.profile().increment_of(ps[k])
     trs = play_scenarios(problem, law, T)
-    bounds = ocp.robust_phases.boundaries(ps, trs, T)
 
     def solve(st, previous):
-        return _Scenarios(ocp.solve_robust_phased(ps, weights, st, T, law, trs, bounds,
-                                                  None if previous is None else previous.sol))
+        if previous is None:
+            return _Scenarios(ocp.solve_robust_phased(ps, weights, st, T, law, trs))
+        return _Scenarios(ocp.solve_robust_phased(ps, weights, st, T, previous.sol.profile(), previous.sol.verify()))
     return solve
 
 
