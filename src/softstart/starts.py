@@ -409,19 +409,18 @@ class _Scenarios:
 
 
 def _robust_phased(problem, nominal, ps, weights, T):
-    """``solve(st, previous)`` of the robust multi-phase start, for ``verified``. The first guess is the optimal
-    start of the scenario that takes the most pull to break away (the nominal one on a tie), as an increment:
-    it breaks every log away before T, so its simulation on every scenario gives an order of their switching
-    events with every breakaway in it. A refinement starts from the previous robust profile."""
+    """``solve(st, previous)`` of the robust multi-phase start, for ``verified``: scenario generation from the
+    nominal scenario and the one that takes the most pull to break away, whose optimal start, as an increment, is
+    the first guess (it breaks every log away before T, so its simulation on every scenario orders all their
+    switching events). A refinement starts from the previous robust profile and its scenarios."""
     k = max(range(len(ps)), key=lambda i: (ocp.phases.breakaway_force(ps[i]), -i))
     first = nominal if k == 0 else optimise(replace(minmax(problem), params=ps[k]), T)
     law = first.solution.profile().increment_of(ps[k])
-    trs = play_scenarios(problem, law, T)
 
     def solve(st, previous):
-        if previous is None:
-            return _Scenarios(ocp.solve_robust_phased(ps, weights, st, T, law, trs))
-        return _Scenarios(ocp.solve_robust_phased(ps, weights, st, T, previous.sol.profile(), previous.sol.verify()))
+        start, chosen = (law, [0, k]) if previous is None else (previous.sol.profile(), list(previous.sol.chosen))
+        return _Scenarios(ocp.robust_phases.generated_scenarios(
+            ps, weights, st, T, start, lambda lw: play_scenarios(problem, lw, T), chosen, VERIFY_TOL))
     return solve
 
 

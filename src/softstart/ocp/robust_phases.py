@@ -354,7 +354,6 @@ class RobustPhasedTranscription:
         lbg.append([0.0]), ubg.append([0.0])
         w, pp = ca.SX.sym("w", self.nw), ca.SX.sym("p", 1)
         f_fun = ca.Function("f", [w, pp], [w[-1] + REG * ca.sumsqr(w[self.i_U:self.i_T]) / n_int])
-        self.blocks, self.block_lbg, self.block_ubg = blocks, lbg, ubg
         nlp, derivs = structured_nlp(self.nw, ca.MX.sym("p", 1), blocks, f_fun, "softstart_robust_phases")
         self.lbg = np.concatenate([np.asarray(a, float) for a in lbg])
         self.ubg = np.concatenate([np.asarray(a, float) for a in ubg])
@@ -541,3 +540,87 @@ def solve_robust_phased(ps, weights, st, T, law: TorqueProfile, trs: list) -> Ro
             return sol
         bounds, riding = new, new_riding
         t0 = time.perf_counter()
+
+
+@dataclass(frozen=True)
+class Excluded:
+    """A scenario that scenario generation left out of the NLP: under the robust profile its verified peaks
+    stayed within the objective. Its planned overloads are the bounds it met."""
+
+    p: Parameters
+    settings: StartSettings
+    bound: dict            # {load: planned overload}
+
+    def planned_overload(self) -> dict:
+        return dict(self.bound)
+
+
+@dataclass(frozen=True)
+class GeneratedStart:
+    """The robust start over every scenario from scenario generation (``generated_scenarios``): the NLP's
+    solution over the subset ``chosen``, and every scenario's part (``ScenarioStart`` or ``Excluded``)."""
+
+    solved: RobustPhasedStart
+    chosen: tuple
+    starts: tuple
+    record: tuple          # [(subset, iterations, objective, solve [s], build [s])] of each solve
+    trajectories: tuple = field(repr=False)  # every scenario under the profile, verified
+
+    T = property(lambda self: self.solved.T)
+    t = property(lambda self: self.solved.t)
+    increment = property(lambda self: self.solved.increment)
+    structure = property(lambda self: self.solved.structure)
+    objective = property(lambda self: self.solved.objective)
+    status = property(lambda self: self.solved.status)
+    weights = property(lambda self: self.solved.weights)
+
+    @property
+    def iterations(self) -> int:
+        """Ipopt iterations of every solve."""
+        return sum(n for _, n, _, _, _ in self.record)
+
+    @property
+    def solve_seconds(self) -> float:
+        return sum(v for _, _, _, v, _ in self.record)
+
+    @property
+    def build_seconds(self) -> float:
+        return sum(v for _, _, _, _, v in self.record)
+
+    def profile(self) -> TorqueProfile:
+        return self.solved.profile()
+
+    def verify(self) -> list[Trajectory]:
+        return list(self.trajectories)
+
+
+def generated_scenarios(ps, weights, st, T, law: TorqueProfile, play, first: list, tol: float) -> GeneratedStart:
+    """Scenario generation: the robust start over the scenarios ``first`` (indices into ``ps``), then with the
+    excluded scenario whose verified weighted overload under that profile exceeds the objective most, until
+    none exceeds it by more than ``tol``: the start over the subset then holds every scenario within its
+    objective. ``play(law)``: every scenario's simulated start."""
+    chosen, record = sorted(set(first)), []
+    weighted = tuple(n for n in LOADS if st.weights.get(n, 0) > 0)
+    trs = play(law)
+    while True:
+        sol = solve_robust_phased([ps[i] for i in chosen], [weights[i] for i in chosen], st, T, law,
+                                  [trs[i] for i in chosen])
+        law = sol.profile()
+        trs = play(law)
+        record.append((tuple(chosen), sol.iterations, sol.objective, sol.solve_seconds, sol.build_seconds))
+        worst = {i: max(weights[i] * st.weights[n] * trs[i].overload(n) for n in weighted)
+                 for i in range(len(ps)) if i not in chosen}
+        j = max(worst, key=worst.get, default=None)
+        if j is None or worst[j] <= sol.objective * (1 + tol):
+            break
+        chosen = sorted(chosen + [j])
+    starts = []
+    for i, (p, tr) in enumerate(zip(ps, trs)):
+        if i in chosen:
+            starts.append(sol.starts[chosen.index(i)])
+            continue
+        bound = {n: tr.overload(n) for n in LOADS}
+        bound.update({n: sol.objective / (weights[i] * st.weights[n]) for n in weighted})
+        bound.update({n: st.caps[n] for n in st.caps})
+        starts.append(Excluded(p, st, bound))
+    return GeneratedStart(sol, tuple(chosen), tuple(starts), tuple(record), tuple(trs))
