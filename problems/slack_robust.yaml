@@ -42,7 +42,7 @@ simulation:
 start:
   objective: minmax     # minimise the weighted maximum overload (or: shortest)
   T_s: 1.5              # start duration: take-up, tensioning and acceleration together
-  N: 100                # shooting intervals
+  N: 30                 # shooting intervals: the robust multi-phase NLP over nine scenarios is slow (README)
   M: 4                  # integrator steps per interval
   weights:              # weights of the overload factors in the min-max objective
     rope_tension_N: 1.0

@@ -126,14 +126,25 @@ def test_sweep_over_a_slack_problem(tmp_path):
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["failed_points"] == 0
 
 
-def test_robust_on_a_slack_start_says_why_not(tmp_path, capsys):
-    text = SLACK.read_text(encoding="utf-8") + "scenarios:\n  values:\n    log.m_kg: [1280, 600]\n"
-    (tmp_path / "p.yaml").write_text(text, encoding="utf-8")
-    out = tmp_path / "r"
-    assert main(["robust", str(tmp_path / "p.yaml"), "--out", str(out)]) == 2
-    err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and "scenarios: expected the paper's tight rope for a robust start" in err[0]
-    assert not out.exists()
+@pytest.mark.slow  # scenario generation solves the robust multi-phase NLP on one, then two scenarios, then refines
+def test_robust_slack_start_replays(tmp_path):
+    """The robust start over a light and a heavy log from a slack rope: the profile, played on each log through
+    ``replay.py``, gives the overloads the result reports, and beats the nominal optimal profile's worst case."""
+    data = yaml.safe_load(SLACK.read_text(encoding="utf-8"))
+    data["start"]["N"] = 30
+    data["scenarios"] = {"values": {"log.m_kg": [1280, 600]}}
+    path = tmp_path / "p.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    problem = softstart.Problem.from_yaml(path)
+    result = softstart.robust(problem)
+    assert result.within_tolerance
+    over, law = result.overloads()["robust"], result.solution.profile()
+    for k, (sc, tr) in enumerate(zip(problem.scenarios, result.trajectories)):
+        got = replayed(crane(path, dict(sc.values)), law, float(tr.t[-1]), law.rate_after)
+        for n in LOADS:
+            assert got[n] == pytest.approx(over[n][k], rel=REL), (k, n)
+    worst = result.summary()["worst_weighted_overload"]
+    assert worst["robust"] < worst["optimal"]
 
 
 def test_cli_pareto_and_compare_on_a_slack_start(tmp_path, capsys):
@@ -160,6 +171,18 @@ def test_committed_slack_studies_regenerate(command, tmp_path, monkeypatch):
     out = tmp_path / command
     assert main([command, "problems/slack_start.yaml", "--out", str(out)]) == 0
     committed = ROOT / "results" / "slack_start" / command
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed.iterdir())
+    for f in out.iterdir():
+        assert f.read_bytes() == (committed / f.name).read_bytes(), f.name
+
+
+@pytest.mark.slow  # scenario generation over nine scenarios of the robust multi-phase NLP
+def test_committed_slack_robust_regenerates(tmp_path, monkeypatch):
+    """results/slack_robust/robust/ regenerates byte for byte."""
+    monkeypatch.chdir(ROOT)
+    out = tmp_path / "robust"
+    assert main(["robust", "problems/slack_robust.yaml", "--out", str(out)]) == 0
+    committed = ROOT / "results" / "slack_robust" / "robust"
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed.iterdir())
     for f in out.iterdir():
         assert f.read_bytes() == (committed / f.name).read_bytes(), f.name

@@ -70,8 +70,9 @@ def test_run_exports_deliver_their_claims(name):
         _check(amp["overload"], got, f"{name}/amplifier settings")
 
 
-def test_robust_profile_delivers_robust_csv_in_every_scenario():
-    folder = ROOT / "results" / "paper_robust" / "robust"
+@pytest.mark.parametrize("name", ["paper_robust", "slack_robust"])
+def test_robust_profile_delivers_robust_csv_in_every_scenario(name):
+    folder = ROOT / "results" / name / "robust"
     s = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     prof, claims = read_csv(folder / "profile.csv"), read_csv(folder / "robust.csv")
     rate = s["robust"]["handover"]["command_rate_after_T_Nm_s"]

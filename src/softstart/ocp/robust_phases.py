@@ -529,16 +529,16 @@ def solve_robust_phased(ps, weights, st, T, law: TorqueProfile, trs: list) -> Ro
     profile ``law`` played on them (``trs``). The segments come from those simulations; then from the robust
     profile's own, re-solved until they hold (at most ``STRUCTURE_PASSES`` solves)."""
     t0 = time.perf_counter()
-    bounds, riding = boundaries(ps, trs, law, T)
+    bounds, _ = boundaries(ps, trs, law, T)
     for n in range(1, STRUCTURE_PASSES + 1):
         tx = RobustPhasedTranscription(ps, weights, st, T, bounds)
         sol = tx.solve(tx.guess(law, trs), time.perf_counter() - t0, n)
         law = sol.profile()
         trs = sol.verify()
-        new, new_riding = boundaries(ps, trs, law, T)
-        if _key(new) == _key(bounds) and new_riding == tx.riding or n == STRUCTURE_PASSES:
+        new, riding = boundaries(ps, trs, law, T)
+        if _key(new) == _key(bounds) and riding == tx.riding or n == STRUCTURE_PASSES:
             return sol
-        bounds, riding = new, new_riding
+        bounds = new
         t0 = time.perf_counter()
 
 

@@ -33,6 +33,15 @@ def meets_characteristic(tr: Trajectory, T: float) -> float | None:
     return float(t[hit[0]]) if hit.size else None
 
 
+def _generation(sol) -> dict:
+    """The scenario generation's solves (the model options' robust start), else nothing."""
+    record = getattr(sol, "record", None)
+    if record is None:
+        return {}
+    return {"scenario_generation": [{"scenarios_in_nlp": list(chosen), "iterations": n,
+                                     "planned_worst_weighted_overload": z} for chosen, n, z, _, _ in record]}
+
+
 @dataclass(frozen=True)
 class RobustResult(Results):
     """The robust start of a problem's scenarios, beside its nominal optimal start."""
@@ -101,7 +110,7 @@ class RobustResult(Results):
             "handover": {"window_after_T_s": sol.structure.n_post * self.T / sol.structure.N,
                          "command_rate_after_T_Nm_s": sol.profile().rate_after,
                          "meets_characteristic_s": [meets_characteristic(tr, self.T) for tr in self.trajectories]},
-            "solver": {"status": sol.status, "iterations": sol.iterations},
+            "solver": dict({"status": sol.status, "iterations": sol.iterations}, **_generation(sol)),
             "settings": {"N": sol.structure.N, "M": sol.structure.M, "weights": sol.starts[0].settings.weights,
                          "caps": sol.starts[0].settings.caps},
         }

@@ -1,6 +1,6 @@
 # expect-key: scenarios
-# a robust start over scenarios of a slack rope: not transcribed yet, and the one line says why (softstart robust)
-name: robust_slack_rope
+# a robust start over scenarios of a slack rope, one scenario with a negative slack (softstart robust)
+name: robust_slack_scenario
 description: >-
   The paper's crane-winch (section 5.1) starting with 5 cm of slack in a
   unilateral rope, the log held by static friction (f_static = 0.85) until the
@@ -56,4 +56,4 @@ start:
   breakpoints: 8
 scenarios:
   values:
-    log.m_kg: [1280, 600, 2000]
+    initial.slack_m: [0.05, -0.02]
