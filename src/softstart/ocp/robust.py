@@ -19,13 +19,11 @@ import casadi as ca
 import numpy as np
 
 from .. import model
-from ..drives import TorqueProfile
 from ..model import LOADS
 from ..modes import fastest_mode
 from ..parameters import Parameters, SymbolicParameters
 from ..settings import StartSettings
-from ..simulation import Trajectory, simulate, verify_settings
-from .solution import OptimalStart
+from .solution import OptimalStart, SharedCommand
 from .solver import ipopt
 from .transcription import (
     I_RATE,
@@ -46,7 +44,7 @@ from .transcription import (
 
 
 @dataclass(frozen=True)
-class RobustStart:
+class RobustStart(SharedCommand):
     """Solution of one robust NLP: the shared increment and every scenario's own start (nominal first)."""
 
     starts: tuple          # one OptimalStart per scenario: its nodes, sampled like any start
@@ -63,25 +61,6 @@ class RobustStart:
     def structure(self) -> Structure:
         return self.starts[0].structure
 
-    @property
-    def t(self) -> np.ndarray:
-        return self.starts[0].t
-
-    @property
-    def increment(self) -> np.ndarray:
-        """Torque over the holding torque at the profile's nodes [N*m], common to every scenario."""
-        s = self.starts[0]
-        return s.torque - s.p.r * s.p.S_initial
-
-    def profile(self) -> TorqueProfile:
-        """The shared profile as a drive law: the increment over any system's holding torque."""
-        return TorqueProfile(self.t, self.increment, increment=True,
-                             rate_after_Nm_s=self.starts[0].settings.torque_rate_max)
-
-    def verify(self) -> list[Trajectory]:
-        """Every scenario re-simulated over [0, T + settle window]."""
-        law, st = self.profile(), self.starts[0].settings
-        return [simulate(s.p, law, verify_settings(st, self.T)) for s in self.starts]
 
 
 def robust_structure(ps: list[Parameters], st: StartSettings, T: float, compiled: bool = False) -> Structure:

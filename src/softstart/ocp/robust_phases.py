@@ -38,10 +38,10 @@ from ..model import LOADS, rhs
 from ..modes import fastest_mode
 from ..parameters import Parameters
 from ..settings import StartSettings
-from ..simulation import Trajectory, simulate, verify_settings
+from ..simulation import Trajectory
 from .blocks import Block, structured_nlp
 from .phases import MIN_SHARE, MODE, guard_terms, phase_loads, phases_of, surface
-from .solution import Solution
+from .solution import SharedCommand, Solution
 from .solver import ipopt
 from .transcription import (
     CAP_MARGIN,
@@ -249,7 +249,7 @@ def ride_surface(p, x):
 
 
 @dataclass(frozen=True)
-class RobustPhasedStart:
+class RobustPhasedStart(SharedCommand):
     """Solution of the robust multi-phase NLP: the shared command and every scenario's own start (nominal first)."""
 
     starts: tuple          # one ScenarioStart per scenario
@@ -266,25 +266,6 @@ class RobustPhasedStart:
     @property
     def T(self) -> float:
         return self.starts[0].T
-
-    @property
-    def t(self) -> np.ndarray:
-        return self.starts[0].t
-
-    @property
-    def increment(self) -> np.ndarray:
-        """Command over the holding torque at the profile's nodes [N*m], common to every scenario."""
-        s = self.starts[0]
-        return s.torque - s.p.r * s.p.S_initial
-
-    def profile(self) -> TorqueProfile:
-        return TorqueProfile(self.t, self.increment, increment=True,
-                             rate_after_Nm_s=self.starts[0].settings.torque_rate_max)
-
-    def verify(self) -> list[Trajectory]:
-        """Every scenario re-simulated over [0, T + settle window] with exact switching."""
-        law, st = self.profile(), self.starts[0].settings
-        return [simulate(s.p, law, verify_settings(st, self.T)) for s in self.starts]
 
 
 class RobustPhasedTranscription:

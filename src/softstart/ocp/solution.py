@@ -49,6 +49,33 @@ class Solution:
         return simulate(self.p, self.profile(), settings or verify_settings(self.settings, self.T))
 
 
+class SharedCommand:
+    """What a robust solution has: one command for every scenario of ``starts`` (nominal first), as an increment
+    over each scenario's holding torque r*S_k0 (zero from a slack rope)."""
+
+    @property
+    def t(self) -> np.ndarray:
+        """Profile node times [s]."""
+        return self.starts[0].t
+
+    @property
+    def increment(self) -> np.ndarray:
+        """Command over the holding torque at the profile's nodes [N*m], common to every scenario."""
+        s = self.starts[0]
+        return s.torque - s.p.r * s.p.S_initial
+
+    def profile(self) -> TorqueProfile:
+        """The shared profile as a drive law: the increment over any system's holding torque."""
+        return TorqueProfile(self.t, self.increment, increment=True,
+                             rate_after_Nm_s=self.starts[0].settings.torque_rate_max)
+
+    def verify(self) -> list[Trajectory]:
+        """Every scenario re-simulated over [0, T + settle window] (with exact switching where its model needs
+        it)."""
+        law, st = self.profile(), self.starts[0].settings
+        return [simulate(s.p, law, verify_settings(st, self.T)) for s in self.starts]
+
+
 @dataclass(frozen=True)
 class OptimalStart(Solution):
     """Solution of one start NLP. Times [s], torques [N*m], rates [N*m/s], SI states."""
