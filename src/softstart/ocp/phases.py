@@ -141,7 +141,7 @@ class PhasedStart(Solution):
         for ph, n_i, d in zip(self.phases, self.counts, self.durations):
             x, r = ca.SX.sym("x", NX), ca.SX.sym("r")
             h = d / (n_i * self.M)
-            steps = ca.Function("steps", [x, r], [ca.horzcat(*rk4_steps(augmented(self.p, MODE[ph]), x, r, h,
+            steps = ca.Function("steps", [x, r], [ca.horzcat(*rk4_steps(_augmented(self.p, MODE[ph]), x, r, h,
                                                                          self.M))]).map(n_i)
             Xs.append(np.array(steps(self.X[k0:k0 + n_i].T, self.rate[None, k0:k0 + n_i])).T)
             ts.append(t0 + h * np.arange(1, n_i * self.M + 1))
@@ -158,7 +158,7 @@ class PhasedStart(Solution):
 
 
 
-def augmented(p, mode):
+def _augmented(p, mode):
     def f(x, rate):
         return ca.vertcat(rhs(p, x[:6], x[6], mode), rate)
     return f
@@ -219,7 +219,7 @@ class PhasedTranscription:
         xk, xn, u, z, Ti = (ca.SX.sym("xk", NX), ca.SX.sym("xn", NX), ca.SX.sym("u"), ca.SX.sym("z"),
                             ca.SX.sym("Ti"))
         h = Ti * self.T / (n_i * M)
-        steps = rk4_steps(augmented(p, mode), D * xk, u * self.rate_scale, h, M)
+        steps = rk4_steps(_augmented(p, mode), D * xk, u * self.rate_scale, h, M)
         g, lb, ub = [xn - steps[-1] / D], [np.zeros(NX)], [np.zeros(NX)]
         weighted = [] if st.objective == "shortest" else [n for n in LOADS if st.weights.get(n, 0) > 0]
         for x in steps[:-1] + [D * xn]:

@@ -151,7 +151,6 @@ class Layout:
     capped: tuple
     counts: tuple         # intervals of each segment
     boundaries: tuple     # ``boundaries()``
-    riding_at_T: tuple    # per scenario
 
 
 @dataclass(frozen=True)
@@ -260,7 +259,6 @@ class RobustPhasedStart(SharedCommand):
     iterations: int
     solve_seconds: float
     build_seconds: float
-    passes: int            # solves until the segments held
     w: np.ndarray = field(repr=False)
 
     @property
@@ -455,7 +453,7 @@ class RobustPhasedTranscription:
         U = np.clip(np.diff(cmd) / np.diff(t), -r, r) / self.rate_scale
         return np.concatenate(xs + [U, durations / T, taus, [z]])
 
-    def solve(self, x0, build_seconds: float = 0.0, passes: int = 1) -> RobustPhasedStart:
+    def solve(self, x0, build_seconds: float = 0.0) -> RobustPhasedStart:
         lbx, ubx = self.bounds_x()
         sol, stats, seconds = ipopt(self.solver, x0=np.clip(x0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=self.lbg,
                                     ubg=self.ubg, p=0.0)
@@ -478,11 +476,11 @@ class RobustPhasedTranscription:
                                         X=w[k * self.nX:(k + 1) * self.nX].reshape(self.n_nodes, NX) * self.D[k],
                                         rate=rate))
         layout = Layout(N=self.st.N, M=self.st.M, n_post=self.n_post, weighted=self.weighted, capped=self.capped,
-                        counts=self.counts, boundaries=self.bounds, riding_at_T=self.riding)
+                        counts=self.counts, boundaries=self.bounds)
         return RobustPhasedStart(starts=tuple(starts), weights=tuple(self.weights), structure=layout,
                                  objective=float(w[-1]), status=stats["return_status"],
                                  iterations=int(stats["iter_count"]), solve_seconds=seconds,
-                                 build_seconds=build_seconds, passes=passes, w=w)
+                                 build_seconds=build_seconds, w=w)
 
 
 def _guard_of(event: str, riding: bool, n_lead: int) -> int:
@@ -513,7 +511,7 @@ def solve_robust_phased(ps, weights, st, T, law: TorqueProfile, trs: list) -> Ro
     bounds, _ = boundaries(ps, trs, law, T)
     for n in range(1, STRUCTURE_PASSES + 1):
         tx = RobustPhasedTranscription(ps, weights, st, T, bounds)
-        sol = tx.solve(tx.guess(law, trs), time.perf_counter() - t0, n)
+        sol = tx.solve(tx.guess(law, trs), time.perf_counter() - t0)
         law = sol.profile()
         trs = sol.verify()
         new, riding = boundaries(ps, trs, law, T)
