@@ -5,10 +5,13 @@ and ``softstart run`` includes it.
 Every overload is from a verified re-simulation over [0, end of the law +
 settle window]. ``time_to_cap_s`` is found by a root search on the law's T:
 a geometric scan from ``T_SCAN_MIN`` to ``T_SCAN_MAX`` for the first T whose
-rope and boom overloads are both at or under the caps, then bisection to
-``T_RTOL``; for the optimal start, the shortest start under the caps itself;
-for the breakpoint table, bisection below that shortest start (``TABLE_RTOL``).
-A start time whose simulation fails counts as over the caps and is noted. A law
+rope and boom overloads are both at or under the caps, then the bracket shrunk
+to ``T_RTOL`` by probes aimed past the interpolated root (``_shrink``: two
+probes where bisection takes six); for the optimal start, the shortest start
+under the caps itself; for the breakpoint table, the same search bracketed
+below that shortest start (``TABLE_RTOL``), and none below it where the caps
+are the problem's own (no min-max start exists there). A start time whose
+simulation fails counts as over the caps and is noted. A law
 that fails at the comparison's T is a row with its error, not a failure of the
 comparison. With the model options (a slack or unilateral rope, static
 friction) every law plays through the switching simulator, the optimised laws
@@ -30,6 +33,7 @@ from .drives import LAWS, TorqueProfile, make_law
 from .drives.amplifier import holding_share
 from .errors import Failure
 from .modes import modes
+from .parallel import Jobs
 from .plots import OVERLAYS, TIME_HISTORIES, new_figure, save
 from .reports import csv_text
 from .results import Results, header
@@ -55,6 +59,38 @@ def _within(tr: Trajectory, caps: dict) -> bool:
     return all(tr.overload(n) <= cap for n, cap in caps.items())
 
 
+def _excess(tr: Trajectory, caps: dict) -> float:
+    """The worst of rope and boom overload over its cap, minus 1: at or below 0 within the caps."""
+    return max(tr.overload(n) / cap for n, cap in caps.items()) - 1.0
+
+
+def _shrink(excess, lo: float, g_lo: float, hi: float, g_hi: float, rtol: float, interpolate: bool = True) -> float:
+    """Shrink the bracket [lo, hi] of start times [s] (``excess`` > 0 at lo, <= 0 at hi) below ``rtol * hi``;
+    returns hi, where the law meets the caps.
+
+    Each probe aims just past the root interpolated linearly between the ends' excesses, on the side opposite the
+    end moved last, so that two good probes close the bracket (bisection needs log2(width / rtol)); a probe that
+    lands on the other side than aimed, or an end whose excess is unknown (a failed simulation), is followed by a
+    bisection step, so the bracket never shrinks slower than every other bisection. ``interpolate=False``:
+    bisection alone (for an excess that jumps with T)."""
+    aim, interpolating = 1, interpolate
+    while hi - lo > rtol * hi:
+        w = hi - lo
+        T = 0.5 * (lo + hi)
+        if interpolating and math.isfinite(g_lo):
+            root = hi - g_hi * w / (g_hi - g_lo)
+            T = min(max(root + aim * 0.4 * rtol * hi, lo + 0.02 * w), hi - 0.02 * w)
+        g = excess(T)
+        moved = 1 if g <= 0 else -1
+        if moved > 0:
+            hi, g_hi = T, g
+        else:
+            lo, g_lo = T, g
+        interpolating = interpolate and not (interpolating and moved != aim)
+        aim = -moved
+    return hi
+
+
 def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list) -> float | None:
     """Shortest T [s] at which law ``name`` keeps rope and boom at or under ``caps``; None past T_SCAN_MAX.
 
@@ -73,52 +109,57 @@ def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list) -> f
             return shortest.T
         return _table_time_to_cap(problem, shortest, caps, notes)
 
-    def ok(T):
+    def excess(T):
         try:
-            return _within(play(problem, make_law(problem, name, T, options), T), caps)
+            return _excess(play(problem, make_law(problem, name, T, options), T), caps)
         except IntegrationFailed as e:
             notes.append((name, T, f"the simulation failed ({e})"))
-            return False
+            return math.inf
 
-    lo, T = None, T_SCAN_MIN
+    lo, g_lo, T = None, math.inf, T_SCAN_MIN
     while T <= T_SCAN_MAX * (1 + 1e-9):
-        if ok(T):
+        g = excess(T)
+        if g <= 0:
             break
-        lo, T = T, T * T_SCAN_FACTOR
+        lo, g_lo, T = T, g, T * T_SCAN_FACTOR
     else:
         return None
-    hi = T
-    if lo is None:
-        return hi
-    while hi - lo > T_RTOL * hi:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
-    return hi
+    return T if lo is None else _shrink(excess, lo, g_lo, T, g, T_RTOL)
 
 
 def _table_time_to_cap(problem, shortest, caps: dict, notes: list) -> float | None:
-    """Bisection for the breakpoint table (the law as the registry makes it: the table of the optimal start
-    of each T), bracketed from the shortest optimal start, which a table cannot miss by much."""
-    def ok(T):
+    """The root search for the breakpoint table (the law as the registry makes it: the table of the min-max
+    optimal start of each T), bracketed from the shortest optimal start, which a table cannot miss by much.
+
+    Where the problem's own caps are the ones searched for, no min-max start, so no table, exists below the
+    shortest start: the search does not look there. The table's excess jumps with T (its knots and its window
+    after T move), so the bracket is bisected, not interpolated."""
+    mm = minmax(problem)
+
+    def excess(T):
         try:
-            return _within(play(problem, make_law(problem, "breakpoints", T), T), caps)
-        except Failure as e:
+            return _excess(play(problem, table_law(mm, verified_start(mm, T)), T), caps)
+        except (ocp.StartInfeasible, ocp.SolverFailed, IntegrationFailed, Failure) as e:
             notes.append(("breakpoints", T, f"no table ({e})"))
-            return False
+            return math.inf
 
     lo, hi = TABLE_BRACKET * shortest.T, shortest.T
-    while not ok(hi):
-        lo, hi = hi, hi / TABLE_BRACKET
+    g_lo, g_hi = math.inf, excess(hi)
+    if g_hi <= 0:
+        if all(n in problem.start.caps for n in caps):
+            return hi
+        g_lo = excess(lo)
+        while g_lo <= 0:
+            if lo < T_SCAN_MIN:
+                return lo
+            lo, hi, g_hi = TABLE_BRACKET * lo, lo, g_lo
+            g_lo = excess(lo)
+    while g_hi > 0:
+        lo, g_lo, hi = hi, g_hi, hi / TABLE_BRACKET
         if hi > T_SCAN_MAX:
             return None
-    while ok(lo):
-        if lo < T_SCAN_MIN:
-            return lo
-        lo, hi = TABLE_BRACKET * lo, lo
-    while hi - lo > TABLE_RTOL * hi:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
-    return hi
+        g_hi = excess(hi)
+    return _shrink(excess, lo, g_lo, hi, g_hi, TABLE_RTOL, interpolate=False)
 
 
 def rope_bound(p, T: float) -> float:
@@ -280,17 +321,37 @@ class Comparison(Results):
         return block
 
 
-def compare(problem, T: float | None = None, optimal=None, table=None) -> Comparison:
+def _search(problem, name: str, options: dict, caps: dict) -> tuple:
+    """(time to cap [s] or None, notes) of law ``name``: one task of ``searches``."""
+    notes: list = []
+    return time_to_cap(problem, name, options, caps, notes), notes
+
+
+def searches(problem, jobs) -> dict:
+    """{law: handle of (time to cap [s] or None, notes)}: every law's search for its time to the caps, started in
+    ``jobs`` (``parallel.Jobs``), the optimiser's laws first (the longest). None where the caps lie below the rope's
+    lower bound for the longest start searched: no time to the caps exists."""
+    caps = caps_of(problem)
+    if caps.get("rope_tension_N", math.inf) < rope_bound(problem.params, T_SCAN_MAX):
+        return {}
+    order = sorted(problem.laws, key=lambda name: not LAWS[name].optimised)
+    return {name: jobs.submit(_search, problem, name, problem.laws[name], caps) for name in order}
+
+
+def compare(problem, T: float | None = None, optimal=None, table=None, searching: dict | None = None) -> Comparison:
     """Every law of ``problem.laws`` at T [s] (default ``start.T_s``).
 
     ``optimal``: a verified start of T to reuse as the ``optimal`` row; ``table``: its verified breakpoint table
     (a ``VerifiedStart`` of ``start.breakpoints`` knots) to reuse as the ``breakpoints`` law, so that ``run``
-    solves neither twice. With caps below the rope's lower bound for the longest start searched, no time to
-    the caps is searched: none exists (``comparison.md`` says so).
+    solves neither twice; ``searching``: the laws' searches for the time to cap already started (``searches``),
+    else they run in worker processes here. With caps below the rope's lower bound for the longest start
+    searched, no time to the caps is searched: none exists (``comparison.md`` says so).
     """
+    if searching is None:
+        with Jobs() as jobs:
+            return compare(problem, T, optimal, table, searches(problem, jobs))
     T = problem.start.T if T is None else T
     caps = caps_of(problem)
-    reachable = caps.get("rope_tension_N", math.inf) >= rope_bound(problem.params, T_SCAN_MAX)
     results, notes = [], []
     once = {}  # the min-max optimal start of T, solved once for both optimised laws
 
@@ -315,9 +376,10 @@ def compare(problem, T: float | None = None, optimal=None, table=None) -> Compar
                 tr = play(problem, law, T)
         except (Failure, IntegrationFailed) as e:  # one law's failure is its row, not the comparison's
             error = f"law {name} at T = {T:.4g} s: {e}"
+        ttc, law_notes = searching[name].get() if name in searching else (None, [])
+        notes += law_notes
         results.append(LawResult(name, law.describe() if law is not None else LAWS[name].description, T,
-                                 end_time(law, T) if law is not None else T, tr,
-                                 time_to_cap(problem, name, options, caps, notes) if reachable else None, error))
+                                 end_time(law, T) if law is not None else T, tr, ttc, error))
     return Comparison(problem, T, caps, tuple(results), tuple(notes))
 
 

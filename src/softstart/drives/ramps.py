@@ -60,19 +60,23 @@ class ExponentialLag(DriveLaw):
     """Torque limit M_end + (M_0 - M_end)*exp(-t/tau): a first-order lag of the setpoint [N*m, s]."""
 
     name = "exponential"
+    n_u = 4  # [M_0, M_end, tau, -over or 0]: inputs, so that one integrator serves every lag
 
     def __init__(self, start_Nm: float, end_Nm: float, tau_s: float, over_Nm: float | None = None):
         self.start, self.end, self.tau = float(start_Nm), float(end_Nm), float(tau_s)
         self.over = over_Nm  # None: absolute; else the torques are increments over r*S_k0 minus this
 
     def torque(self, p, t, q, u, ops=CASADI):
-        limit = self.end + (self.start - self.end) * ops.exp(-t / self.tau)
+        limit = u[1] + (u[0] - u[1]) * ops.exp(-t / u[2])
         if self.over is not None:
-            limit = limit + p.r * p.S_initial - self.over
+            limit = limit + p.r * p.S_initial + u[3]
         return ops.fmin(limit, p.motor_drum_torque(q[3]))
 
+    def segments(self):
+        return [(0.0, [self.start, self.end, self.tau, 0.0 if self.over is None else -float(self.over)])]
+
     def cache_key(self) -> tuple:
-        return super().cache_key() + (self.start, self.end, self.tau, self.over)
+        return super().cache_key() + (self.over is not None,)
 
     def increment_of(self, p):
         return self if self.over is not None else ExponentialLag(self.start, self.end, self.tau, p.r * p.S_initial)

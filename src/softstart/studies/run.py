@@ -15,11 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..comparison import amplifier_settings, compare
+from ..comparison import amplifier_settings, compare, searches
 from ..drives import TorqueProfile
 from ..errors import Failure
 from ..exports import TABLE_POINTS, structured_text
 from ..model import LOADS
+from ..parallel import Jobs
 from ..plots import overlay_figures, save
 from ..reports import SHORT, breakpoints_csv, comparison, csv_text, timeseries_csv
 from ..results import KEEP, Results, header
@@ -178,21 +179,23 @@ def run(problem) -> RunResult:
         return run_slack(problem)
     base = simulate_law(problem, "abrupt")
     opt = optimise(problem)
-    table = side(f"the {problem.start.breakpoints}-point breakpoint table", lambda: breakpoint_table(problem, opt))
-    tables = {k: side(f"export profile_table_{k}.csv", lambda k=k: breakpoint_table(problem, opt, k))
-              for k in TABLE_POINTS}
-    t11 = tables[TABLE_POINTS[0]]
-    if isinstance(t11, SideFailed):
-        st_table = SideFailed(f"export profile_table.st: it rounds the {TABLE_POINTS[0]}-point table, which failed")
-    else:
-        knots = list(t11.solution.knots)
-        rounded = TorqueProfile(np.rint(1e3 * t11.solution.t[knots]) / 1e3, np.rint(t11.solution.torque[knots]),
-                                rate_after_Nm_s=problem.start.torque_rate_max)
-        st_table = side("export profile_table.st", lambda: _played_st(problem, rounded, opt.T))
-    return RunResult(problem, base, opt, table, side("the valve ramp", lambda: valve_ramp(problem, opt.T)),
-                     compare(problem, opt.T, optimal=opt, table=_reusable(problem, table)),
-                     tables, st_table,
-                     side("the amplifier settings", lambda: amplifier_settings(problem, opt.T)))
+    with Jobs() as jobs:  # the searches in worker processes, the tables here
+        searching = searches(problem, jobs)
+        amplifier = jobs.submit(amplifier_settings, problem, opt.T)
+        table = side(f"the {problem.start.breakpoints}-point breakpoint table", lambda: breakpoint_table(problem, opt))
+        tables = {k: side(f"export profile_table_{k}.csv", lambda k=k: breakpoint_table(problem, opt, k))
+                  for k in TABLE_POINTS}
+        t11 = tables[TABLE_POINTS[0]]
+        if isinstance(t11, SideFailed):
+            st_table = SideFailed(f"export profile_table.st: it rounds the {TABLE_POINTS[0]}-point table, which failed")
+        else:
+            knots = list(t11.solution.knots)
+            rounded = TorqueProfile(np.rint(1e3 * t11.solution.t[knots]) / 1e3, np.rint(t11.solution.torque[knots]),
+                                    rate_after_Nm_s=problem.start.torque_rate_max)
+            st_table = side("export profile_table.st", lambda: _played_st(problem, rounded, opt.T))
+        return RunResult(problem, base, opt, table, side("the valve ramp", lambda: valve_ramp(problem, opt.T)),
+                         compare(problem, opt.T, optimal=opt, table=_reusable(problem, table), searching=searching),
+                         tables, st_table, side("the amplifier settings", amplifier.get))
 
 
 def tables_of(problem, opt: VerifiedPhasedStart) -> dict:
