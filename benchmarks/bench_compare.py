@@ -12,9 +12,9 @@ import time
 from pathlib import Path
 
 import softstart
+from softstart import comparison as cmp
 from softstart.ocp.transcription import clear_cache
 from softstart.simulation import clear_cache as clear_simulators
-from softstart import comparison as cmp
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -19,9 +19,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import softstart
-from softstart.simulation import Batch
-from softstart.simulation import LOADS, clear_cache
-from softstart.starts import MAP_RTOL, batch_settings as settings
+from softstart.simulation import LOADS, Batch, clear_cache
+from softstart.starts import MAP_RTOL
+from softstart.starts import batch_settings as settings
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_simulation import scipy_model  # noqa: E402  the same equations in plain numpy

@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 
 import softstart
+from softstart.ocp.transcription import cached_transcription
+from softstart.ocp.transcription import clear_cache as clear_nlps
 from softstart.simulation import Batch
-from softstart.ocp.transcription import cached_transcription, clear_cache as clear_nlps
 from softstart.simulation import clear_cache as clear_sims
 from softstart.starts import batch_settings as settings
 from softstart.studies.robust import robust

@@ -1,15 +1,22 @@
-"""``softstart run`` stage by stage, on problems/paper.yaml and problems/paper_shortest.yaml, in one process.
+"""``softstart run`` on problems/paper.yaml and problems/paper_shortest.yaml: the whole job, with its worker processes
+against every part in this process, and stage by stage.
 
-The stages are those of ``studies.run.run`` and ``RunResult.write``, called in the same order with the same
-arguments: baseline, optimal start, breakpoint table, the 11- and 32-point export tables, the rounded .st table
-played back, the valve ramp, the comparison of laws (with its times to the caps), the amplifier card's search,
-and writing the folder. Each stage's share of the whole is printed beside it, and beside the whole the time of
-``run`` itself, first in the process (so with the integrators and NLPs built; the stages reuse them).
+For each problem, in one process:
+
+- ``run() + write`` with the default worker processes (``softstart.parallel``) and with ``SOFTSTART_WORKERS=1``
+  (every part here, one after the other), each the best of ``REPEATS``, and their ratio;
+- the stages of the one-process run, timed alone in the order ``run`` calls them: baseline, optimal start,
+  breakpoint table, the 11- and 32-point export tables, the rounded .st table played, the valve ramp, the laws at T,
+  the searches for the time to cap (the optimiser's laws and the classic ones), the amplifier search, writing.
+
+Then ``softstart run`` as a user types it, in a fresh interpreter (import, building, solving, writing).
 Usage: python benchmarks/bench_run.py
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -18,17 +25,34 @@ from pathlib import Path
 import numpy as np
 
 import softstart
-from softstart.comparison import amplifier_settings, compare
-from softstart.drives import TorqueProfile
+from softstart import comparison
+from softstart.drives import LAWS, TorqueProfile
 from softstart.exports import TABLE_POINTS
+from softstart.parallel import workers
 from softstart.starts import breakpoint_table, optimise, simulate_law, valve_ramp
 from softstart.studies.run import RunResult, _played_st, _reusable, run
 
 ROOT = Path(__file__).resolve().parents[1]
+REPEATS = 2
 
 
-def stages(problem) -> tuple[dict, RunResult]:
-    """{stage: seconds} of one run, and its result."""
+def whole(problem, n: int) -> float:
+    """Seconds of ``run(problem)`` and its writing with ``n`` workers (1: all in this process), best of REPEATS."""
+    os.environ["SOFTSTART_WORKERS"] = str(n)
+    best = np.inf
+    try:
+        for _ in range(REPEATS):
+            t0 = time.perf_counter()
+            with tempfile.TemporaryDirectory() as tmp:
+                run(problem).write(Path(tmp) / "out")
+            best = min(best, time.perf_counter() - t0)
+    finally:
+        os.environ.pop("SOFTSTART_WORKERS")
+    return best
+
+
+def stages(problem) -> dict:
+    """{stage: seconds} of one run with every part in this process, one after the other."""
     out = {}
 
     def timed(name, fn):
@@ -36,6 +60,7 @@ def stages(problem) -> tuple[dict, RunResult]:
         value = fn()
         out[name] = time.perf_counter() - t0
         return value
+    caps = comparison.caps_of(problem)
     base = timed("baseline", lambda: simulate_law(problem, "abrupt"))
     opt = timed("optimal start", lambda: optimise(problem))
     table = timed("breakpoint table", lambda: breakpoint_table(problem, opt))
@@ -46,27 +71,41 @@ def stages(problem) -> tuple[dict, RunResult]:
                             rate_after_Nm_s=problem.start.torque_rate_max)
     st_table = timed(".st table played", lambda: _played_st(problem, rounded, opt.T))
     ramp = timed("valve ramp", lambda: valve_ramp(problem, opt.T))
-    laws = timed("comparison of laws", lambda: compare(problem, opt.T, optimal=opt, table=_reusable(problem, table)))
-    amp = timed("amplifier search", lambda: amplifier_settings(problem, opt.T))
+    for label, optimised in (("time to cap, optimised", True), ("time to cap, classic", False)):
+        names = [n for n in problem.laws if LAWS[n].optimised == optimised]
+        timed(label, lambda names=names: [comparison.time_to_cap(problem, n, problem.laws[n], caps, [])
+                                          for n in names])
+    os.environ["SOFTSTART_WORKERS"] = "1"
+    try:  # the laws at T; their searches again (the stage above timed them)
+        laws = comparison.compare(problem, opt.T, optimal=opt, table=_reusable(problem, table))
+    finally:
+        os.environ.pop("SOFTSTART_WORKERS")
+    amp = timed("amplifier search", lambda: comparison.amplifier_settings(problem, opt.T))
     result = RunResult(problem, base, opt, table, ramp, laws, tables, st_table, amp)
     with tempfile.TemporaryDirectory() as tmp:
         timed("writing", lambda: result.write(Path(tmp) / "out"))
-    return out, result
+    return out
 
 
 def main() -> int:
+    n = workers()
+    print(f"workers: {n} (the cores this process may use, at most {softstart.parallel.MAX_WORKERS})")
     for name in ("paper", "paper_shortest"):
         problem = softstart.Problem.from_yaml(ROOT / "problems" / f"{name}.yaml")
-        t0 = time.perf_counter()
-        with tempfile.TemporaryDirectory() as tmp:
-            run(problem).write(Path(tmp) / "out")
-        whole = time.perf_counter() - t0
-        parts, _ = stages(problem)  # the second time in this process: integrators and NLPs reused
+        whole(problem, 1)  # the first in this process builds the integrators and NLPs
+        serial, parallel = whole(problem, 1), whole(problem, n)
+        print(f"softstart run problems/{name}.yaml, run() + write: {parallel:.2f} s with {n} workers, {serial:.2f} s "
+              f"in one process: {serial / parallel:.2f}x")
+        parts = stages(problem)
         total = sum(parts.values())
-        print(f"softstart run problems/{name}.yaml: {whole:.2f} s as run() + write (first in this process), "
-              f"{total:.2f} s stage by stage (again)")
+        print(f"  stages in one process ({total:.2f} s in all):")
         for stage, s in parts.items():
-            print(f"  {stage:24s} {s:7.2f} s  {100 * s / total:5.1f} %")
+            print(f"    {stage:26s} {s:7.2f} s  {100 * s / total:5.1f} %")
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "softstart.cli", "run", str(ROOT / "problems" / f"{name}.yaml"),
+                            "--out", str(Path(tmp) / "out")], check=True, capture_output=True)
+            print(f"  softstart run in a fresh interpreter: {time.perf_counter() - t0:.2f} s")
     return 0
 
 

@@ -16,8 +16,7 @@ from pathlib import Path
 
 import softstart
 from softstart.drives import make_law
-from softstart.simulation import verify_settings
-from softstart.simulation import LOADS, Simulator
+from softstart.simulation import LOADS, Simulator, verify_settings
 from softstart.studies.sweep import load_sweep, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]

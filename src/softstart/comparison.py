@@ -37,7 +37,7 @@ from .parallel import Jobs
 from .plots import OVERLAYS, TIME_HISTORIES, new_figure, save
 from .reports import csv_text
 from .results import Results, header
-from .simulation import IntegrationFailed, Trajectory
+from .simulation import IntegrationFailed, Trajectory, simulate, verify_settings
 from .starts import end_time, minmax, optimise, play, table_law, verified_start
 
 COLUMNS = ("law", "start_time_s", "rope_overload", "boom_overload", "torque_overload", "settle_time_s",
@@ -45,6 +45,8 @@ COLUMNS = ("law", "start_time_s", "rope_overload", "boom_overload", "torque_over
 HC1_CAP = 1.15        # default cap on rope and boom: EN 13001-2's HC1 phi_2 near v_ss (controller-notes.md)
 T_SCAN_MIN, T_SCAN_MAX, T_SCAN_FACTOR = 0.1, 30.0, 1.25
 T_RTOL = 0.005        # bisection stops at 0.5 % of T
+EARLY_WINDOW_S, EARLY_MARGIN = 0.5, 1e-6  # a scan probe plays to 0.5 s past its law's end first: a sampled peak
+#                                        1e-6 over a cap there fails it without the rest of the settle window
 TABLE_BRACKET, TABLE_RTOL = 0.9, 0.02  # a breakpoint table costs a solve or more a try: a tight bracket, 2 %
 CAPPED = ("rope_tension_N", "boom_force_N")
 LEVEL_STEPS, RAMP_STEPS = 12, 8   # the amplifier card's search grid, refined once around the best
@@ -109,9 +111,14 @@ def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list) -> f
             return shortest.T
         return _table_time_to_cap(problem, shortest, caps, notes)
 
+    early = replace(problem.start, settle_window=min(EARLY_WINDOW_S, problem.start.settle_window))
+
     def excess(T):
-        try:
-            return _excess(play(problem, make_law(problem, name, T, options), T), caps)
+        law = make_law(problem, name, T, options)
+        try:  # over a cap within the early window already: over it, whatever follows (a lower bound of the excess)
+            tr = simulate(problem.params, law, verify_settings(early, end_time(law, T)))
+            g = max(float(np.max(tr[n])) / problem.params.steady[n] / cap for n, cap in caps.items()) - 1.0
+            return g if g > EARLY_MARGIN else _excess(play(problem, law, T), caps)
         except IntegrationFailed as e:
             notes.append((name, T, f"the simulation failed ({e})"))
             return math.inf
@@ -285,7 +292,7 @@ class Comparison(Results):
         out = {}
         for name in OVERLAYS:
             _, title, ylabel, scale = TIME_HISTORIES[name]
-            fig, ax = new_figure((7.5, 3.8))
+            fig, ax = new_figure((7.5, 3.8), "tight")
             t_max = 0.0
             for i, law in enumerate(self.laws):
                 tr = law.trajectory
@@ -300,7 +307,6 @@ class Comparison(Results):
                    xlim=(0, t_max))
             ax.grid(alpha=0.3)
             ax.legend(loc="upper right", fontsize=6, ncol=2)
-            fig.tight_layout()
             out[f"laws_{name}.png"] = fig
         return out
 

@@ -101,6 +101,16 @@ def job():
 
 
 @contextlib.contextmanager
+def holding():
+    """Hold an interrupt over the block (the handler only records it): the next ``check()`` or ``since`` raises it."""
+    held, _held[0] = _held[0], True
+    try:
+        yield
+    finally:
+        _held[0] = held
+
+
+@contextlib.contextmanager
 def deferred():
     """Hold an interrupt over the block (the handler only records it); raise it at the block's end."""
     held, _held[0] = _held[0], True

@@ -1,5 +1,6 @@
 """The independent parts of a job in forked worker processes: the comparison's searches for the time to cap and
-the amplifier card's search, beside the main process's breakpoint tables.
+the amplifier card's search, beside the main process's breakpoint tables (``Jobs``); a results folder's figures
+(``each``).
 
 Processes, not threads: CasADi releases the GIL inside its calls, also while it builds expressions, and its
 expression graphs are not thread-safe. A forked worker starts with a copy of everything built so far (models,
@@ -19,6 +20,9 @@ import multiprocessing as mp
 import os
 import pickle
 import signal
+import time
+
+from . import interrupts
 
 MAX_WORKERS = 4
 
@@ -88,7 +92,14 @@ class Jobs:
 
     def __enter__(self) -> "Jobs":
         if self.n > 1:
-            self._pool = mp.get_context("fork").Pool(self.n, initializer=_child)
+            began = time.monotonic()
+            with interrupts.holding():  # an interrupt while the workers are forked: after, so that they are stopped
+                self._pool = mp.get_context("fork").Pool(self.n, initializer=_child)
+            try:
+                interrupts.since(began)
+            except interrupts.Interrupted:
+                self.__exit__()
+                raise
         return self
 
     def submit(self, fn, *args):
@@ -97,5 +108,30 @@ class Jobs:
 
     def __exit__(self, *exc) -> None:
         if self._pool is not None:
-            self._pool.terminate()
-            self._pool.join()
+            with interrupts.holding():  # the workers stop, whatever comes meanwhile
+                self._pool.terminate()
+                self._pool.join()
+            self._pool = None
+
+
+_FORKED: list = []
+
+
+def _forked(i: int):
+    return _FORKED[i]()
+
+
+def each(thunks: list) -> list:
+    """``[thunk() for thunk in thunks]``, in workers forked here: a thunk need not pickle (the workers inherit it),
+    its result must."""
+    global _FORKED
+    n = min(workers(), len(thunks))
+    if n <= 1:
+        return [thunk() for thunk in thunks]
+    _FORKED = list(thunks)
+    try:
+        with Jobs(n) as jobs:  # forked now: the workers inherit the thunks
+            handles = [jobs.submit(_forked, i) for i in range(len(thunks))]
+            return [h.get() for h in handles]
+    finally:
+        _FORKED = []

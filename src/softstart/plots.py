@@ -2,14 +2,19 @@
 
 Figures are built as ``matplotlib.figure.Figure`` objects, without pyplot, so
 that importing softstart sets no backend; ``save`` writes one without a time
-stamp.
+stamp. The figures of ``run`` lay themselves out when drawn (the "tight" layout
+engine), so that inside ``deferred()`` (a results folder being written) all
+the drawing happens at the end, in worker processes (``parallel.each``).
 """
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
 
 from matplotlib.figure import Figure
+
+from . import parallel
 
 # output name -> (paper figure, title, axis label, display scale)
 TIME_HISTORIES = {
@@ -33,9 +38,9 @@ def _mark_steady(ax, value, scale):
     ax.axhline(value * scale, color="k", ls="--", lw=0.9, label=f"exact steady {value * scale:.4g}")
 
 
-def new_figure(figsize):
-    """A Figure with one axis."""
-    fig = Figure(figsize=figsize)
+def new_figure(figsize, layout: str | None = None):
+    """A Figure with one axis; ``layout="tight"``: laid out when drawn."""
+    fig = Figure(figsize=figsize, layout=layout)
     return fig, fig.add_subplot()
 
 
@@ -43,22 +48,45 @@ def _finish(fig, ax, fname: str, figures: dict, fontsize: int = 8) -> None:
     """Grid, legend, layout; record the figure under its file name."""
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=fontsize)
-    fig.tight_layout()
     figures[fname] = fig
 
 
+_PENDING: list | None = None  # (Figure, path) that ``save`` recorded inside ``deferred()``
+
+
+def _write(fig: Figure, path: Path) -> None:
+    fig.savefig(path, dpi=DPI, metadata={"Software": None})
+
+
 def save(figures: dict, out: Path) -> list[str]:
-    """Write {file name: Figure} as PNGs without a time stamp; return the file names."""
+    """Write {file name: Figure} as PNGs without a time stamp (inside ``deferred()``: when it ends); return the
+    file names."""
     for fname, fig in figures.items():
-        fig.savefig(out / fname, dpi=DPI, metadata={"Software": None})
+        if _PENDING is None:
+            _write(fig, out / fname)
+        else:
+            _PENDING.append((fig, out / fname))
     return list(figures)
+
+
+@contextmanager
+def deferred():
+    """Inside it ``save`` only records its figures; when it ends they are drawn and written, in worker processes."""
+    global _PENDING
+    outer, _PENDING = _PENDING, []
+    try:
+        yield
+        pending = _PENDING
+    finally:
+        _PENDING = outer
+    parallel.each([lambda fig=fig, path=path: _write(fig, path) for fig, path in pending])
 
 
 def paper_figures(tr, caption: str = "abrupt start") -> dict:
     """{file name: Figure} of fig05...fig12 for one trajectory."""
     names = {}
     for name, (num, title, ylabel, scale) in TIME_HISTORIES.items():
-        fig, ax = new_figure((7, 3.6))
+        fig, ax = new_figure((7, 3.6), "tight")
         ax.plot(tr.t, tr[name] * scale, lw=0.9, label=caption)
         ss = tr.steady[name]
         _mark_steady(ax, ss, scale)
@@ -67,7 +95,7 @@ def paper_figures(tr, caption: str = "abrupt start") -> dict:
         ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title} (cf. paper Fig. {num})")
         _finish(fig, ax, f"fig{num:02d}_{name}.png", names)
     for num, (xn, yn, title, xl, yl) in PHASE_PORTRAITS.items():
-        fig, ax = new_figure((5.2, 4.4))
+        fig, ax = new_figure((5.2, 4.4), "tight")
         ax.plot(tr[xn], tr[yn], lw=0.6)
         ax.plot([tr.steady[xn]], [tr.steady[yn]], "k+", ms=12, mew=2, label="exact steady state")
         ax.plot([tr[xn][0]], [tr[yn][0]], "o", color="C2", ms=5, label="t = 0")
@@ -86,7 +114,7 @@ def overlay_figures(trajectories: dict, T: float, lower_bound: dict, gap: dict,
     t_max = window or first.t[-1]
     for name in OVERLAYS:
         num, title, ylabel, scale = TIME_HISTORIES[name]
-        fig, ax = new_figure((7.5, 3.8))
+        fig, ax = new_figure((7.5, 3.8), "tight")
         for i, (label, tr) in enumerate(trajectories.items()):
             keep = tr.t <= t_max
             ol = tr.overload(name)

@@ -13,6 +13,7 @@ from pathlib import Path
 from ._version import __version__
 from .atomic import atomic_dir
 from .modes import modes
+from .plots import deferred
 from .reports import problem_block, to_json
 
 #: subfolders of a results folder that other commands write, kept when run or simulate rewrite it
@@ -43,6 +44,7 @@ class Results:
         """Atomically: the result's files and its summary file."""
         summary = self.file_summary()  # every CasADi evaluation first: it would catch a Ctrl-C while writing
         with atomic_dir(Path(folder), keep=self.keep) as tmp:
-            self.write_files(tmp, summary)
+            with deferred():  # the figures drawn at the end, in worker processes
+                self.write_files(tmp, summary)
             write_json(tmp / self.summary_file, summary)
         return Path(folder)

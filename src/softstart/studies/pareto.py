@@ -101,7 +101,7 @@ class ParetoResult(Results):
     def plot(self, ax=None) -> list:
         """Overload against T: rope and boom, the lower bound, the valve ramp, phi_2 of HC1 to HC4."""
         if ax is None:
-            fig, ax = new_figure((7.5, 4.4))
+            fig, ax = new_figure((7.5, 4.4), "tight")
         else:
             fig = ax.figure
         tab = self.table()
@@ -119,7 +119,8 @@ class ParetoResult(Results):
                title="Pareto front: overload against start time")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper center", fontsize=7)
-        fig.tight_layout()
+        if fig.get_layout_engine() is None:  # the caller's figure
+            fig.tight_layout()
         return [fig]
 
     def file_summary(self) -> dict:
