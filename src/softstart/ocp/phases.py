@@ -41,6 +41,10 @@ from .transcription import CAP_MARGIN, IPOPT_OPTIONS, NX, REG, rk4_steps, scales
 MODE = {"take_up": ("slack", "stuck"), "tensioning": ("taut", "stuck"), "acceleration": ("taut", "forward")}
 PHASE_SHARE = {"take_up": 0.25, "tensioning": 0.25, "acceleration": 1.0}  # intervals per phase, times N
 MIN_SHARE = 1e-3  # shortest phase, as a share of T
+# tol 1e-7 (1e-8 before issue 16): the slack start of problems/slack_start.yaml converges in 61 iterations instead
+# of 135 with the same objective to 1e-7 (relative), the unilateral start of problems/paper_unilateral.yaml in 36
+# instead of 38 with its objective 5e-6 higher; the verification loop still checks every start
+PHASED_OPTIONS = {"ipopt.tol": 1e-7}
 
 
 def phases_of(p: Parameters) -> tuple:
@@ -210,7 +214,7 @@ class PhasedTranscription:
                                      compile_blocks=compiled)
         self.lbg, self.ubg = np.concatenate([np.asarray(a, float) for a in lbg]), \
             np.concatenate([np.asarray(a, float) for a in ubg])
-        self.solver = ca.nlpsol("softstart_phases", "ipopt", nlp, dict(IPOPT_OPTIONS, **derivs))
+        self.solver = ca.nlpsol("softstart_phases", "ipopt", nlp, dict(IPOPT_OPTIONS, **PHASED_OPTIONS, **derivs))
 
     def _interval(self, ph, n_i):
         """(block function, lower and upper bounds of its outputs) of one interval of phase ``ph``."""

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..drives import DRIVES, DriveLaw
 from ..model import LOADS, REPORTED
+from ..parallel import Jobs, workers
 from ..parameters import Parameters
 from .batch import Batch
 from .switching import HybridSimulator, HybridTrajectory
@@ -59,24 +60,39 @@ def overloads(law: DriveLaw, settings: SimulationSettings, ps: list, threads: in
 
     Points of the paper's model go in mapped batches (``Batch``: one CVODES call per chunk and segment); points
     with model options one at a time through the switching simulator, since each switches at its own instants
-    (a failed point's overloads are NaN, its error a line).
+    (a failed point's overloads are NaN, its error a line). The points are split among worker processes
+    (``parallel.Jobs``); each point's figures do not depend on the split.
     """
     n = len(ps)
     out = {name: np.full(n, np.nan) for name in LOADS}
     errors: list = [None] * n
     tight = [i for i, p in enumerate(ps) if not p.hybrid]
-    if tight:
-        values, errs = Batch(law, settings, threads).overloads([ps[i] for i in tight])
-        for k, i in enumerate(tight):
-            errors[i] = errs[k]
-            for name in LOADS:
-                out[name][i] = values[name][k]
-    for i in (i for i, p in enumerate(ps) if p.hybrid):
+    hybrid = [i for i, p in enumerate(ps) if p.hybrid]
+    parts = [(_tight, part) for part in np.array_split(np.array(tight, dtype=int), workers()) if part.size]
+    parts += [(_hybrid, part) for part in np.array_split(np.array(hybrid, dtype=int), workers()) if part.size]
+    with Jobs() as jobs:  # the points split among worker processes: each point's figures are its own
+        handles = [(part, jobs.submit(fn, law, settings, [ps[i] for i in part], threads)) for fn, part in parts]
+        for part, h in handles:
+            values, errs = h.get()
+            for k, i in enumerate(part):
+                errors[i] = errs[k]
+                for name in LOADS:
+                    out[name][i] = values[name][k]
+    return out, errors
+
+
+def _tight(law: DriveLaw, settings: SimulationSettings, ps: list, threads: int) -> tuple[dict, list]:
+    return Batch(law, settings, threads).overloads(ps)
+
+
+def _hybrid(law: DriveLaw, settings: SimulationSettings, ps: list, threads: int) -> tuple[dict, list]:
+    out, errors = {name: np.full(len(ps), np.nan) for name in LOADS}, [None] * len(ps)
+    for k, p in enumerate(ps):
         try:
-            tr = HybridSimulator(ps[i], law, settings).run()
+            tr = HybridSimulator(p, law, settings).run()
         except IntegrationFailed as e:
-            errors[i] = str(e)
+            errors[k] = str(e)
             continue
         for name in LOADS:
-            out[name][i] = tr.overload(name)
+            out[name][k] = tr.overload(name)
     return out, errors

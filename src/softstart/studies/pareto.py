@@ -3,9 +3,10 @@
 A start time too short for the problem's caps is a row with empty overloads
 (listed in the summary as ``infeasible_start_times_s``), not a failure.
 
-The front is solved from the shortest start time to the longest, each point
-starting Ipopt from its neighbour's solution (one transcription serves every
-T, since T is an NLP parameter). Each point is verified by re-simulation.
+The front is solved in ``STRETCHES`` contiguous stretches of T, side by side in
+worker processes; along a stretch each point starts Ipopt from its neighbour's
+solution (one transcription serves every T, since T is an NLP parameter).
+Each point is verified by re-simulation.
 With the model options (a slack or unilateral rope, static friction) each
 point is the multi-phase start, solved cold (its transcription holds T), and
 the bound is the rope's over that start's acceleration phase.
@@ -23,6 +24,7 @@ from .. import ocp
 from ..console import progress
 from ..errors import Infeasible
 from ..model import LOADS
+from ..parallel import Jobs
 from ..plots import new_figure, save
 from ..reports import csv_text
 from ..results import Results, header
@@ -31,6 +33,7 @@ from ..starts import minmax, optimise, valve_ramp
 
 COLUMNS = ("start_time_s", "rope_overload", "boom_overload", "torque_overload", "rope_lower_bound",
            "rope_gap_percent", "iterations", "seconds")
+STRETCHES = 2  # of the front on the paper's model, each warm-started along itself from a cold first point
 #: hoisting classes' dynamic factor phi_2 = phi_2,min + beta_2*v (EN 13001-2, quoted in controller-notes.md)
 HOISTING_CLASSES = {"HC1": (1.05, 0.17), "HC2": (1.10, 0.34), "HC3": (1.15, 0.51), "HC4": (1.20, 0.68)}
 
@@ -134,17 +137,12 @@ class ParetoResult(Results):
         save({"pareto.png": self.plot()[0]}, tmp)
 
 
-def pareto(problem, T_grid=None) -> ParetoResult:
-    """The min-max start at each T of ``T_grid`` [s] (default: the problem's ``pareto:`` section)."""
-    ps = problem.pareto
-    if T_grid is None:
-        T_grid = np.linspace(ps.T_min, ps.T_max, ps.points)
-    else:
-        T_grid = np.asarray(T_grid, dtype=float)
-        ps = ParetoSettings(T_min=float(T_grid.min()), T_max=float(T_grid.max()), points=int(T_grid.size))
+def _stretch(problem, Ts) -> list:
+    """The ``ParetoPoint`` of each T of ``Ts`` [s] (ascending): each start from its neighbour's solution on the
+    paper's model, the first cold; every point cold with the model options."""
     mm, hybrid = minmax(problem), problem.params.hybrid
     points, warm = [], None
-    for T in progress(np.sort(T_grid), "pareto", "start"):
+    for T in Ts:
         t0 = time.perf_counter()
         ramp = valve_ramp(mm, float(T)).trajectory
         bound = ({"rope_tension_N": ocp.lower_bound_acceleration(problem.params, float(T))["rope_tension_N"]}
@@ -164,4 +162,24 @@ def pareto(problem, T_grid=None) -> ParetoResult:
                                   iterations=v.solution.iterations, seconds=time.perf_counter() - t0,
                                   within_tolerance=v.within_tolerance, profile=v.solution.profile(), **common))
         warm = None if hybrid else v.solution
+    return points
+
+
+def pareto(problem, T_grid=None) -> ParetoResult:
+    """The min-max start at each T of ``T_grid`` [s] (default: the problem's ``pareto:`` section).
+
+    The sorted grid is solved in ``STRETCHES`` contiguous stretches (one a point with the model options, whose
+    points are solved cold), in worker processes (``parallel.Jobs``): the same stretches whatever the number of
+    workers, so the same front."""
+    ps = problem.pareto
+    if T_grid is None:
+        T_grid = np.linspace(ps.T_min, ps.T_max, ps.points)
+    else:
+        T_grid = np.asarray(T_grid, dtype=float)
+        ps = ParetoSettings(T_min=float(T_grid.min()), T_max=float(T_grid.max()), points=int(T_grid.size))
+    Ts = np.sort(T_grid)
+    parts = np.array_split(Ts, Ts.size if problem.params.hybrid else min(STRETCHES, Ts.size))
+    with Jobs() as jobs:
+        handles = [jobs.submit(_stretch, problem, [float(T) for T in part]) for part in parts]
+        points = [pt for h in progress(handles, "pareto", "stretch") for pt in h.get()]
     return ParetoResult(problem, ps, tuple(points))
