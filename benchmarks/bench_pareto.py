@@ -2,8 +2,9 @@
 
 The front is the paper's: 40 min-max starts from 0.5 to 3 s (N = 100, M = 4),
 each verified by re-simulation. softstart builds one transcription (T is an
-NLP parameter; its blocks compiled to C and cached on disk) and starts each
-point from its neighbour's primal and dual solution. The peer solves every
+NLP parameter; its blocks compiled to C and cached on disk) and solves the front
+in two stretches side by side in worker processes, each point starting from its
+neighbour's primal and dual solution (timed also in this process alone). The peer solves every
 point cold as a point solver does: a fresh transcription per point (no
 cache), the default initial guess, Ipopt to tol 1e-8, the same verification.
 Printed: times, the ratio, median iterations, and each front's gap to the
@@ -24,6 +25,7 @@ import numpy as np
 import softstart
 from softstart import ocp
 from softstart.ocp.transcription import clear_cache
+from softstart.parallel import workers
 from softstart.starts import optimise
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,13 +56,20 @@ def main() -> int:
     front = softstart.pareto(problem)
     t_front = time.perf_counter() - t0
     tab = front.table()
+    os.environ["SOFTSTART_WORKERS"] = "1"
+    clear_cache()
+    t0 = time.perf_counter()
+    softstart.pareto(problem)  # the same two stretches, one after the other in this process
+    t_alone = time.perf_counter() - t0
+    os.environ.pop("SOFTSTART_WORKERS")
     t_peer, rows = peer(problem, T_grid)
     warm_max = np.array([max(pt.overload["rope_tension_N"], pt.overload["boom_force_N"]) for pt in front.points])
     print(f"Pareto front of problems/paper.yaml: {ps.points} min-max starts, T = {ps.T_min:g} to {ps.T_max:g} s, "
           f"N = {problem.start.N}, M = {problem.start.M}, each verified by re-simulation; compile cache "
           f"{'empty at start' if '--cold-disk' in sys.argv else 'as found on disk'}")
-    print(f"  softstart front (one transcription, warm starts): {t_front:7.3f} s  "
-          f"median {np.median(tab['iterations'][1:]):g} iterations a warm point (target <= 12)")
+    print(f"  softstart front (two stretches of warm starts side by side, {workers()} workers): {t_front:7.3f} s  "
+          f"median {np.median(tab['iterations']):g} iterations a point (target <= 8)")
+    print(f"  the same front in this process alone:             {t_alone:7.3f} s  ({t_alone / t_front:.2f}x)")
     print(f"  point by point, cold (rebuilt each point):        {t_peer:7.3f} s  "
           f"median {np.median(rows[:, 1]):g} iterations a point")
     print(f"  ratio: {t_peer / t_front:.1f}x; front {t_front:.3f} s (target < 3 s)")

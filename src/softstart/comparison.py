@@ -93,24 +93,22 @@ def _shrink(excess, lo: float, g_lo: float, hi: float, g_hi: float, rtol: float,
     return hi
 
 
-def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list) -> float | None:
+def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list, shortest=None) -> float | None:
     """Shortest T [s] at which law ``name`` keeps rope and boom at or under ``caps``; None past T_SCAN_MAX.
 
     A start time whose simulation fails (the model leaves its validity, e.g. a drum driven
-    backwards) counts as not meeting the caps, and is recorded in ``notes``.
+    backwards) counts as not meeting the caps, and is recorded in ``notes``. ``shortest``: for the optimiser's
+    laws, the shortest start under the caps if already solved (``shortest_under``).
     """
     if name == "abrupt":  # no start time: the same start for every T
         return T_SCAN_MIN if _within(play(problem, make_law(problem, name, 1.0, options), 1.0), caps) else None
     if LAWS[name].optimised:
-        try:  # only whether a start exists under the caps: no second solve for the user's message
-            shortest = verified_start(replace(problem, start=replace(problem.start, objective="shortest",
-                                                                       caps=dict(caps))))
-        except (ocp.StartInfeasible, ocp.SolverFailed, IntegrationFailed):
+        shortest = shortest_under(problem, caps) if shortest is None else shortest
+        if shortest is False:
             return None
         if name == "optimal":  # the optimiser's shortest start under the caps itself
             return shortest.T
         return _table_time_to_cap(problem, shortest, caps, notes)
-
     early = replace(problem.start, settle_window=min(EARLY_WINDOW_S, problem.start.settle_window))
 
     def excess(T):
@@ -132,6 +130,15 @@ def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list) -> f
     else:
         return None
     return T if lo is None else _shrink(excess, lo, g_lo, T, g, T_RTOL)
+
+
+def shortest_under(problem, caps: dict):
+    """The verified shortest start under ``caps``, or False where none exists (only whether a start exists: no
+    second solve for the user's message)."""
+    try:
+        return verified_start(replace(problem, start=replace(problem.start, objective="shortest", caps=dict(caps))))
+    except (ocp.StartInfeasible, ocp.SolverFailed, IntegrationFailed):
+        return False
 
 
 def _table_time_to_cap(problem, shortest, caps: dict, notes: list) -> float | None:
@@ -333,15 +340,40 @@ def _search(problem, name: str, options: dict, caps: dict) -> tuple:
     return time_to_cap(problem, name, options, caps, notes), notes
 
 
+def _search_optimised(problem, names: list, caps: dict) -> dict:
+    """{law: (time to cap [s] or None, notes)} of the optimiser's laws ``names``, from one shortest start."""
+    shortest, out = shortest_under(problem, caps), {}
+    for name in names:
+        notes: list = []
+        out[name] = (time_to_cap(problem, name, problem.laws[name], caps, notes, shortest), notes)
+    return out
+
+
+class _Part:
+    """One law's result of a task that searched several."""
+
+    def __init__(self, handle, name):
+        self.handle, self.name = handle, name
+
+    def get(self):
+        return self.handle.get()[self.name]
+
+
 def searches(problem, jobs) -> dict:
     """{law: handle of (time to cap [s] or None, notes)}: every law's search for its time to the caps, started in
-    ``jobs`` (``parallel.Jobs``), the optimiser's laws first (the longest). None where the caps lie below the rope's
-    lower bound for the longest start searched: no time to the caps exists."""
+    ``jobs`` (``parallel.Jobs``): the optimiser's laws in one task (the longest, first: they share the shortest
+    start under the caps), each other law in its own. Empty where the caps lie below the rope's lower bound for
+    the longest start searched: no time to the caps exists."""
     caps = caps_of(problem)
     if caps.get("rope_tension_N", math.inf) < rope_bound(problem.params, T_SCAN_MAX):
         return {}
-    order = sorted(problem.laws, key=lambda name: not LAWS[name].optimised)
-    return {name: jobs.submit(_search, problem, name, problem.laws[name], caps) for name in order}
+    optimised = [name for name in problem.laws if LAWS[name].optimised]
+    out = {}
+    if optimised:
+        both = jobs.submit(_search_optimised, problem, optimised, caps)
+        out = {name: _Part(both, name) for name in optimised}
+    return out | {name: jobs.submit(_search, problem, name, problem.laws[name], caps)
+                  for name in problem.laws if name not in out}
 
 
 def compare(problem, T: float | None = None, optimal=None, table=None, searching: dict | None = None) -> Comparison:

@@ -9,13 +9,15 @@ module-level functions of plain data (a ``Problem``, names, numbers) that return
 
 ``SOFTSTART_WORKERS`` sets the number of workers (default: the cores this process may use, at most
 ``MAX_WORKERS``); 0 or 1 runs every task in the calling process, when its result is asked for, as does a
-daemonic process (a Dask worker), which may not fork. The results are the same either way: each task computes
+daemonic process (a Dask worker), which may not fork, and a block inside ``alone()`` (a sweep's chunk: the
+sweep distributes its own work). The results are the same either way: each task computes
 what it would compute alone. Workers ignore SIGINT (the main process stops them) and die on SIGTERM; the main
 process terminates them when the job ends, normally or not.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import pickle
@@ -25,10 +27,13 @@ import time
 from . import interrupts
 
 MAX_WORKERS = 4
+_ALONE = [False]  # inside ``alone()``
 
 
 def workers() -> int:
     """Worker processes a job may use (1: none, every task in the calling process)."""
+    if _ALONE[0]:
+        return 1
     given = os.environ.get("SOFTSTART_WORKERS", "").strip()
     if given:
         try:
@@ -39,6 +44,16 @@ def workers() -> int:
         return 1
     return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                       else os.cpu_count() or 1))
+
+
+@contextlib.contextmanager
+def alone():
+    """Every task of the block in the calling process: for work that is itself distributed (a sweep's chunk)."""
+    outer, _ALONE[0] = _ALONE[0], True
+    try:
+        yield
+    finally:
+        _ALONE[0] = outer
 
 
 def _child() -> None:

@@ -38,6 +38,7 @@ from .._version import __version__
 from ..console import quiet_numerics
 from ..drives import check_options, make_law
 from ..errors import Failure, ProblemError
+from ..parallel import alone
 from ..problem import SCHEMA, Problem, read
 from ..reports import csv_text
 from ..results import Results
@@ -144,7 +145,7 @@ def load_sweep(path) -> Sweep:
 def run_chunk(task: dict) -> list[dict]:
     """Rows of a chunk of points (plain data in, plain data out: what crosses process boundaries)."""
     base = Problem.from_dict(task["base"], task["base_source"])
-    with quiet_numerics():
+    with quiet_numerics(), alone():  # the sweep distributes the chunks: no workers of a chunk's own
         if task["study"] == "optimise":
             return [_optimise_point(base, i, ov, task["T"]) for i, ov in task["points"]]
         return _simulate_points(base, task["law"], task["T"], task["points"])
