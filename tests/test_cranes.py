@@ -21,7 +21,7 @@ import pytest
 from cranes import ISSUE, problem_file
 from replay import crane, play, read_csv, table_command
 
-DEFAULT, SLOW = 2, 46  # each crane is a whole run: the default suite keeps two (issue 16's suite budget)
+DEFAULT, SLOW = 1, 47  # each crane is a whole run: the default suite keeps one and the issue crane (issue 16)
 LOADS = ("rope_tension_N", "boom_force_N", "drive_torque_Nm")
 
 

@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import PAPER, ROOT
+from conftest import PAPER
 
 from softstart import model
 from softstart.cli import main
@@ -164,37 +164,6 @@ def test_compare_command_writes_the_table(tmp_path):
     assert [r.split(",")[0] for r in rows[1:]] == ["abrupt", "linear", "ei"]
     assert rows[1].endswith(",")  # the abrupt start never meets the caps: empty
     assert "| ei |" in (out / "comparison.md").read_text()
-
-
-def test_controller_exports_play_back(tmp_path_factory, paper):
-    """The 11- and 32-point tables and the ST literal re-simulate to the overloads reported for them."""
-    import re as _re
-
-    from test_optimisation import run_problem
-
-    from softstart.drives import TorqueProfile
-    out = run_problem(tmp_path_factory, ROOT / "problems" / "paper.yaml")
-    ex = json.loads((out / "summary.json").read_text())["exports"]
-    for k in (11, 32):
-        rows = np.genfromtxt(out / f"profile_table_{k}.csv", delimiter=",", names=True)
-        assert rows.size == k and np.all(np.diff(rows["t_s"]) > 0)
-        tr = run_law(paper, TorqueProfile(rows["t_s"], rows["drum_torque_Nm"]), paper.start.T)
-        for n, v in ex[f"profile_table_{k}"]["overload"].items():
-            assert tr.overload(n) == pytest.approx(v, rel=1e-6), (k, n)
-    st = (out / "profile_table.st").read_text()
-    pts = [(int(x), int(y)) for x, y in _re.findall(r"\(X := (\d+), Y := (-?\d+)\)", st)]
-    assert "ARRAY[0..10] OF POINT" in st and len(pts) == 11
-    assert [x for x, _ in pts] == ex["profile_table_st"]["t_ms"]
-    assert [y for _, y in pts] == ex["profile_table_st"]["drum_torque_Nm"]
-    t, M = np.array(pts, dtype=float).T
-    tr = run_law(paper, TorqueProfile(t / 1e3, M), paper.start.T)
-    assert tr.overload("rope_tension_N") == pytest.approx(ex["profile_table_st"]["overload"]["rope_tension_N"],
-                                                          rel=1e-9)
-    amp = ex["amplifier"]
-    assert amp["holding_share"] <= amp["level_share"] < 1 and 0 < amp["ramp_ms"] <= 1e3 * paper.start.T
-    tr = run_law(paper, make_law(paper, "amplifier", 1.0, {"level": amp["level_share"],
-                                                           "ramp_s": amp["ramp_ms"] / 1e3}), 1.0)
-    assert tr.overload("boom_force_N") == pytest.approx(amp["overload"]["boom_force_N"], rel=1e-9)
 
 
 @pytest.mark.parametrize("name", ["abrupt", "exponential"])

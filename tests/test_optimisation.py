@@ -145,9 +145,12 @@ def test_summary_optimal_contract(run_out):
     assert (run_out / "comparison.md").read_text().count("|") > 20
 
 
-# paper_shortest's run is the dearest (its comparison solves shortest starts under caps): slow; the other
-# committed runs regenerate in the default suite
-@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.stem == "paper_shortest" else p
+# paper_shortest's run is the dearest (its comparison solves shortest starts under caps) and paper_unilateral's
+# repeats slack_start's path with fewer phases (issue 16's suite budget): slow; the others regenerate by default
+SLOW_RUNS = ("paper_shortest", "paper_unilateral")
+
+
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.stem in SLOW_RUNS else p
                                   for p in PROBLEMS], ids=[p.stem for p in PROBLEMS])
 def test_run_regenerates_committed_results(tmp_path_factory, path):
     """Every committed file of ``results/NAME/`` comes back byte for byte (summary.json included)."""
@@ -230,3 +233,33 @@ def test_pressure_column_from_motor_displacement(paper, optimal_1s):
     cols = _profile_rows(p, t, M, np.interp(t, tr.t, tr["drum_speed_rad_s"]), np.interp(t, tr.t, tr["log_speed_m_s"]))
     assert np.allclose(cols["pressure_Pa"] * 2.0e-5 / (2 * np.pi), M / (p.i_w * p.eta))
     assert "pressure_Pa" not in _profile_rows(paper.params, t, M, None, None)
+
+
+def test_controller_exports_play_back(tmp_path_factory, paper):
+    """The 11- and 32-point tables and the ST literal re-simulate to the overloads reported for them."""
+    import re as _re
+
+    from softstart.drives import TorqueProfile, make_law
+    from softstart.starts import play as run_law
+    out = run_problem(tmp_path_factory, Path(paper.source))  # the session's run, shared with the tests above
+    ex = json.loads((out / "summary.json").read_text())["exports"]
+    for k in (11, 32):
+        rows = np.genfromtxt(out / f"profile_table_{k}.csv", delimiter=",", names=True)
+        assert rows.size == k and np.all(np.diff(rows["t_s"]) > 0)
+        tr = run_law(paper, TorqueProfile(rows["t_s"], rows["drum_torque_Nm"]), paper.start.T)
+        for n, v in ex[f"profile_table_{k}"]["overload"].items():
+            assert tr.overload(n) == pytest.approx(v, rel=1e-6), (k, n)
+    st = (out / "profile_table.st").read_text()
+    pts = [(int(x), int(y)) for x, y in _re.findall(r"\(X := (\d+), Y := (-?\d+)\)", st)]
+    assert "ARRAY[0..10] OF POINT" in st and len(pts) == 11
+    assert [x for x, _ in pts] == ex["profile_table_st"]["t_ms"]
+    assert [y for _, y in pts] == ex["profile_table_st"]["drum_torque_Nm"]
+    t, M = np.array(pts, dtype=float).T
+    tr = run_law(paper, TorqueProfile(t / 1e3, M), paper.start.T)
+    assert tr.overload("rope_tension_N") == pytest.approx(ex["profile_table_st"]["overload"]["rope_tension_N"],
+                                                          rel=1e-9)
+    amp = ex["amplifier"]
+    assert amp["holding_share"] <= amp["level_share"] < 1 and 0 < amp["ramp_ms"] <= 1e3 * paper.start.T
+    tr = run_law(paper, make_law(paper, "amplifier", 1.0, {"level": amp["level_share"],
+                                                           "ramp_s": amp["ramp_ms"] / 1e3}), 1.0)
+    assert tr.overload("boom_force_N") == pytest.approx(amp["overload"]["boom_force_N"], rel=1e-9)

@@ -52,7 +52,9 @@ def test_tasks_give_their_results_and_their_failures(workers, n):
         assert [h.get() for h in ok] == [0, 1, 4, 9, 16]
         with pytest.raises(IntegrationFailed, match="CVODES gave up after t = 1 s"):
             bad.get()
-        with pytest.raises(Unpicklable if n == 1 else RuntimeError, match="one and two"):
+        # from a worker: as itself where the exception pickles after all (tblib, imported with Dask, teaches
+        # pickle to rebuild exceptions), else as a RuntimeError with its words
+        with pytest.raises(Unpicklable if n == 1 else (Unpicklable, RuntimeError), match="one and two"):
             odd.get()
     assert parallel.each([lambda k=k: square(k) for k in range(4)]) == [0, 1, 4, 9]
 

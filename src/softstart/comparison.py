@@ -45,8 +45,10 @@ COLUMNS = ("law", "start_time_s", "rope_overload", "boom_overload", "torque_over
 HC1_CAP = 1.15        # default cap on rope and boom: EN 13001-2's HC1 phi_2 near v_ss (controller-notes.md)
 T_SCAN_MIN, T_SCAN_MAX, T_SCAN_FACTOR = 0.1, 30.0, 1.25
 T_RTOL = 0.005        # bisection stops at 0.5 % of T
-EARLY_WINDOW_S, EARLY_MARGIN = 0.5, 1e-6  # a scan probe plays to 0.5 s past its law's end first: a sampled peak
-#                                        1e-6 over a cap there fails it without the rest of the settle window
+# a probe of a classic law first plays to 0.5 s past the law's end, or to 2 s if that is sooner: a sampled peak 1e-6
+# over a cap there fails it without the rest of its window (on the paper's problem every law that fails a cap
+# exceeds it within 1.5 s of the start)
+EARLY_WINDOW_S, EARLY_MAX_S, EARLY_MARGIN = 0.5, 2.0, 1e-6
 TABLE_BRACKET, TABLE_RTOL = 0.9, 0.02  # a breakpoint table costs a solve or more a try: a tight bracket, 2 %
 CAPPED = ("rope_tension_N", "boom_force_N")
 LEVEL_STEPS, RAMP_STEPS = 12, 8   # the amplifier card's search grid, refined once around the best
@@ -109,14 +111,17 @@ def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list, shor
         if name == "optimal":  # the optimiser's shortest start under the caps itself
             return shortest.T
         return _table_time_to_cap(problem, shortest, caps, notes)
-    early = replace(problem.start, settle_window=min(EARLY_WINDOW_S, problem.start.settle_window))
-
     def excess(T):
         law = make_law(problem, name, T, options)
-        try:  # over a cap within the early window already: over it, whatever follows (a lower bound of the excess)
-            tr = simulate(problem.params, law, verify_settings(early, end_time(law, T)))
-            g = max(float(np.max(tr[n])) / problem.params.steady[n] / cap for n, cap in caps.items()) - 1.0
-            return g if g > EARLY_MARGIN else _excess(play(problem, law, T), caps)
+        full = verify_settings(problem.start, end_time(law, T))
+        t_early = round(min(end_time(law, T) + EARLY_WINDOW_S, EARLY_MAX_S) / full.dt_out) * full.dt_out
+        try:  # over a cap early already: over it, whatever follows (a lower bound of the excess)
+            if t_early < full.t_end:
+                tr = simulate(problem.params, law, replace(full, t_end=t_early))
+                g = max(float(np.max(tr[n])) / problem.params.steady[n] / cap for n, cap in caps.items()) - 1.0
+                if g > EARLY_MARGIN:
+                    return g
+            return _excess(play(problem, law, T), caps)
         except IntegrationFailed as e:
             notes.append((name, T, f"the simulation failed ({e})"))
             return math.inf
@@ -424,25 +429,42 @@ def compare(problem, T: float | None = None, optimal=None, table=None, searching
 def amplifier_settings(problem, T: float) -> dict:
     """The amplifier card's level (share of the characteristic) and ramp time [s] with the least min-max
     overload (worse of rope and boom) at start time T: a grid over level in [holding share, 1) and ramp in
-    (0, T], refined once around the best. Settings whose simulation fails count as infinitely bad."""
+    (0, T], refined once around the best. Settings whose simulation fails count as infinitely bad; a setting
+    already worse than the best so far early in its start (``EARLY_MAX_S``) is not played on."""
     lo = holding_share(problem, T)
     failures = []
+    full = verify_settings(problem.start, T)
+    early = replace(full, t_end=round(min(T + EARLY_WINDOW_S, EARLY_MAX_S) / full.dt_out) * full.dt_out)
 
-    def cost(level, ramp):
+    def cost(level, ramp, bound=np.inf):
+        """(worse overload of rope and boom, trajectory); where it exceeds ``bound`` early already, that early
+        value (a lower bound) and no trajectory: it cannot be the best."""
+        law = make_law(problem, "amplifier", T, {"level": level, "ramp_s": ramp})
         try:
-            tr = play(problem, make_law(problem, "amplifier", T, {"level": level, "ramp_s": ramp}), T)
+            if np.isfinite(bound) and early.t_end < full.t_end:
+                tr = simulate(problem.params, law, early)
+                g = max(float(np.max(tr[n])) / problem.params.steady[n] for n in CAPPED)
+                if g > bound:
+                    return g, None
+            tr = play(problem, law, T)
         except IntegrationFailed as e:
             failures.append(str(e))
             return np.inf, None
         return max(tr.overload("rope_tension_N"), tr.overload("boom_force_N")), tr
 
+    def search(settings, best):
+        for a, r in settings:
+            value = cost(a, r, best[0])[0]
+            if value < best[0]:
+                best = (value, a, r)
+        return best
+
     levels = np.linspace(lo, 1.0, LEVEL_STEPS + 1)[:-1]
     ramps = np.linspace(T / RAMP_STEPS, T, RAMP_STEPS)
-    best = min(((cost(a, r)[0], a, r) for a in levels for r in ramps), key=lambda x: x[0])
+    best = search([(a, r) for a in levels for r in ramps], (np.inf, levels[0], ramps[0]))
     da, dr = levels[1] - levels[0], ramps[1] - ramps[0]
-    fine = [(cost(a, r)[0], a, r) for a in np.linspace(max(lo, best[1] - da), min(best[1] + da, 1 - 1e-3), 5)
-            for r in np.linspace(max(dr / 4, best[2] - dr), min(best[2] + dr, T), 5)]
-    value, level, ramp = min([best] + fine, key=lambda x: x[0])
+    value, level, ramp = search([(a, r) for a in np.linspace(max(lo, best[1] - da), min(best[1] + da, 1 - 1e-3), 5)
+                                 for r in np.linspace(max(dr / 4, best[2] - dr), min(best[2] + dr, T), 5)], best)
     if not np.isfinite(value):
         raise ValueError(f"no level and ramp of the search grid simulates (the first: {failures[0]})")
     _, tr = cost(level, ramp)
