@@ -1,12 +1,14 @@
 """``compare`` on the paper's problem: every law at T, and each law's time to the caps by root search.
 
-Timed twice in one process: cold (no integrator or NLP built yet) and again with
-them reused; the per-law split shows where the time goes.
+Timed in one process: cold (no integrator or NLP built yet) and again with them reused, both with the searches in
+worker processes (``softstart.parallel``), then again with every search in this process (``SOFTSTART_WORKERS=1``);
+last, each law's search alone in this process, which shows where the time goes.
 Usage: python benchmarks/bench_compare.py
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -14,42 +16,44 @@ from pathlib import Path
 import softstart
 from softstart import comparison as cmp
 from softstart.ocp.transcription import clear_cache
+from softstart.parallel import workers
 from softstart.simulation import clear_cache as clear_simulators
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def timed(problem):
-    per_law = {}
-    original = cmp.time_to_cap
-
-    def spy(problem, name, options, caps, notes):
-        t0 = time.perf_counter()
-        try:
-            return original(problem, name, options, caps, notes)
-        finally:
-            per_law[name] = time.perf_counter() - t0
-    cmp.time_to_cap = spy
+def timed(problem, n: int | None = None):
+    """(seconds, Comparison) of ``compare(problem)`` with ``n`` workers (None: the default)."""
+    if n is not None:
+        os.environ["SOFTSTART_WORKERS"] = str(n)
     try:
         t0 = time.perf_counter()
         result = cmp.compare(problem)
-        return time.perf_counter() - t0, per_law, result
+        return time.perf_counter() - t0, result
     finally:
-        cmp.time_to_cap = original
+        os.environ.pop("SOFTSTART_WORKERS", None)
 
 
 def main() -> int:
     problem = softstart.Problem.from_yaml(ROOT / "problems" / "paper.yaml")
     clear_cache()
     clear_simulators()
-    cold, per_law, result = timed(problem)
-    warm, per_law_warm, _ = timed(problem)
+    cold, result = timed(problem)
+    warm, _ = timed(problem)
+    alone, _ = timed(problem, 1)
+    caps = cmp.caps_of(problem)
+    per_law = {}
+    for name, options in problem.laws.items():
+        t0 = time.perf_counter()
+        cmp.time_to_cap(problem, name, options, caps, [])
+        per_law[name] = time.perf_counter() - t0
     print(f"softstart compare problems/paper.yaml: {len(result.laws)} laws at T = {result.T:g} s, each with its "
-          "time to the caps")
+          f"time to the caps; {workers()} worker processes")
     print(f"  cold (integrators and NLPs built in the call): {cold:7.3f} s")
     print(f"  again, reusing them:                            {warm:7.3f} s   (target < 3 s)  ratio {cold / warm:.2f}x")
-    print("  time to cap, per law (cold / reused): " + ", ".join(
-        f"{k} {per_law[k]:.2f}/{per_law_warm[k]:.2f} s" for k in per_law))
+    print(f"  again, every search in this process:            {alone:7.3f} s   ({alone / warm:.2f}x the workers' time)")
+    print("  time to cap, each law's search alone in this process: " + ", ".join(
+        f"{k} {v:.2f} s" for k, v in per_law.items()) + f" (sum {sum(per_law.values()):.2f} s)")
     return 0
 
 

@@ -11,6 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import softstart
+from softstart.errors import Failure
 from softstart.starts import optimise as optimise_phased
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,7 +26,11 @@ def main() -> int:
     for rate in (slack.start.torque_rate_max, 2000.0):
         prob = replace(slack, start=replace(slack.start, torque_rate_max=rate))
         t0 = time.perf_counter()
-        s = optimise_phased(prob).summary()
+        try:
+            s = optimise_phased(prob).summary()
+        except Failure as e:  # a failed start is a result of the benchmark too
+            print(f"slack start, rate limit {rate:g} N*m/s: failed after {time.perf_counter() - t0:.2f} s: {e}")
+            continue
         seconds = time.perf_counter() - t0
         phases = ", ".join(f"{q['phase']} {q['duration_s']:.3f} s" for q in s["phases"])
         print(f"slack start, rate limit {rate:g} N*m/s: {seconds:.2f} s end to end ({s['solver']['iterations']} "

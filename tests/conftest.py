@@ -1,3 +1,4 @@
+import os
 import shutil
 from pathlib import Path
 
@@ -7,6 +8,11 @@ from softstart.problem import load
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "problems" / "paper.yaml"
+
+# The suite runs its files side by side on every core (pytest-xdist): a job inside it runs in one process, unless
+# a test asks for worker processes (tests/test_parallel.py, the interrupts' jobs). The committed results were made
+# with workers, so every regeneration test also checks that one process gives the same bytes.
+os.environ.setdefault("SOFTSTART_WORKERS", "1")
 
 
 @pytest.fixture(scope="session")

@@ -40,7 +40,8 @@ class Job:
         self.before = tree(self.out)
         self.args = args
         self.proc = subprocess.Popen([sys.executable, "-m", "softstart.cli", *args, "--out", str(self.out)],
-                                     cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                     cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     env=dict(os.environ, SOFTSTART_WORKERS="2"))  # the workers stop too
         self.started = time.monotonic()
         self.watcher = threading.Thread(target=self._watch)
         self.watcher.start()

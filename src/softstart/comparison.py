@@ -152,12 +152,15 @@ def _table_time_to_cap(problem, shortest, caps: dict, notes: list) -> float | No
 
     Where the problem's own caps are the ones searched for, no min-max start, so no table, exists below the
     shortest start: the search does not look there. The table's excess jumps with T (its knots and its window
-    after T move), so the bracket is bisected, not interpolated."""
+    after T move), so the bracket is bisected, not interpolated. Each T's min-max start takes its first guess
+    from the shortest start's nodes: at the shortest T under the problem's own caps only that start is feasible,
+    and from the default guess Ipopt took 129 iterations to find it (problems/paper_shortest.yaml)."""
     mm = minmax(problem)
 
     def excess(T):
         try:
-            return _excess(play(problem, table_law(mm, verified_start(mm, T)), T), caps)
+            start = verified_start(mm, T, warm=shortest.solution)
+            return _excess(play(problem, table_law(mm, start), T), caps)
         except (ocp.StartInfeasible, ocp.SolverFailed, IntegrationFailed, Failure) as e:
             notes.append(("breakpoints", T, f"no table ({e})"))
             return math.inf
