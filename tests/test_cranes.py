@@ -92,7 +92,7 @@ def _campaign(cranes, folder: Path) -> dict:
 
 @pytest.fixture(scope="module")
 def default_campaign(tmp_path_factory):
-    return _campaign([ISSUE] + list(range(DEFAULT)), tmp_path_factory.mktemp("cranes"))
+    return _campaign(list(range(DEFAULT)), tmp_path_factory.mktemp("cranes"))
 
 
 @pytest.mark.parametrize("i", range(DEFAULT))
@@ -102,10 +102,11 @@ def test_random_crane(default_campaign, i):
     assert not r["faults"], r
 
 
-def test_the_issue_crane_runs_with_every_law_row(default_campaign):
+@pytest.mark.slow  # issue 16's suite budget: the default suite keeps one drawn crane
+def test_the_issue_crane_runs_with_every_law_row(tmp_path):
     """Issue 14's crane (stiffer rope, lighter and softer boom; 0.3 exited 4 on its amplifier row): exit 0,
     every law row present with its overloads, no warning."""
-    r = default_campaign[ISSUE]
+    r = _campaign([ISSUE], tmp_path)[ISSUE]
     assert r["exit"] == 0 and not r["faults"], r
     assert r["errors"] == [] and "WARNING" not in r["warnings"], r
 

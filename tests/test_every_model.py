@@ -58,9 +58,9 @@ def test_problem_optimise_is_the_verified_phased_start(slack, phased):
 
 
 def test_pareto_front_of_a_slack_start(slack):
-    front = pareto(slack, T_grid=[1.2, 2.0])
+    front = pareto(slack, T_grid=[1.2])  # a front of one point: the two-point front runs through the CLI (below)
     k = crane(SLACK)
-    assert [pt.T for pt in front.points] == [1.2, 2.0]
+    assert [pt.T for pt in front.points] == [1.2]
     for pt in front.points:
         assert not pt.infeasible and pt.within_tolerance
         assert pt.overload["rope_tension_N"] >= pt.lower_bound["rope_tension_N"]
