@@ -44,7 +44,7 @@ COLUMNS = ("law", "start_time_s", "rope_overload", "boom_overload", "torque_over
            "rope_gap_percent", "time_to_cap_s", "min_drum_speed_rad_s", "drum_backwards_s", "error")
 HC1_CAP = 1.15        # default cap on rope and boom: EN 13001-2's HC1 phi_2 near v_ss (controller-notes.md)
 T_SCAN_MIN, T_SCAN_MAX, T_SCAN_FACTOR = 0.1, 30.0, 1.25
-T_RTOL = 0.005        # bisection stops at 0.5 % of T
+T_RTOL = 0.005        # the bracket shrinks to 0.5 % of T
 # a probe of a classic law first plays to 0.5 s past the law's end, or to 2 s if that is sooner: a sampled peak 1e-6
 # over a cap there fails it without the rest of its window (on the paper's problem every law that fails a cap
 # exceeds it within 1.5 s of the start)
