@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
 SEED = ROOT / "results" / "paper"  # any earlier results: the interrupted command must leave them as they are
 GRACE_S = 2.0  # from the signal to the exit (the issue's acceptance)
+JOB_ENV = dict(os.environ, SOFTSTART_WORKERS="2")  # the jobs run with worker processes: the workers stop too
 
 
 def tree(folder: Path) -> dict:
@@ -41,7 +42,7 @@ class Job:
         self.args = args
         self.proc = subprocess.Popen([sys.executable, "-m", "softstart.cli", *args, "--out", str(self.out)],
                                      cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     env=dict(os.environ, SOFTSTART_WORKERS="2"))  # the workers stop too
+                                     env=JOB_ENV)
         self.started = time.monotonic()
         self.watcher = threading.Thread(target=self._watch)
         self.watcher.start()
@@ -111,11 +112,14 @@ SHARES = (0.02, 0.05, 0.1, 0.17, 0.25, 0.34, 0.44, 0.55, 0.67, 0.8)  # moments, 
 def test_stops_at_every_moment(tmp_path, args, sig, shares):
     """A full job gives the earlier results and the job's length; then the signal at moments spread over it."""
     args = [args[0], str(PROBLEMS / args[1])]
-    t0 = time.monotonic()
-    first = subprocess.run([sys.executable, "-m", "softstart.cli", *args, "--out", str(tmp_path / "seed")],
-                           cwd=ROOT, capture_output=True, text=True)
-    length = time.monotonic() - t0
-    assert first.returncode == 0, first.stderr
+    lengths = []
+    for seed in ("seed", "again"):  # the shorter of two full jobs: a job's length varies with the machine's load
+        t0 = time.monotonic()
+        full = subprocess.run([sys.executable, "-m", "softstart.cli", *args, "--out", str(tmp_path / seed)],
+                              cwd=ROOT, capture_output=True, text=True, env=JOB_ENV)
+        lengths.append(time.monotonic() - t0)
+        assert full.returncode == 0, full.stderr
+    length = min(lengths)
     for k, share in enumerate(shares):
         (tmp_path / str(k)).mkdir()
         job = Job(tmp_path / str(k), args, tmp_path / "seed")
