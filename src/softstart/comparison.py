@@ -111,14 +111,13 @@ def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list, shor
         if name == "optimal":  # the optimiser's shortest start under the caps itself
             return shortest.T
         return _table_time_to_cap(problem, shortest, caps, notes)
+
     def excess(T):
         law = make_law(problem, name, T, options)
-        full = verify_settings(problem.start, end_time(law, T))
-        t_early = round(min(end_time(law, T) + EARLY_WINDOW_S, EARLY_MAX_S) / full.dt_out) * full.dt_out
         try:  # over a cap early already: over it, whatever follows (a lower bound of the excess)
-            if t_early < full.t_end:
-                tr = simulate(problem.params, law, replace(full, t_end=t_early))
-                g = max(float(np.max(tr[n])) / problem.params.steady[n] / cap for n, cap in caps.items()) - 1.0
+            early = _early_peaks(problem, law, T)
+            if early is not None:
+                g = max(early[n] / cap for n, cap in caps.items()) - 1.0
                 if g > EARLY_MARGIN:
                     return g
             return _excess(play(problem, law, T), caps)
@@ -135,6 +134,18 @@ def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list, shor
     else:
         return None
     return T if lo is None else _shrink(excess, lo, g_lo, T, g, T_RTOL)
+
+
+def _early_peaks(problem, law, T: float) -> dict | None:
+    """{rope, boom: sampled peak over the exact steady value} of ``law`` made for T [s], played to
+    ``EARLY_WINDOW_S`` past its end or to ``EARLY_MAX_S``, whichever is sooner: lower bounds of its overloads;
+    None where that is no shorter than its verification window."""
+    full = verify_settings(problem.start, end_time(law, T))
+    t_early = round(min(end_time(law, T) + EARLY_WINDOW_S, EARLY_MAX_S) / full.dt_out) * full.dt_out
+    if t_early >= full.t_end:
+        return None
+    tr = simulate(problem.params, law, replace(full, t_end=t_early))
+    return {n: float(np.max(tr[n])) / problem.params.steady[n] for n in CAPPED}
 
 
 def shortest_under(problem, caps: dict):
@@ -436,19 +447,15 @@ def amplifier_settings(problem, T: float) -> dict:
     already worse than the best so far early in its start (``EARLY_MAX_S``) is not played on."""
     lo = holding_share(problem, T)
     failures = []
-    full = verify_settings(problem.start, T)
-    early = replace(full, t_end=round(min(T + EARLY_WINDOW_S, EARLY_MAX_S) / full.dt_out) * full.dt_out)
 
     def cost(level, ramp, bound=np.inf):
         """(worse overload of rope and boom, trajectory); where it exceeds ``bound`` early already, that early
         value (a lower bound) and no trajectory: it cannot be the best."""
         law = make_law(problem, "amplifier", T, {"level": level, "ramp_s": ramp})
         try:
-            if np.isfinite(bound) and early.t_end < full.t_end:
-                tr = simulate(problem.params, law, early)
-                g = max(float(np.max(tr[n])) / problem.params.steady[n] for n in CAPPED)
-                if g > bound:
-                    return g, None
+            early = _early_peaks(problem, law, T) if np.isfinite(bound) else None
+            if early is not None and max(early.values()) > bound:
+                return max(early.values()), None
             tr = play(problem, law, T)
         except IntegrationFailed as e:
             failures.append(str(e))

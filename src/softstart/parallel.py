@@ -32,16 +32,14 @@ _ALONE = [False]  # inside ``alone()``
 
 def workers() -> int:
     """Worker processes a job may use (1: none, every task in the calling process)."""
-    if _ALONE[0]:
-        return 1
+    if _ALONE[0] or mp.current_process().daemon or "fork" not in mp.get_all_start_methods():
+        return 1  # a daemonic process (a pool's or Dask's worker) may not fork, whatever the environment says
     given = os.environ.get("SOFTSTART_WORKERS", "").strip()
     if given:
         try:
             return max(1, int(given))
         except ValueError:
             return 1
-    if mp.current_process().daemon or "fork" not in mp.get_all_start_methods():
-        return 1
     return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                       else os.cpu_count() or 1))
 

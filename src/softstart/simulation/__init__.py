@@ -68,9 +68,10 @@ def overloads(law: DriveLaw, settings: SimulationSettings, ps: list, threads: in
     errors: list = [None] * n
     tight = [i for i, p in enumerate(ps) if not p.hybrid]
     hybrid = [i for i, p in enumerate(ps) if p.hybrid]
-    parts = [(_tight, part) for part in np.array_split(np.array(tight, dtype=int), workers()) if part.size]
-    parts += [(_hybrid, part) for part in np.array_split(np.array(hybrid, dtype=int), workers()) if part.size]
-    with Jobs() as jobs:  # the points split among worker processes: each point's figures are its own
+    w = workers()
+    parts = [(fn, part) for fn, idx in ((_tight, tight), (_hybrid, hybrid))
+             for part in np.array_split(np.array(idx, dtype=int), w) if part.size]
+    with Jobs(min(w, len(parts))) as jobs:  # the points split among workers: each point's figures are its own
         handles = [(part, jobs.submit(fn, law, settings, [ps[i] for i in part], threads)) for fn, part in parts]
         for part, h in handles:
             values, errs = h.get()
