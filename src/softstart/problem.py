@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from .calibration import parse_fit
 from .drives import LAWS, check_options
 from .errors import REQUIRED, ProblemError
 from .model import LOADS
@@ -91,6 +92,7 @@ SCHEMA: dict[str, dict[str, Field] | Field] = {
     "name": Field("str", default=None),
     "laws": Field("laws", default=None),
     "scenarios": Field("scenarios", default=None),
+    "fit": Field("fit", default=None),
     "description": Field("str", default=""),
     "log": {"m_kg": Field(check=POS), "f0": Field(check=NONNEG), "f_static": Field(check=NONNEG, default=None)},
     "site": {"g_m_s2": Field(check=POS, default=9.81), "lambda_rad": Field(check=TERRAIN)},
@@ -130,7 +132,8 @@ SCHEMA: dict[str, dict[str, Field] | Field] = {
 RK4_STEP_RESOLUTION = 1.0  # largest RK4 step times the fastest mode's |eigenvalue|
 MAX_SAMPLES = 2_000_000   # output samples of one time series
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
-SECTIONS_OPTIONAL = {"name", "description", "site", "initial", "simulation", "start", "pareto", "laws", "scenarios"}
+SECTIONS_OPTIONAL = {"name", "description", "site", "initial", "simulation", "start", "pareto", "laws", "scenarios",
+                     "fit"}
 ROPE_GEOMETRY = ("E_k_Pa", "d_m", "L_k_m")
 BOOM_REDUCED = ("m_n_kg", "c_n_N_per_m")
 BOOM_GEOMETRY = ("L_m", "a_m", "m_c_kg", "EI_N_m2")
@@ -159,6 +162,7 @@ class Problem:
     pareto: ParetoSettings = field(default_factory=ParetoSettings)
     laws: dict = field(default_factory=dict)  # law name -> options, the set that compare and run show
     scenarios: tuple = ()  # scenarios.Scenario, nominal first (the robust start, maps)
+    fit: object = None     # calibration.FitSettings: the measured starts that calibrate the model (softstart fit)
     data: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -441,6 +445,8 @@ def parse(data, file="<problem>") -> Problem:
                       start=start, laws=laws, pareto=ParetoSettings(T_min=par["T_min_s"], T_max=par["T_max_s"],
                                                                     points=par["points"]),
                       data=data)
+    if data.get("fit") is not None:
+        problem = replace(problem, fit=parse_fit(file, data["fit"], problem))
     if data.get("scenarios") is None:
         return problem
     return replace(problem, scenarios=parse_scenarios(file, data["scenarios"], problem, SCHEMA))

@@ -1,0 +1,618 @@
+"""The fit: the model's parameters calibrated on measured starts, with Gauss-Newton confidence intervals.
+
+``fit(problem)`` reads the records of the problem's ``fit:`` section
+(``calibration``), transcribes weighted least squares by multiple shooting
+(``ocp.estimation``) and solves it with Ipopt. Channels without a given noise
+level get theirs from the residuals: the fit is solved again with the new
+weights until they settle, so that the covariance is scaled by the residual
+variance of each channel. The result carries the estimates, their standard
+errors, 95 % intervals (normal approximation) and correlations, warnings
+for what the records cannot identify, and the fitted problem.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import yaml
+from matplotlib.figure import Figure
+
+from ..console import progress
+from ..drives import TorqueProfile, make_law
+from ..errors import NumericalFailure, ProblemError
+from ..modes import fastest_mode
+from ..ocp.estimation import (
+    BLOCK_S,
+    STEP_MAX_S,
+    Drive,
+    LeastSquares,
+    RecordMap,
+    block_function,
+    initial_state,
+    lay_out,
+)
+from ..parameters import SYMBOLS, VECTOR
+from ..plots import save
+from ..records import CHANNELS, Record, cell, read_record
+from ..reports import csv_text
+from ..results import Results, header
+
+Z95 = 1.959963984540054  # two-sided 95 % quantile of the normal distribution
+CORRELATED = 0.95        # |correlation| above which two estimates are reported as not separable
+SIGMA_RTOL = 0.1         # solved again with the residuals' noise levels when one moves by more than this
+MAX_SOLVES = 3           # solves with re-estimated noise levels, at most
+STATIONARY = 1e-2        # a solution's Gauss-Newton step is below this many standard errors
+STEP_RESOLUTION = 1.0   # RK4 step times the fastest mode's |eigenvalue| at most
+#: what pins each parameter down: the channel that sees it first, and the words for the instrument
+INSTRUMENTS = {"rope_tension_N": "a load cell in the rope (rope_tension_N)",
+               "boom_force_N": "a load pin in the boom (boom_force_N)",
+               "log_position_m": "the log's travel (log_position_m, e.g. a draw-wire sensor)",
+               "drum_speed_rad_s": "a drum encoder (drum_speed_rad_s)",
+               "drive_torque_Nm": "the motor pressure (drive_torque_Nm or motor_pressure_Pa)"}
+SEES = {"c": ("rope_tension_N", "log_position_m"), "b": ("rope_tension_N",),
+        "m_n": ("boom_force_N",), "c_n": ("boom_force_N",), "b_n": ("boom_force_N",), "theta": ("boom_force_N",),
+        "m": ("log_position_m", "rope_tension_N"), "f0": ("log_position_m", "rope_tension_N"),
+        "lam": ("log_position_m", "rope_tension_N"), "alpha": ("log_position_m", "rope_tension_N")}
+
+
+@dataclass(frozen=True)
+class Unknown:
+    """One estimated scalar: the key path, the record it belongs to (None: shared), bounds, guess, scale."""
+
+    key: str
+    attr: str
+    record: int | None
+    lo: float
+    hi: float
+    guess: float
+
+    @property
+    def scale(self) -> float:
+        return abs(self.guess) if self.guess != 0 else max(abs(self.lo), abs(self.hi))
+
+    def label(self, records) -> str:
+        return self.key if self.record is None else f"{self.key}[{records[self.record].name}]"
+
+
+def _unit(key: str) -> str:
+    if key == "initial.S_k0_N":
+        return "N"
+    return next(u for _, path, u, _ in SYMBOLS.values() if path == key)
+
+
+def _grid(t: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """(integration grid: the samples and points between them so that no step exceeds h, index of each sample)."""
+    gaps = np.diff(t)
+    extra = np.maximum(np.ceil(gaps / h * (1 - 1e-9)).astype(int) - 1, 0)
+    pieces, idx, k = [], [], 0
+    for i in range(t.size - 1):
+        n = extra[i] + 1
+        pieces.append(t[i] + gaps[i] * np.arange(n) / n)
+        idx.append(k)
+        k += n
+    pieces.append(t[-1:])
+    idx.append(k)
+    return np.concatenate(pieces), np.array(idx)
+
+
+def _input(record: Record, channel: str) -> np.ndarray:
+    v = record.channels[channel]
+    ok = np.isfinite(v)
+    if ok.sum() < 2:
+        raise ProblemError(record.path, f"column {channel}", "at least two samples of the input channel (fit.input)")
+    return np.interp(record.t, record.t[ok], v[ok])
+
+
+def _profile_law(path: str, problem) -> TorqueProfile:
+    rec = Path(path)
+    try:
+        rows = list(csv.reader(rec.read_text(encoding="utf-8").splitlines()))
+    except FileNotFoundError:
+        raise ProblemError(rec, "(file)", "an existing profile CSV (fit.input)") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ProblemError(rec, "(file)", f"a readable UTF-8 CSV file ({type(e).__name__})") from None
+    head = [c.strip() for c in rows[0]] if rows else []
+    for col in ("t_s", "drum_torque_Nm"):
+        if col not in head:
+            raise ProblemError(rec, "line 1", f"a column {col} (a profile as softstart writes it)")
+    it, im = head.index("t_s"), head.index("drum_torque_Nm")
+    t, M = [], []
+    for n, r in enumerate(rows[1:], start=2):
+        if not any(c.strip() for c in r):
+            continue
+        t.append(cell(rec, n, "t_s", r[it]))
+        M.append(cell(rec, n, "drum_torque_Nm", r[im]))
+    t, M = np.array(t), np.array(M)
+    if t.size < 2 or not np.all(np.isfinite(t)) or not np.all(np.isfinite(M)) or np.any(np.diff(t) <= 0):
+        raise ProblemError(rec, "t_s", "at least two rows of increasing times, every cell a number")
+    return TorqueProfile(t, M, rate_after_Nm_s=problem.start.torque_rate_max)
+
+
+class _Layout:
+    """The fit's unknowns and records, and the map from the estimated scalars to each record's parameters."""
+
+    def __init__(self, problem, records: list):
+        s = problem.fit
+        self.problem, self.settings, self.records = problem, s, records
+        self.bases = [problem.with_overrides({"fit": None, **{k: v[i] for k, v in s.per_record.items()}})
+                      for i in range(len(records))]
+        unknowns = []
+        for e in s.parameters:
+            if e.per_record:
+                unknowns += [Unknown(e.key, e.attr, i, e.lo, e.hi, getattr(b.params, e.attr))
+                             for i, b in enumerate(self.bases)]
+            else:
+                unknowns.append(Unknown(e.key, e.attr, None, e.lo, e.hi, getattr(problem.params, e.attr)))
+        if s.initial_tension == "estimated":
+            for i, b in enumerate(self.bases):
+                unknowns.append(Unknown("initial.S_k0_N", "S_k0", i, 0.0, 3.0 * b.params.S_st, b.params.S_initial))
+        self.unknowns = unknowns
+        self.scale = np.array([u.scale for u in unknowns])
+
+    def maps(self) -> list:
+        """Per record, its ``RecordMap``: the physical entries as base + select @ theta (theta scaled)."""
+        out = []
+        for i, b in enumerate(self.bases):
+            p = b.params
+            base = np.array([p.S_initial if n == "S_k0" else getattr(p, n) for n in VECTOR], dtype=float)
+            select = np.zeros((len(VECTOR), len(self.unknowns)))
+            for k, u in enumerate(self.unknowns):
+                if u.record in (None, i):
+                    j = VECTOR.index(u.attr)
+                    base[j], select[j, k] = 0.0, u.scale
+            tension = any(u.attr == "S_k0" and u.record == i for u in self.unknowns)
+            out.append(RecordMap(base, select, holding=p.S_k0 is None and not tension))
+        return out
+
+
+def _drive(problem, settings) -> Drive:
+    kind, what = settings.input
+    if kind == "channel":
+        return Drive(channel=what, displacement=problem.params.motor_displacement_m3_rev)
+    law = make_law(problem, what, problem.start.T) if kind == "law" else _profile_law(what, problem)
+    return Drive(law=law, displacement=problem.params.motor_displacement_m3_rev)
+
+
+def _check_channels(problem, records: list) -> tuple:
+    """The channels the residuals compare (every measured channel but the input), checked against the records."""
+    s = problem.fit
+    kind, what = s.input
+    for r in records:
+        if kind == "channel" and what not in r.channels:
+            raise ProblemError(r.path, f"column {what}", "the input channel that fit.input names")
+    channels = tuple(c for c in CHANNELS if c != (what if kind == "channel" else None)
+                     and any(r.has(c) for r in records))
+    if not channels:
+        raise ProblemError(problem.source, "fit.records", "records with at least one measured channel beside the "
+                           f"input {what}")
+    for c in s.noise:
+        if c not in channels:
+            raise ProblemError(problem.source, f"fit.noise.{c}", "a channel that a record measures (and not the "
+                               f"input): one of {', '.join(channels)}", c)
+    if "motor_pressure_Pa" in channels and problem.params.motor_displacement_m3_rev is None:
+        raise ProblemError(problem.source, "drive.motor_displacement_m3_rev", "the motor displacement, for the "
+                           "measured channel motor_pressure_Pa")
+    return channels
+
+
+def _series(layout: _Layout, drive: Drive, channels: tuple, h: float, K: int) -> tuple[list, list]:
+    series, where = [], []
+    for r in layout.records:
+        t = r.t - r.t[0]  # the start begins at the record's first sample
+        grid, idx = _grid(t, h)
+        a = (np.interp(grid, t, _input(r, drive.channel)) if drive.channel else np.zeros(grid.size))
+        if drive.law is not None and drive.law.n_u:
+            segs = drive.law.segments()
+            starts = np.array([s for s, _ in segs])
+            k = np.clip(np.searchsorted(starts, grid, side="right") - 1, 0, len(segs) - 1)
+            u = np.array([u for _, u in segs], dtype=float)[k].T
+        else:
+            u = np.zeros((1, grid.size))
+        y = {}
+        for c in channels:
+            v = np.full(grid.size, np.nan)
+            if c in r.channels:
+                v[idx] = r.channels[c]
+            y[c] = v
+        series.append(lay_out(grid, a, u, y, K, channels))
+        where.append(idx)
+    return series, where
+
+
+def _sigma_start(records, channels, given: dict) -> np.ndarray:
+    """A first noise level per channel: the given one, else the spread of the samples' second differences
+    (white noise of standard deviation s gives second differences of standard deviation s*sqrt(6); the median
+    absolute deviation keeps the start's fast transients out of it)."""
+    out = []
+    for c in channels:
+        if c in given:
+            out.append(given[c])
+            continue
+        d2 = np.concatenate([np.diff(v[np.isfinite(v)], 2) for r in records if c in r.channels
+                             for v in [r.channels[c]]])
+        scale = max(float(np.max([np.nanmax(np.abs(r.channels[c])) for r in records if c in r.channels])), 1e-300)
+        out.append(max(1.4826 * float(np.median(np.abs(d2))) / math.sqrt(6.0), 1e-9 * scale))
+    return np.array(out)
+
+
+@dataclass(frozen=True)
+class FitResult(Results):
+    """A fit: estimates with intervals, residuals, the fitted problem (``.problem``) and the problem as given."""
+
+    problem: object         # the fitted problem (estimates in place, no fit section)
+    given: object           # the problem as given, with its fit section
+    records: tuple
+    unknowns: tuple
+    estimate: np.ndarray    # physical values of the unknowns
+    covariance: np.ndarray  # of the physical values (NaN rows: not identifiable)
+    identifiable: tuple     # per unknown: whether a measured channel depends on it at all
+    sigma: dict             # channel -> (noise standard deviation, estimated?)
+    residual_rms: dict      # record -> channel -> RMS
+    samples: dict           # record -> channel -> number of measured samples
+    fitted: tuple           # per record: {channel: model values at the record's samples}
+    channels: tuple
+    solver: dict
+    reduced_chi2: float
+    summary_file = "fit.json"
+    keep = ()
+
+    # -- numbers ------------------------------------------------------------------------------------------------
+    @property
+    def standard_error(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.covariance))
+
+    def correlation(self) -> np.ndarray:
+        se = self.standard_error
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.covariance / np.outer(se, se)
+
+    def labels(self) -> list:
+        return [u.label(self.records) for u in self.unknowns]
+
+    def warnings(self) -> list:
+        """One plain sentence for every estimate the records cannot pin down, and what would."""
+        out, measured = [], set(self.channels)
+        corr, labels = self.correlation(), self.labels()
+        for k, u in enumerate(self.unknowns):
+            label, est, se = labels[k], self.estimate[k], self.standard_error[k]
+            need = next((INSTRUMENTS[c] for c in SEES.get(u.attr, ()) if c not in measured), None)
+            hint = (f"; add {need}" if need else "; records that excite it more (another log mass, a longer "
+                    "record) would pin it down")
+            if not self.identifiable[k]:
+                out.append(f"{label} is not identifiable: no measured channel depends on it, so it stays at its "
+                           f"guess {u.guess:.6g} {_unit(u.key)}" + hint)
+                continue
+            partners = [labels[j] for j in range(len(labels)) if j != k and abs(corr[k, j]) > CORRELATED]
+            if partners:
+                out.append(f"{label} is not identifiable apart from {', '.join(partners)} (correlation above "
+                           f"{CORRELATED:g})" + hint)
+            elif 2 * Z95 * se > abs(est):
+                out.append(f"{label} is poorly identified: its 95 % interval is wider than the estimate" + hint)
+            if min(est - u.lo, u.hi - est) <= 1e-6 * max(abs(u.hi - u.lo), 1e-300):
+                out.append(f"{label} ended at a bound ({est:.6g} {_unit(u.key)} in [{u.lo:g}, {u.hi:g}]): widen "
+                           "the bounds in fit.parameters; its interval does not hold there")
+        return out
+
+    def _entry(self, k: int) -> dict:
+        u, est, se = self.unknowns[k], float(self.estimate[k]), float(self.standard_error[k])
+        known = self.identifiable[k] and math.isfinite(se)
+        return {"estimate": est, "standard_error": se if known else None,
+                "ci95_low": est - Z95 * se if known else None, "ci95_high": est + Z95 * se if known else None,
+                "guess": u.guess, "lo": u.lo, "hi": u.hi, "unit": _unit(u.key), "identifiable": bool(known)}
+
+    def summary(self) -> dict:
+        """Parameters (by key path; per record below ``records``), correlations, noise, residuals, solver."""
+        params = {}
+        for k, u in enumerate(self.unknowns):
+            if u.record is None:
+                params[u.key] = self._entry(k)
+            else:
+                block = params.setdefault(u.key, {"per_record": True, "records": {}})
+                block["records"][self.records[u.record].name] = self._entry(k)
+        corr = self.correlation()
+        return {
+            "parameters": params,
+            "correlation": {"parameters": self.labels(),
+                            "matrix": [[None if not math.isfinite(v) else float(v) for v in row] for row in corr]},
+            "residuals": {r.name: {c: {"rms": self.residual_rms[r.name][c], "samples": self.samples[r.name][c]}
+                                   for c in self.residual_rms[r.name]} for r in self.records},
+            "noise": {c: {"standard_deviation": s, "estimated": est} for c, (s, est) in self.sigma.items()},
+            "reduced_chi2": self.reduced_chi2,
+            "warnings": self.warnings(),
+            "records": [{"name": r.name, "file": r.path, "samples": int(r.t.size),
+                         "duration_s": float(r.t[-1] - r.t[0]), "channels": list(r.channels)} for r in self.records],
+            "input": "/".join(self.given.fit.input),
+            "iterations": self.solver["iterations"], "status": self.solver["status"], "solver": self.solver,
+        }
+
+    # -- files --------------------------------------------------------------------------------------------------
+    def fitted_yaml(self) -> str:
+        """The problem file with the estimates in place, its ``fit:`` section dropped, a comment block of intervals."""
+        s, data = self.summary(), copy.deepcopy(self.given.data)
+        data.pop("fit", None)
+        data["name"] = f"{self.given.name}_fitted"
+        lines = [f"# {self.given.name}, fitted by softstart fit on {', '.join(r.name for r in self.records)}",
+                 "# estimate, 95 % interval (Gauss-Newton covariance, normal approximation) and standard error:"]
+        for k, label in enumerate(self.labels()):
+            e = self._entry(k)
+            ci = (f"[{e['ci95_low']:.6g}, {e['ci95_high']:.6g}], s.e. {e['standard_error']:.4g}"
+                  if e["identifiable"] else "not identifiable")
+            lines.append(f"#   {label} = {e['estimate']:.6g} {e['unit']}  {ci}")
+        for u, est in zip(self.unknowns, self.estimate):
+            if u.key == "initial.S_k0_N":
+                continue
+            if u.record not in (None, 0):
+                continue  # a per-record value: the first record's goes in the file
+            _set(data, u.key, float(est))
+        if any(u.record not in (None,) for u in self.unknowns):
+            lines.append("# per-record values: the first record's is in the file")
+        for w in s["warnings"]:
+            lines.append(f"# WARNING: {w}")
+        return "\n".join(lines) + "\n" + yaml.safe_dump(data, sort_keys=False, allow_unicode=False, width=100)
+
+    def markdown(self) -> str:
+        s = self.summary()
+        lines = [f"# Fit of {self.given.name} on {len(self.records)} measured start(s)", "",
+                 f"Input: {s['input']}; weighted least squares by multiple shooting, Ipopt "
+                 f"({self.solver['hessian']} Hessian): {s['status']}, {s['iterations']} iterations. Intervals: "
+                 "estimate +- 1.96 standard errors of the Gauss-Newton covariance"
+                 + (", scaled by the residual variance of the channels whose noise was estimated." if any(
+                     e for _, e in self.sigma.values()) else "."), "",
+                 "| parameter | unit | guess | estimate | standard error | 95 % interval | |",
+                 "|---|---|---|---|---|---|---|"]
+        for k, label in enumerate(self.labels()):
+            e = self._entry(k)
+            if e["identifiable"]:
+                lines.append(f"| {label} | {e['unit']} | {e['guess']:.6g} | {e['estimate']:.6g} | "
+                             f"{e['standard_error']:.4g} | [{e['ci95_low']:.6g}, {e['ci95_high']:.6g}] | |")
+            else:
+                lines.append(f"| {label} | {e['unit']} | {e['guess']:.6g} | {e['estimate']:.6g} | - | - | "
+                             "not identifiable |")
+        lines += ["", "## Noise and residuals", "", "| channel | noise sd | | " +
+                  " | ".join(f"RMS {r.name}" for r in self.records) + " |", "|---|---|---|" + "---|" * len(self.records)]
+        for c, (sd, est) in self.sigma.items():
+            lines.append(f"| {c} | {sd:.4g} | {'estimated' if est else 'given'} | " + " | ".join(
+                "-" if c not in self.residual_rms[r.name] else f"{self.residual_rms[r.name][c]:.4g}"
+                for r in self.records) + " |")
+        lines += ["", f"Reduced chi-square: {self.reduced_chi2:.4f}.", "", "## Correlations", "",
+                  "| | " + " | ".join(self.labels()) + " |", "|---|" + "---|" * len(self.labels())]
+        for label, row in zip(self.labels(), s["correlation"]["matrix"]):
+            lines.append(f"| {label} | " + " | ".join("-" if v is None else f"{v:+.3f}" for v in row) + " |")
+        if s["warnings"]:
+            lines += ["", "## Warnings", ""] + [f"- {w}" for w in s["warnings"]]
+        return "\n".join(lines) + "\n"
+
+    def figures(self) -> dict:
+        """fit_RECORD.png: measured against fitted for every channel, with the residuals below each."""
+        figs = {}
+        for r, model in zip(self.records, self.fitted):
+            chans = [c for c in self.channels if c in r.channels]
+            fig = Figure(figsize=(8, 2.6 * len(chans)), layout="tight")
+            axes = fig.subplots(2 * len(chans), 1, sharex=True,
+                                gridspec_kw={"height_ratios": [3, 1] * len(chans)})
+            t = r.t - r.t[0]
+            for k, c in enumerate(chans):
+                ax, axr = axes[2 * k], axes[2 * k + 1]
+                meas = r.channels[c]
+                ax.plot(t, meas, ".", ms=1.5, color="0.55", label="measured")
+                ax.plot(t, model[c], color="C3", lw=1.0, label="fitted model")
+                ax.set_ylabel(c), ax.grid(alpha=0.3), ax.legend(loc="best", fontsize=7)
+                axr.plot(t, meas - model[c], ".", ms=1.0, color="C0")
+                axr.axhline(0.0, color="k", lw=0.6)
+                axr.set_ylabel("residual"), axr.grid(alpha=0.3)
+            axes[0].set_title(f"{r.name}: measured and fitted")
+            axes[-1].set_xlabel("time from the record's first sample t [s]")
+            figs[f"fit_{r.name}.png"] = fig
+        return figs
+
+    def plot(self, ax=None) -> list:
+        return list(self.figures().values())
+
+    def file_summary(self) -> dict:
+        return dict(header(self.given, with_modes=False), fit=self.summary())
+
+    def write_files(self, tmp: Path, summary: dict) -> None:
+        """``fitted.yaml``, ``fit.md``, ``fit_residuals.csv`` and the figures (``fit.json`` is the summary)."""
+        (tmp / "fitted.yaml").write_text(self.fitted_yaml(), encoding="utf-8")
+        (tmp / "fit.md").write_text(self.markdown(), encoding="utf-8")
+        cols = {"record": [], "t_s": []}
+        for c in self.channels:
+            cols[f"measured_{c}"], cols[f"fitted_{c}"] = [], []
+        for r, model in zip(self.records, self.fitted):
+            cols["record"] += [r.name] * r.t.size
+            cols["t_s"] += list(r.t)
+            for c in self.channels:
+                cols[f"measured_{c}"] += list(r.channels.get(c, np.full(r.t.size, np.nan)))
+                cols[f"fitted_{c}"] += list(model[c])
+        (tmp / "fit_timeseries.csv").write_text(csv_text(cols), encoding="utf-8")
+        summary["fit"]["figures"] = save(self.figures(), tmp)
+
+
+def _set(data: dict, key: str, value: float) -> None:
+    """Put a key path's value into a problem document, the geometry it replaces removed."""
+    section, name = key.split(".")
+    body = data.setdefault(section, {})
+    if key == "rope.c_N_per_m":
+        for k in ("E_k_Pa", "d_m", "L_k_m"):
+            body.pop(k, None)
+    if key in ("boom.m_n_kg", "boom.c_n_N_per_m"):
+        geometry = [k for k in ("L_m", "a_m", "m_c_kg", "EI_N_m2") if k in body]
+        if geometry:  # the reduced pair replaces the geometry: keep the other of the pair as it was reduced
+            raise ProblemError(key, key, "boom.m_n_kg and boom.c_n_N_per_m in the problem file (not the geometry) to "
+                               "fit them")
+    body[name] = value
+
+
+def fit(problem, records=None, hessian: str | None = None) -> FitResult:
+    """Calibrate ``problem`` on the records of its ``fit:`` section (or ``records``: paths or ``Record``s)."""
+    s = problem.fit
+    if s is None:
+        raise ProblemError(problem.source, "fit", "a fit: section (records, input, parameters) to calibrate on")
+    hessian = hessian or s.hessian
+    recs = [r if isinstance(r, Record) else read_record(r) for r in (records or s.records)]
+    if len(recs) != len(s.records) and s.per_record:
+        raise ProblemError(problem.source, "fit.per_record", f"values for each of the {len(recs)} records")
+    channels = _check_channels(problem, recs)
+    layout = _Layout(problem, recs)
+    for b in layout.bases:
+        if any(u.key in ("boom.m_n_kg", "boom.c_n_N_per_m") for u in layout.unknowns) and "m_n_kg" not in (
+                b.data.get("boom") or {}):
+            raise ProblemError(problem.source, "boom", "boom.m_n_kg and boom.c_n_N_per_m (not the geometry) to fit "
+                               "the boom's reduced mass or stiffness")
+    drive = _drive(problem, s)
+    # RK4 steps short against the fastest mode of every record's guess, with room for a stiffer estimate
+    fastest = max(fastest_mode(b.params, closed_loop=drive.law is not None) for b in layout.bases)
+    h = min(STEP_MAX_S, STEP_RESOLUTION / fastest)
+    median = float(np.median(np.concatenate([np.diff(r.t) for r in recs])))
+    K = max(1, int(round(BLOCK_S / min(median, h))))
+    series, where = _series(layout, drive, channels, h, K)
+    block = block_function(drive, channels, K)
+    n = len(layout.unknowns)
+    theta0 = np.ones(n)
+    # node scaling from the guess's simulated states
+    x_scale = np.full(6, 1e-12)
+    maps = layout.maps()
+    for m, srs in zip(maps, series):
+        P = ca.DM(m.vector(ca.DM(theta0)))
+        xs, _ = block.mapaccum(srs.nb)(initial_state(P), srs.t, srs.dt, srs.a, srs.u, ca.repmat(P, 1, srs.nb))
+        x_scale = np.maximum(x_scale, np.abs(np.asarray(xs)).max(axis=1))
+    x_scale = np.maximum(x_scale, 1e-6 * x_scale.max())
+    stages = progress(range(3), desc="fit", unit="stage")
+    ls = LeastSquares(series, maps, n, block, channels, x_scale, hessian)
+    stages.update()
+    lo = np.array([u.lo / u.scale for u in layout.unknowns])
+    hi = np.array([u.hi / u.scale for u in layout.unknowns])
+    identifiable = tuple(ls.depends)
+    for k, ok in enumerate(identifiable):  # a parameter no channel sees stays at its guess
+        if not ok:
+            lo[k] = hi[k] = 1.0
+    sigma = _sigma_start(recs, channels, s.noise)
+    estimated = np.array([c not in s.noise for c in channels])
+    counts = np.array([sum(float(srs.mask[j].sum()) for srs in series) for j in range(len(channels))])
+    free = int(sum(identifiable))
+    total_iter, seconds, nodes, theta = 0, 0.0, None, theta0
+    weights = sigma
+    for _ in range(MAX_SOLVES if estimated.any() else 1):
+        weights = sigma
+        est, nodes = ls.solve(theta, lo, hi, 1.0 / weights, nodes)
+        total_iter += est.iterations
+        seconds += est.seconds
+        step = _gauss_newton_step(ls, est.theta, weights, identifiable, lo, hi)
+        if not (est.success or est.status == "Solved_To_Acceptable_Level") and not step < STATIONARY:
+            raise NumericalFailure(f"{problem.source}: the fit failed: Ipopt stopped with {est.status} after "
+                                   f"{est.iterations} iterations; give guesses (the problem file's values) closer "
+                                   "to the crane, bounds that hold the truth, or fit.hessian: exact")
+        theta = est.theta
+        if not estimated.any():
+            break
+        r, _ = ls.residuals(theta, np.ones(len(channels)))
+        rss = _by_channel(r, series, len(channels))
+        dof = np.maximum(counts - free * counts / counts.sum(), 1.0)
+        new = np.where(estimated, np.sqrt(np.maximum(rss / dof, 1e-300)), sigma)
+        moved = float(np.max(np.abs(new / sigma - 1.0)))
+        sigma = new
+        if moved < SIGMA_RTOL:
+            break
+    stages.update()
+    # the Gauss-Newton covariance, as a sandwich A^-1 B A^-1: A of the weights the fit used, B of the noise
+    # levels (given, or the residuals'), so that it holds when the last solve's weights are a little off
+    r, J = ls.residuals(theta, 1.0 / weights)
+    ids = np.flatnonzero(identifiable)
+    Jf = J[:, ids]
+    ratio = np.tile(sigma / weights, r.size // len(channels))
+    A_inv = np.linalg.pinv(Jf.T @ Jf)
+    Jb = Jf * ratio[:, None]
+    cov_z = np.full((n, n), np.nan)
+    cov_z[np.ix_(ids, ids)] = A_inv @ (Jb.T @ Jb) @ A_inv
+    D = np.diag(layout.scale)
+    covariance = D @ cov_z @ D
+    estimate = theta * layout.scale
+    rw = r * np.tile(weights / sigma, r.size // len(channels))
+    red = float(rw @ rw) / max(float(counts.sum()) - free, 1.0)
+    raw = ls.outputs(theta)
+    fitted, rms, samples = [], {}, {}
+    for rec, srs, idx, y in zip(recs, series, where, raw):
+        y = np.asarray(y)[:, idx]
+        model = {c: y[j] for j, c in enumerate(channels)}
+        fitted.append(model)
+        rms[rec.name], samples[rec.name] = {}, {}
+        for c in channels:
+            if c in rec.channels:
+                ok = np.isfinite(rec.channels[c])
+                rms[rec.name][c] = float(np.sqrt(np.mean((rec.channels[c][ok] - model[c][ok]) ** 2)))
+                samples[rec.name][c] = int(ok.sum())
+    stages.update()
+    stages.close()
+    fitted_problem = _fitted(problem, layout, estimate)
+    return FitResult(fitted_problem, problem, tuple(recs), tuple(layout.unknowns), estimate, covariance,
+                     identifiable, {c: (float(sd), bool(e)) for c, sd, e in zip(channels, sigma, estimated)},
+                     rms, samples, tuple(fitted), channels,
+                     {"status": est.status, "iterations": total_iter, "hessian": hessian,
+                      "gauss_newton_step_in_standard_errors": step, "stationary": bool(step < STATIONARY),
+                      "solve_s": seconds, "build_s": ls.build_seconds, "shooting_intervals": int(sum(ls.n_nodes)),
+                      "samples_per_interval": K, "rk4_step_max_s": h}, red)
+
+
+def _gauss_newton_step(ls, theta, weights, identifiable, lo, hi) -> float:
+    """The largest Gauss-Newton step of the single-shooting least squares at ``theta``, in standard errors
+    (of the weights used): a check of the solution that does not rely on Ipopt's own test. Components that
+    would leave an active bound do not count."""
+    r, J = ls.residuals(theta, 1.0 / weights)
+    ids = np.flatnonzero(identifiable)
+    if not ids.size:
+        return 0.0
+    Jf = J[:, ids]
+    A_inv = np.linalg.pinv(Jf.T @ Jf)
+    step = -A_inv @ (Jf.T @ r)
+    se = np.sqrt(np.maximum(np.diag(A_inv), 1e-300))
+    z = theta[ids]
+    span = np.maximum(hi[ids] - lo[ids], 1e-300)
+    blocked = ((z - lo[ids] <= 1e-9 * span) & (step < 0)) | ((hi[ids] - z <= 1e-9 * span) & (step > 0))
+    return float(np.max(np.where(blocked, 0.0, np.abs(step) / se)))
+
+
+def _by_channel(r: np.ndarray, series: list, n_ch: int) -> np.ndarray:
+    """Sum of squares of the residuals per channel (residuals laid out as the records' n_ch x samples blocks)."""
+    out, pos = np.zeros(n_ch), 0
+    for srs in series:
+        size = srs.y.size
+        block = r[pos:pos + size].reshape(-1, n_ch).T
+        out += (block ** 2).sum(axis=1)
+        pos += size
+    return out
+
+
+def _fitted(problem, layout: _Layout, estimate) -> object:
+    overrides = {"fit": None}
+    for u, v in zip(layout.unknowns, estimate):
+        if u.key != "initial.S_k0_N" and u.record in (None, 0):
+            overrides[u.key] = float(v)
+    return problem.with_overrides(overrides)
+
+
+#: noise of the synthetic records [each channel's unit]: a load cell and pin of about 1.5 % of the steady
+#: load, a drum encoder's speed estimate, a pressure transducer's torque
+SYNTHETIC_NOISE = {"drive_torque_Nm": 10.0, "drum_speed_rad_s": 0.02, "rope_tension_N": 150.0,
+                   "boom_force_N": 150.0}
+
+
+def synthetic_record(problem, t_end: float = 3.0, rate_Hz: float = 1000.0, noise: dict | None = None,
+                     seed: int = 0) -> str:
+    """CSV text of an abrupt start of ``problem`` sampled at ``rate_Hz`` over [0, t_end] [s] (CVODES, tight
+    tolerances), with independent Gaussian noise of standard deviation ``noise[channel]`` on each channel."""
+    from ..simulation import SimulationSettings, simulate
+    noise = SYNTHETIC_NOISE if noise is None else noise
+    tr = simulate(problem.params, "abrupt", SimulationSettings(t_end=t_end, dt_out=1.0 / rate_Hz, rtol=1e-10,
+                                                               atol=1e-12))
+    rng = np.random.default_rng(seed)
+    cols = {"t_s": tr.t}
+    for c, sd in noise.items():
+        clean = tr["log_travel_m"] if c == "log_position_m" else tr[c]
+        cols[c] = clean + rng.normal(0.0, sd, tr.t.size)
+    return csv_text(cols)
