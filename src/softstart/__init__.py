@@ -8,6 +8,7 @@ The public API::
     start = problem.optimise(T=1.5)              # a VerifiedStart
     front = softstart.pareto(problem)            # a ParetoResult
     robust = softstart.robust(problem)           # a RobustResult (needs a scenarios section)
+    fitted = problem.fit()                       # a FitResult (needs a fit section); fitted.problem
 
 Every result has ``.summary()`` (plain data), ``.write(folder)`` (atomic) and
 ``.plot()`` (matplotlib Figures). Importing softstart sets no matplotlib backend.
@@ -25,7 +26,7 @@ interrupts.install()  # Ctrl-C inside a CasADi call raises KeyboardInterrupt, ne
 FACE = {"Problem": "problem", "ProblemError": "problem", "Failure": "errors", "Infeasible": "errors",
         "NumericalFailure": "errors", "pareto": "studies.pareto", "ParetoResult": "studies.pareto",
         "robust": "studies.robust", "RobustResult": "studies.robust", "run": "studies.run",
-        "RunResult": "studies.run", "SimulationResult": "studies.run", "VerifiedStart": "studies.run"}
+        "RunResult": "studies.run", "fit": "studies.fit", "FitResult": "studies.fit", "SimulationResult": "studies.run", "VerifiedStart": "studies.run"}
 
 __all__ = ["__version__", *FACE]
 

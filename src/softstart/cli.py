@@ -1,4 +1,4 @@
-"""Command line: ``softstart simulate|run|pareto|compare|modes|robust|map PROBLEM.yaml``, ``softstart sweep SWEEP.yaml``.
+"""Command line: ``softstart simulate|run|pareto|compare|modes|robust|map|fit PROBLEM.yaml``, ``softstart sweep SWEEP.yaml``.
 
 The CLI parses, delegates to the studies, maps failures to exit codes and
 handles signals. Exit codes: 0 done, 2 bad input (one line on stderr, nothing
@@ -171,6 +171,22 @@ def cmd_map(problem, out: Path, x: str, y: str, laws: str | None) -> None:
     print(f"timings: {seconds:.3f} s for the map (profiles included)")
 
 
+def cmd_fit(problem, out: Path) -> None:
+    from .studies.fit import fit
+    with _quiet():
+        result = fit(problem)
+    for line in result.warnings():
+        print(f"softstart: WARNING: {line}", file=sys.stderr)
+    result.write(out)
+    s = result.summary()
+    print(f"fit on {len(result.records)} record(s), driven by {s['input']}: Ipopt {s['status']}, {s['iterations']} "
+          f"iterations ({result.solver['hessian']} Hessian); results in {out}")
+    for label, e in zip(result.labels(), (result.entry(k) for k in range(len(result.unknowns)))):
+        ci = (f"95 % [{e['ci95_low']:.6g}, {e['ci95_high']:.6g}]" if e["identifiable"] else "not identifiable")
+        print(f"  {label:28s} {e['estimate']:.6g} {e['unit']:6s} {ci}  (guess {e['guess']:.6g})")
+    print(f"timings: {result.timings()['build_s']:.3f} s build + {result.timings()['solve_s']:.3f} s Ipopt")
+
+
 def cmd_sweep(path: str, out: str | None, dask: str | None, workers: int) -> None:
 
     from .studies.sweep import load_sweep, run_sweep
@@ -193,9 +209,10 @@ COMMANDS = {"simulate": (cmd_simulate, "abrupt-start baseline and Table 1, or an
             "compare": (cmd_compare, "every start-up law at the same T, and the start time each needs for the caps"),
             "modes": (cmd_modes, "natural frequencies, damping and mode shapes about the steady state"),
             "robust": (cmd_robust, "one profile for every scenario: min-max of the worst weighted overload"),
-            "map": (cmd_map, "overloads of profiles over a 2-D grid of two key paths (--x, --y)")}
+            "map": (cmd_map, "overloads of profiles over a 2-D grid of two key paths (--x, --y)"),
+            "fit": (cmd_fit, "calibrate the model's parameters on measured starts (the fit: section), with 95 % intervals")}
 #: default results folder below results/<problem name>/ (run and simulate keep them when they rewrite)
-SUBFOLDER = {"pareto": "pareto", "compare": "compare", "robust": "robust", "map": "map"}
+SUBFOLDER = {"pareto": "pareto", "compare": "compare", "robust": "robust", "map": "map", "fit": "fit"}
 
 
 def _source(args) -> str:

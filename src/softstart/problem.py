@@ -139,9 +139,9 @@ BOOM_REDUCED = ("m_n_kg", "c_n_N_per_m")
 BOOM_GEOMETRY = ("L_m", "a_m", "m_c_kg", "EI_N_m2")
 
 
-#: the verbs a ``Problem`` forwards to (``simulate``, ``optimise``): the starts layer above registers them as it
-#: loads (``starts.py``, last lines; ``_verb`` loads it on first use), so this module imports nothing above itself
-#: at its top
+#: the verbs a ``Problem`` forwards to (``simulate``, ``optimise``, ``fit``): the layers above register them as
+#: they load (``starts.py`` and ``studies/fit.py``, last lines; ``_verb`` loads them on first use), so this module
+#: imports nothing above itself at its top
 VERBS: dict = {}
 
 
@@ -162,7 +162,7 @@ class Problem:
     pareto: ParetoSettings = field(default_factory=ParetoSettings)
     laws: dict = field(default_factory=dict)  # law name -> options, the set that compare and run show
     scenarios: tuple = ()  # scenarios.Scenario, nominal first (the robust start, maps)
-    fit: object = None     # calibration.FitSettings: the measured starts that calibrate the model (softstart fit)
+    calibration: object = None  # calibration.FitSettings of the fit: section (softstart fit)
     data: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -197,6 +197,11 @@ class Problem:
         window, any other law over its end plus ``start.settle_window_s``."""
         return _verb("simulate")(self, law, T, **options)
 
+    def fit(self, records=None, hessian: str | None = None):
+        """Calibrate the model on the measured starts of the ``fit:`` section (or ``records``: CSV paths or
+        ``records.Record``): a ``FitResult`` whose ``.problem`` is the fitted problem."""
+        return _verb("fit")(self, records, hessian)
+
     def modes(self) -> dict:
         """Natural frequencies [rad/s, Hz], damping ratios and mode shapes about the steady state."""
         return modes(self.params)
@@ -207,10 +212,15 @@ class Problem:
         return _verb("optimise")(self, T)
 
 
+#: the module that registers each verb as it loads
+VERB_MODULES = {"simulate": "starts", "optimise": "starts", "fit": "studies.fit"}
+
+
 def _verb(name: str):
-    """The registered verb ``name``, the starts layer loaded first if it is not yet."""
+    """The registered verb ``name``, its module (a layer above) loaded first if it is not yet."""
     if name not in VERBS:
-        from . import starts  # noqa: F401  the layer above registers the verbs as it loads (imported on first use)
+        import importlib
+        importlib.import_module(f".{VERB_MODULES[name]}", __package__)  # registers the verb as it loads
     return VERBS[name]
 
 
@@ -446,7 +456,7 @@ def parse(data, file="<problem>") -> Problem:
                                                                     points=par["points"]),
                       data=data)
     if data.get("fit") is not None:
-        problem = replace(problem, fit=parse_fit(file, data["fit"], problem))
+        problem = replace(problem, calibration=parse_fit(file, data["fit"], problem))
     if data.get("scenarios") is None:
         return problem
     return replace(problem, scenarios=parse_scenarios(file, data["scenarios"], problem, SCHEMA))

@@ -200,11 +200,6 @@ class RecordMap:
 THREADS = 2  # intervals evaluated side by side
 
 
-def _fast(f: ca.Function) -> ca.Function:
-    """An interval's derivative compiled to C (``compiled``; the virtual machine without a compiler)."""
-    return compiled(f)
-
-
 def _map(f: ca.Function, m: int) -> ca.Function:
     return f.map(m, "thread", THREADS)
 
@@ -221,7 +216,8 @@ class LeastSquares:
     """
 
     def __init__(self, series: list, maps: list, n_theta: int, block: ca.Function, channels: tuple,
-                 x_scale: np.ndarray, hessian: str = "gauss-newton"):
+                 x_scale: np.ndarray, hessian: str = "gauss-newton", compile_blocks: bool = True):
+        self.compile_blocks = compile_blocks
         self.series, self.maps, self.channels, self.n_theta = series, maps, channels, n_theta
         self.x_scale = np.asarray(x_scale, dtype=float)
         self.block, self.hessian = block, hessian
@@ -254,6 +250,10 @@ class LeastSquares:
         init = ca.Function("fit_init", [vi, q], [(x - initial_state(P)) / xs])
         res = ca.Function("fit_res", [vi, q], [e])
         self._build(series, gap, init, res, n)
+
+    def _fast(self, f: ca.Function) -> ca.Function:
+        """An interval's derivative, compiled to C (``compiled``: the virtual machine without a compiler)."""
+        return compiled(f) if self.compile_blocks else f
 
     def _columns(self, sigma_inv) -> np.ndarray:
         """The parameter matrix (p_rows x intervals) for channel weights ``sigma_inv``."""
@@ -308,7 +308,7 @@ class LeastSquares:
             Qb = Q[:, col]
             g_parts.append(ca.vec(_map(fun, m)(V, Qb)))
             vs, qs, gs = local(fun, nv)
-            jac = _fast(ca.Function("jac_" + fun.name(), [vs, qs], [ca.jacobian(gs, vs)]))
+            jac = self._fast(ca.Function("jac_" + fun.name(), [vs, qs], [ca.jacobian(gs, vs)]))
             jr, jc = jac.sparsity_out(0).get_triplet()
             j_vals.append(ca.vec(_map(jac, m)(V, Qb).nz[:]))
             inst = np.arange(m)
@@ -316,7 +316,7 @@ class LeastSquares:
             j_cols.append(idx[np.asarray(jc, dtype=int)[None, :].repeat(m, 0), inst[:, None]].ravel())
             if self.hessian == "exact":
                 ls = ca.SX.sym("lam", 6)
-                hess = _fast(ca.Function("hess_" + fun.name(), [vs, qs, ls], [ca.triu(ca.hessian(ca.dot(ls, gs), vs)[0])]))
+                hess = self._fast(ca.Function("hess_" + fun.name(), [vs, qs, ls], [ca.triu(ca.hessian(ca.dot(ls, gs), vs)[0])]))
                 hr, hc = hess.sparsity_out(0).get_triplet()
                 L = ca.reshape(lam_g[row0:row0 + 6 * m], 6, m)
                 h_vals.append(ca.vec(_map(hess, m)(V, Qb, L).nz[:]))
@@ -332,11 +332,11 @@ class LeastSquares:
         half = ca.Function("half_ss", [vs, qs], [0.5 * ca.sumsqr(es)])
         f = ca.sum2(_map(half, m)(V, Qb))
         Je = ca.jacobian(es, vs)
-        grad = _fast(ca.Function("grad_res", [vs, qs], [0.5 * ca.sumsqr(es), Je.T @ es]))
+        grad = self._fast(ca.Function("grad_res", [vs, qs], [0.5 * ca.sumsqr(es), Je.T @ es]))
         fb, gb = _map(grad, m)(V, Qb)
         g_sp, G_sum = _scatter(idx.ravel(order="F"), np.zeros(idx.size, dtype=int), (nw, 1))
         Hl = ca.triu(Je.T @ Je) if self.hessian == "gauss-newton" else ca.triu(ca.hessian(0.5 * ca.sumsqr(es), vs)[0])
-        hess = _fast(ca.Function("hess_res", [vs, qs], [Hl]))
+        hess = self._fast(ca.Function("hess_res", [vs, qs], [Hl]))
         hr, hc = hess.sparsity_out(0).get_triplet()
         inst = np.arange(m)
         h_vals.append(lam_f * ca.vec(_map(hess, m)(V, Qb).nz[:]))

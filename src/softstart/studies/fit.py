@@ -39,6 +39,7 @@ from ..ocp.estimation import (
 )
 from ..parameters import SYMBOLS, VECTOR
 from ..plots import save
+from ..problem import VERBS
 from ..records import CHANNELS, Record, cell, read_record
 from ..reports import csv_text
 from ..results import Results, header
@@ -138,7 +139,7 @@ class _Layout:
     """The fit's unknowns and records, and the map from the estimated scalars to each record's parameters."""
 
     def __init__(self, problem, records: list):
-        s = problem.fit
+        s = problem.calibration
         self.problem, self.settings, self.records = problem, s, records
         self.bases = [problem.with_overrides({"fit": None, **{k: v[i] for k, v in s.per_record.items()}})
                       for i in range(len(records))]
@@ -181,7 +182,7 @@ def _drive(problem, settings) -> Drive:
 
 def _check_channels(problem, records: list) -> tuple:
     """The channels the residuals compare (every measured channel but the input), checked against the records."""
-    s = problem.fit
+    s = problem.calibration
     kind, what = s.input
     for r in records:
         if kind == "channel" and what not in r.channels:
@@ -262,6 +263,14 @@ class FitResult(Results):
     summary_file = "fit.json"
     keep = ()
 
+    @property
+    def input_label(self) -> str:
+        kind, what = self.given.calibration.input
+        return {"channel": f"the measured {what}", "law": f"the law {what}", "profile": f"the profile {what}"}[kind]
+
+    def timings(self) -> dict:
+        return {"build_s": self.solver["build_s"], "solve_s": self.solver["solve_s"]}
+
     # -- numbers ------------------------------------------------------------------------------------------------
     @property
     def standard_error(self) -> np.ndarray:
@@ -299,7 +308,8 @@ class FitResult(Results):
                            "the bounds in fit.parameters; its interval does not hold there")
         return out
 
-    def _entry(self, k: int) -> dict:
+    def entry(self, k: int) -> dict:
+        """The k-th unknown's estimate, standard error, interval, guess, bounds and unit."""
         u, est, se = self.unknowns[k], float(self.estimate[k]), float(self.standard_error[k])
         known = self.identifiable[k] and math.isfinite(se)
         return {"estimate": est, "standard_error": se if known else None,
@@ -311,10 +321,10 @@ class FitResult(Results):
         params = {}
         for k, u in enumerate(self.unknowns):
             if u.record is None:
-                params[u.key] = self._entry(k)
+                params[u.key] = self.entry(k)
             else:
                 block = params.setdefault(u.key, {"per_record": True, "records": {}})
-                block["records"][self.records[u.record].name] = self._entry(k)
+                block["records"][self.records[u.record].name] = self.entry(k)
         corr = self.correlation()
         return {
             "parameters": params,
@@ -327,8 +337,9 @@ class FitResult(Results):
             "warnings": self.warnings(),
             "records": [{"name": r.name, "file": r.path, "samples": int(r.t.size),
                          "duration_s": float(r.t[-1] - r.t[0]), "channels": list(r.channels)} for r in self.records],
-            "input": "/".join(self.given.fit.input),
-            "iterations": self.solver["iterations"], "status": self.solver["status"], "solver": self.solver,
+            "input": self.input_label,
+            "iterations": self.solver["iterations"], "status": self.solver["status"],
+            "solver": {k: v for k, v in self.solver.items() if k not in ("build_s", "solve_s")},
         }
 
     # -- files --------------------------------------------------------------------------------------------------
@@ -340,7 +351,7 @@ class FitResult(Results):
         lines = [f"# {self.given.name}, fitted by softstart fit on {', '.join(r.name for r in self.records)}",
                  "# estimate, 95 % interval (Gauss-Newton covariance, normal approximation) and standard error:"]
         for k, label in enumerate(self.labels()):
-            e = self._entry(k)
+            e = self.entry(k)
             ci = (f"[{e['ci95_low']:.6g}, {e['ci95_high']:.6g}], s.e. {e['standard_error']:.4g}"
                   if e["identifiable"] else "not identifiable")
             lines.append(f"#   {label} = {e['estimate']:.6g} {e['unit']}  {ci}")
@@ -367,7 +378,7 @@ class FitResult(Results):
                  "| parameter | unit | guess | estimate | standard error | 95 % interval | |",
                  "|---|---|---|---|---|---|---|"]
         for k, label in enumerate(self.labels()):
-            e = self._entry(k)
+            e = self.entry(k)
             if e["identifiable"]:
                 lines.append(f"| {label} | {e['unit']} | {e['guess']:.6g} | {e['estimate']:.6g} | "
                              f"{e['standard_error']:.4g} | [{e['ci95_low']:.6g}, {e['ci95_high']:.6g}] | |")
@@ -405,7 +416,7 @@ class FitResult(Results):
                 ax.set_ylabel(c), ax.grid(alpha=0.3), ax.legend(loc="best", fontsize=7)
                 axr.plot(t, meas - model[c], ".", ms=1.0, color="C0")
                 axr.axhline(0.0, color="k", lw=0.6)
-                axr.set_ylabel("residual"), axr.grid(alpha=0.3)
+                axr.set_ylabel("measured - fitted"), axr.grid(alpha=0.3)
             axes[0].set_title(f"{r.name}: measured and fitted")
             axes[-1].set_xlabel("time from the record's first sample t [s]")
             figs[f"fit_{r.name}.png"] = fig
@@ -418,19 +429,9 @@ class FitResult(Results):
         return dict(header(self.given, with_modes=False), fit=self.summary())
 
     def write_files(self, tmp: Path, summary: dict) -> None:
-        """``fitted.yaml``, ``fit.md``, ``fit_residuals.csv`` and the figures (``fit.json`` is the summary)."""
+        """``fitted.yaml``, ``fit.md`` and the figures (``fit.json`` is the summary)."""
         (tmp / "fitted.yaml").write_text(self.fitted_yaml(), encoding="utf-8")
         (tmp / "fit.md").write_text(self.markdown(), encoding="utf-8")
-        cols = {"record": [], "t_s": []}
-        for c in self.channels:
-            cols[f"measured_{c}"], cols[f"fitted_{c}"] = [], []
-        for r, model in zip(self.records, self.fitted):
-            cols["record"] += [r.name] * r.t.size
-            cols["t_s"] += list(r.t)
-            for c in self.channels:
-                cols[f"measured_{c}"] += list(r.channels.get(c, np.full(r.t.size, np.nan)))
-                cols[f"fitted_{c}"] += list(model[c])
-        (tmp / "fit_timeseries.csv").write_text(csv_text(cols), encoding="utf-8")
         summary["fit"]["figures"] = save(self.figures(), tmp)
 
 
@@ -449,9 +450,9 @@ def _set(data: dict, key: str, value: float) -> None:
     body[name] = value
 
 
-def fit(problem, records=None, hessian: str | None = None) -> FitResult:
+def fit(problem, records=None, hessian: str | None = None, compiled: bool = True) -> FitResult:
     """Calibrate ``problem`` on the records of its ``fit:`` section (or ``records``: paths or ``Record``s)."""
-    s = problem.fit
+    s = problem.calibration
     if s is None:
         raise ProblemError(problem.source, "fit", "a fit: section (records, input, parameters) to calibrate on")
     hessian = hessian or s.hessian
@@ -484,7 +485,7 @@ def fit(problem, records=None, hessian: str | None = None) -> FitResult:
         x_scale = np.maximum(x_scale, np.abs(np.asarray(xs)).max(axis=1))
     x_scale = np.maximum(x_scale, 1e-6 * x_scale.max())
     stages = progress(range(3), desc="fit", unit="stage")
-    ls = LeastSquares(series, maps, n, block, channels, x_scale, hessian)
+    ls = LeastSquares(series, maps, n, block, channels, x_scale, hessian, compiled)
     stages.update()
     lo = np.array([u.lo / u.scale for u in layout.unknowns])
     hi = np.array([u.hi / u.scale for u in layout.unknowns])
@@ -616,3 +617,6 @@ def synthetic_record(problem, t_end: float = 3.0, rate_Hz: float = 1000.0, noise
         clean = tr["log_travel_m"] if c == "log_position_m" else tr[c]
         cols[c] = clean + rng.normal(0.0, sd, tr.t.size)
     return csv_text(cols)
+
+
+VERBS["fit"] = fit  # Problem.fit
