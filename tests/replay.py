@@ -184,3 +184,42 @@ def read_structured_text(path: Path) -> tuple:
     pts = [(int(x), int(y)) for x, y in re.findall(r"\(X := (-?\d+), Y := (-?\d+)\)", arr)]
     rate = int(re.search(r"_RATE_AFTER : INT := (-?\d+);", text).group(1))
     return [x / 1e3 for x, _ in pts], [float(y) for _, y in pts], float(rate)
+
+
+def measured_start(k: dict, t_end: float, rate_Hz: float, noise: dict, seed: int, command=None) -> dict:
+    """A synthetic measured start of the paper's (linear-rope) model ``k``: columns ``t_s`` and the channels of
+    ``noise`` {channel: standard deviation}, each with independent Gaussian noise. The drum gets M(beta_dot)
+    (an abrupt start), or min(command(t), M) with a command. LSODA, rtol 1e-10."""
+    ca, ct = math.cos(k["alpha"]), math.cos(k["theta"])
+
+    def torque(t, bd):
+        M = characteristic(k, bd)
+        return M if command is None else min(command(t), M)
+
+    def f(t, y):
+        S = k["c"] * (y[0] * k["r"] - y[2] / ca) + k["b"] * (y[3] * k["r"] - y[5] / ca)
+        return [y[3], y[4], y[5], (torque(t, y[3]) - S * k["r"]) / k["J"],
+                (k["c"] * (y[0] * k["r"] - y[2] / ca) * ct - k["c_n"] * y[1] - k["b_n"] * y[4]) / k["m_n"],
+                (S / ca - k["grav"] - k["F0"]) / k["m"]]
+
+    y0 = [k["S_k0"] / (k["c"] * k["r"]), k["S_k0"] * ct / k["c_n"], 0, 0, 0, 0]
+    t = np.arange(int(round(t_end * rate_Hz)) + 1) / rate_Hz
+    sol = solve_ivp(f, (0.0, t[-1]), y0, method="LSODA", t_eval=t, rtol=1e-10, atol=1e-12, max_step=1e-3)
+    assert sol.status == 0, sol.message
+    Y = sol.y
+    clean = {"drum_speed_rad_s": Y[3], "log_speed_m_s": Y[5], "log_position_m": Y[2],
+             "boom_force_N": k["c_n"] * Y[1],
+             "rope_tension_N": k["c"] * (Y[0] * k["r"] - Y[2] / ca) + k["b"] * (Y[3] * k["r"] - Y[5] / ca),
+             "drive_torque_Nm": np.array([torque(ti, bd) for ti, bd in zip(t, Y[3])])}
+    rng = np.random.default_rng(seed)
+    return {"t_s": t, **{c: clean[c] + rng.normal(0.0, sd, t.size) for c, sd in noise.items()}}
+
+
+def write_csv(path: Path, cols: dict) -> Path:
+    """Columns as a CSV file, 12 significant digits."""
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(cols)
+        for row in zip(*cols.values()):
+            w.writerow([f"{v:.12g}" for v in row])
+    return Path(path)

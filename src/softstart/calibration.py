@@ -77,8 +77,9 @@ def _folder(file) -> Path:
     return f.parent if f.suffix else Path(".")
 
 
-def parse_fit(file, raw, problem) -> FitSettings | None:
-    """The validated ``fit:`` section ``raw`` of ``problem`` (None when absent)."""
+def parse_fit(file, raw, problem, schema) -> FitSettings | None:
+    """The validated ``fit:`` section ``raw`` of ``problem`` (None when absent); ``schema``: the problem file's,
+    whose value rules the bounds obey."""
     if raw is None:
         return None
     if not isinstance(raw, dict) or not raw:
@@ -161,11 +162,11 @@ def parse_fit(file, raw, problem) -> FitSettings | None:
         lo, hi = _number(file, f"{where}.lo", spec["lo"]), _number(file, f"{where}.hi", spec["hi"])
         if not lo < hi:
             raise ProblemError(file, f"{where}.hi", f"an upper bound above lo = {lo:g}", hi)
+        section, name = key.split(".")
+        rule = schema[section][name].check
         for k, v in (("lo", lo), ("hi", hi)):
-            try:
-                problem.with_overrides({key: v, "fit": None})
-            except ProblemError as e:
-                raise ProblemError(file, f"{where}.{k}", e.expected + f" (a bound of {key})", v) from None
+            if not rule.ok(v):
+                raise ProblemError(file, f"{where}.{k}", f"{rule.words} (a bound of {key})", v)
         own = spec.get("per_record", False)
         if not isinstance(own, bool):
             raise ProblemError(file, f"{where}.per_record", "true or false", own)

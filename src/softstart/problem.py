@@ -456,7 +456,7 @@ def parse(data, file="<problem>") -> Problem:
                                                                     points=par["points"]),
                       data=data)
     if data.get("fit") is not None:
-        problem = replace(problem, calibration=parse_fit(file, data["fit"], problem))
+        problem = replace(problem, calibration=parse_fit(file, data["fit"], problem, SCHEMA))
     if data.get("scenarios") is None:
         return problem
     return replace(problem, scenarios=parse_scenarios(file, data["scenarios"], problem, SCHEMA))

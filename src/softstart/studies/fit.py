@@ -48,6 +48,7 @@ Z95 = 1.959963984540054  # two-sided 95 % quantile of the normal distribution
 CORRELATED = 0.95        # |correlation| above which two estimates are reported as not separable
 SIGMA_RTOL = 0.1         # solved again with the residuals' noise levels when one moves by more than this
 MAX_SOLVES = 3           # solves with re-estimated noise levels, at most
+LACK_OF_FIT = 1.1        # residual RMS over the samples' own noise above which a channel is not explained
 STATIONARY = 1e-2        # a solution's Gauss-Newton step is below this many standard errors
 STEP_RESOLUTION = 1.0   # RK4 step times the fastest mode's |eigenvalue| at most
 #: what pins each parameter down: the channel that sees it first, and the words for the instrument
@@ -226,20 +227,15 @@ def _series(layout: _Layout, drive: Drive, channels: tuple, h: float, K: int) ->
     return series, where
 
 
-def _sigma_start(records, channels, given: dict) -> np.ndarray:
-    """A first noise level per channel: the given one, else the spread of the samples' second differences
-    (white noise of standard deviation s gives second differences of standard deviation s*sqrt(6); the median
-    absolute deviation keeps the start's fast transients out of it)."""
-    out = []
-    for c in channels:
-        if c in given:
-            out.append(given[c])
-            continue
-        d2 = np.concatenate([np.diff(v[np.isfinite(v)], 2) for r in records if c in r.channels
-                             for v in [r.channels[c]]])
-        scale = max(float(np.max([np.nanmax(np.abs(r.channels[c])) for r in records if c in r.channels])), 1e-300)
-        out.append(max(1.4826 * float(np.median(np.abs(d2))) / math.sqrt(6.0), 1e-9 * scale))
-    return np.array(out)
+def scatter(records, channel: str) -> float:
+    """The noise of a channel's samples from their own scatter [its unit]: white noise of standard deviation s
+    gives second differences of standard deviation s*sqrt(6); the median absolute deviation keeps the start's
+    fast transients out of it. Independent of any model."""
+    d2 = np.concatenate([np.diff(v[np.isfinite(v)], 2) for r in records if channel in r.channels
+                         for v in [r.channels[channel]]])
+    scale = max(float(np.max([np.nanmax(np.abs(r.channels[channel])) for r in records if channel in r.channels])),
+                1e-300)
+    return max(1.4826 * float(np.median(np.abs(d2))) / math.sqrt(6.0), 1e-9 * scale)
 
 
 @dataclass(frozen=True)
@@ -254,6 +250,7 @@ class FitResult(Results):
     covariance: np.ndarray  # of the physical values (NaN rows: not identifiable)
     identifiable: tuple     # per unknown: whether a measured channel depends on it at all
     sigma: dict             # channel -> (noise standard deviation, estimated?)
+    spread: dict            # channel -> noise of the samples from their own scatter (``scatter``)
     residual_rms: dict      # record -> channel -> RMS
     samples: dict           # record -> channel -> number of measured samples
     fitted: tuple           # per record: {channel: model values at the record's samples}
@@ -285,8 +282,16 @@ class FitResult(Results):
         return [u.label(self.records) for u in self.unknowns]
 
     def warnings(self) -> list:
-        """One plain sentence for every estimate the records cannot pin down, and what would."""
+        """One plain sentence for every estimate the records cannot pin down, and what would; and for every
+        channel whose residuals exceed the noise its samples show (the model misses part of it)."""
         out, measured = [], set(self.channels)
+        for c, (sd, est) in self.sigma.items():
+            rms = max(v[c] for v in self.residual_rms.values() if c in v)
+            if rms > LACK_OF_FIT * self.spread[c]:
+                out.append(f"{c}: the residuals (RMS up to {rms:.4g}) exceed the noise of its samples "
+                           f"({self.spread[c]:.4g}, from their scatter): the model misses part of this channel (an "
+                           "input that carries noise of its own, such as a measured torque, or dynamics the model "
+                           "lacks), so the intervals, which take the model as exact, are too narrow")
         corr, labels = self.correlation(), self.labels()
         for k, u in enumerate(self.unknowns):
             label, est, se = labels[k], self.estimate[k], self.standard_error[k]
@@ -332,7 +337,8 @@ class FitResult(Results):
                             "matrix": [[None if not math.isfinite(v) else float(v) for v in row] for row in corr]},
             "residuals": {r.name: {c: {"rms": self.residual_rms[r.name][c], "samples": self.samples[r.name][c]}
                                    for c in self.residual_rms[r.name]} for r in self.records},
-            "noise": {c: {"standard_deviation": s, "estimated": est} for c, (s, est) in self.sigma.items()},
+            "noise": {c: {"standard_deviation": s, "estimated": est, "from_scatter": self.spread[c]}
+                      for c, (s, est) in self.sigma.items()},
             "reduced_chi2": self.reduced_chi2,
             "warnings": self.warnings(),
             "records": [{"name": r.name, "file": r.path, "samples": int(r.t.size),
@@ -385,10 +391,12 @@ class FitResult(Results):
             else:
                 lines.append(f"| {label} | {e['unit']} | {e['guess']:.6g} | {e['estimate']:.6g} | - | - | "
                              "not identifiable |")
-        lines += ["", "## Noise and residuals", "", "| channel | noise sd | | " +
-                  " | ".join(f"RMS {r.name}" for r in self.records) + " |", "|---|---|---|" + "---|" * len(self.records)]
+        lines += ["", "## Noise and residuals", "", "Noise sd: given, or estimated from the residuals; scatter: the "
+                  "samples' own noise from their second differences, with no model.", "",
+                  "| channel | noise sd | | scatter | " + " | ".join(f"RMS {r.name}" for r in self.records) + " |",
+                  "|---|---|---|---|" + "---|" * len(self.records)]
         for c, (sd, est) in self.sigma.items():
-            lines.append(f"| {c} | {sd:.4g} | {'estimated' if est else 'given'} | " + " | ".join(
+            lines.append(f"| {c} | {sd:.4g} | {'estimated' if est else 'given'} | {self.spread[c]:.4g} | " + " | ".join(
                 "-" if c not in self.residual_rms[r.name] else f"{self.residual_rms[r.name][c]:.4g}"
                 for r in self.records) + " |")
         lines += ["", f"Reduced chi-square: {self.reduced_chi2:.4f}.", "", "## Correlations", "",
@@ -489,11 +497,15 @@ def fit(problem, records=None, hessian: str | None = None, compiled: bool = True
     stages.update()
     lo = np.array([u.lo / u.scale for u in layout.unknowns])
     hi = np.array([u.hi / u.scale for u in layout.unknowns])
-    identifiable = tuple(ls.depends)
+    # a parameter no measured channel depends on: its Jacobian column is zero at the guess, exactly (the
+    # derivative of an output it does not enter is a sum of exact zeros), whatever CasADi's sparsity pattern says
+    spread = np.array([scatter(recs, c) for c in channels])
+    sigma = np.array([s.noise.get(c, sd) for c, sd in zip(channels, spread)])  # the first weights
+    _, J0 = ls.residuals(theta0, 1.0 / sigma)
+    identifiable = tuple(bool(d and np.any(J0[:, k] != 0.0)) for k, d in enumerate(ls.depends))
     for k, ok in enumerate(identifiable):  # a parameter no channel sees stays at its guess
         if not ok:
             lo[k] = hi[k] = 1.0
-    sigma = _sigma_start(recs, channels, s.noise)
     estimated = np.array([c not in s.noise for c in channels])
     counts = np.array([sum(float(srs.mask[j].sum()) for srs in series) for j in range(len(channels))])
     free = int(sum(identifiable))
@@ -531,8 +543,7 @@ def fit(problem, records=None, hessian: str | None = None, compiled: bool = True
     Jb = Jf * ratio[:, None]
     cov_z = np.full((n, n), np.nan)
     cov_z[np.ix_(ids, ids)] = A_inv @ (Jb.T @ Jb) @ A_inv
-    D = np.diag(layout.scale)
-    covariance = D @ cov_z @ D
+    covariance = cov_z * np.outer(layout.scale, layout.scale)  # NaN rows and columns stay where they are
     estimate = theta * layout.scale
     rw = r * np.tile(weights / sigma, r.size // len(channels))
     red = float(rw @ rw) / max(float(counts.sum()) - free, 1.0)
@@ -553,6 +564,7 @@ def fit(problem, records=None, hessian: str | None = None, compiled: bool = True
     fitted_problem = _fitted(problem, layout, estimate)
     return FitResult(fitted_problem, problem, tuple(recs), tuple(layout.unknowns), estimate, covariance,
                      identifiable, {c: (float(sd), bool(e)) for c, sd, e in zip(channels, sigma, estimated)},
+                     {c: float(v) for c, v in zip(channels, spread)},
                      rms, samples, tuple(fitted), channels,
                      {"status": est.status, "iterations": total_iter, "hessian": hessian,
                       "gauss_newton_step_in_standard_errors": step, "stationary": bool(step < STATIONARY),

@@ -1,0 +1,205 @@
+"""softstart fit: calibration on measured starts, checked on records of a model that shares no code with it.
+
+The synthetic records come from ``tests/replay.py`` (the equations typed anew, scipy's LSODA), with known
+parameters and Gaussian noise; the fit must recover the parameters within its own 95 % intervals as often as
+such intervals promise, converge from guesses off by a factor of 3, and say what the records cannot identify.
+"""
+
+import copy
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+from conftest import PAPER, ROOT
+from cranes import draw
+from replay import crane, measured_start, table_command, write_csv
+
+import softstart
+from softstart.cli import main
+from softstart.problem import Problem, load
+from softstart.studies.fit import SYNTHETIC_NOISE
+
+TRUTH = {"rope.c_N_per_m": 4.082e5, "rope.b_N_s_per_m": 510.0, "boom.c_n_N_per_m": 1.349e6,
+         "boom.b_n_N_s_per_m": 260.0, "log.f0": 0.70}
+BOUNDS = {"rope.c_N_per_m": (1.0e5, 2.0e6), "rope.b_N_s_per_m": (10.0, 5000.0),
+          "boom.c_n_N_per_m": (2.0e5, 5.0e6), "boom.b_n_N_s_per_m": (10.0, 5000.0), "log.f0": (0.2, 1.2)}
+#: guesses a factor of 3 off, in both directions (f0 within its bounds)
+OFF_BY_3 = {"rope.c_N_per_m": 3.0, "rope.b_N_s_per_m": 1 / 3, "boom.c_n_N_per_m": 1 / 3,
+            "boom.b_n_N_s_per_m": 3.0, "log.f0": 1.6}
+MASSES = (1280.0, 600.0)
+
+
+def _set(d, key, value):
+    sec, name = key.split(".")
+    d[sec][name] = value
+
+
+def fit_problem(tmp_path, seed, channels=SYNTHETIC_NOISE, guess=OFF_BY_3, truth=None, t_end=2.0, fit_input="abrupt",
+                command=None, keys=tuple(TRUTH), base=None, bounds=None):
+    """A problem with a fit section over two records (1280 and 600 kg) of the independent model, noise seeded."""
+    base = copy.deepcopy(base or yaml.safe_load(PAPER.read_text()))
+    truth = truth or {k: v for k, v in TRUTH.items()}
+    paths = []
+    for i, m in enumerate(MASSES):
+        true = copy.deepcopy(base)
+        for key, v in truth.items():
+            _set(true, key, v)
+        true["log"]["m_kg"] = m
+        f = tmp_path / "true.yaml"
+        f.write_text(yaml.safe_dump(true), encoding="utf-8")
+        cols = measured_start(crane(f), t_end, 1000.0, channels, 1000 * seed + i, command)
+        paths.append(write_csv(tmp_path / f"start_{int(m)}kg.csv", cols).name)
+    d = copy.deepcopy(base)
+    for key in keys:
+        _set(d, key, truth[key] * guess.get(key, 1.0))
+    d["fit"] = {"records": paths, "input": fit_input, "per_record": {"log.m_kg": list(MASSES)},
+                "parameters": {k: {"lo": (bounds or BOUNDS)[k][0], "hi": (bounds or BOUNDS)[k][1]} for k in keys}}
+    f = tmp_path / "fit.yaml"
+    f.write_text(yaml.safe_dump(d), encoding="utf-8")
+    return load(f)
+
+
+def _standardised(tmp_path, seeds) -> dict:
+    """{key: [(estimate - truth)/standard error of each fit]} over noise seeds."""
+    z = {k: [] for k in TRUTH}
+    for seed in seeds:
+        (tmp_path / str(seed)).mkdir()
+        s = fit_problem(tmp_path / str(seed), seed).fit().summary()["parameters"]
+        for k, e in s.items():
+            z[k].append((e["estimate"] - TRUTH[k]) / e["standard_error"])
+    return z
+
+
+def test_intervals_cover_the_truth(tmp_path):
+    """Five noise seeds (0-4). Five fits cannot show 85 % per parameter (it would take all five, which five
+    true 95 % intervals of five parameters all manage only 28 % of the time): the 25 intervals pooled hold the
+    truth at least 85 % of the time, each parameter's at least 4 times in 5, and the standardised errors have
+    a mean square of 1 within the chi-square distribution's 99.8 % range for 25 values (0.36 to 2.1), so that
+    intervals too wide fail as well as too narrow."""
+    z = _standardised(tmp_path, range(5))
+    hits = {k: sum(abs(v) <= 1.959964 for v in zs) for k, zs in z.items()}
+    assert sum(hits.values()) >= math.ceil(0.85 * 25) and min(hits.values()) >= 4, z
+    assert 0.36 <= np.mean([v * v for zs in z.values() for v in zs]) <= 2.1, z
+
+
+@pytest.mark.slow
+def test_intervals_cover_the_truth_over_twenty_seeds(tmp_path):
+    """Twenty noise seeds (0-19): each parameter's 95 % interval holds the truth in at least 85 % of the fits."""
+    z = _standardised(tmp_path, range(20))
+    assert all(sum(abs(v) <= 1.959964 for v in zs) >= 17 for zs in z.values()), z
+
+
+def test_guesses_off_by_three_reach_the_optimum_of_the_truth(tmp_path):
+    far = fit_problem(tmp_path, 7).fit()
+    near = fit_problem(tmp_path, 7, guess={}).fit()  # started at the truth
+    assert far.solver["stationary"] and near.solver["stationary"]
+    assert np.all(np.abs(far.estimate - near.estimate) < 1e-2 * near.standard_error)
+    # and the Ipopt solution is a stationary point of the single-shooting least squares
+    assert far.solver["gauss_newton_step_in_standard_errors"] < 1e-2
+
+
+def test_boom_unidentifiable_from_drum_speed_and_torque(tmp_path):
+    """Only the drum encoder and the torque: the boom does not act back on the rope, so no record depends on
+    its stiffness or damping, and the fit says so, with the instrument that would."""
+    p = fit_problem(tmp_path, 3, channels={"drive_torque_Nm": 10.0, "drum_speed_rad_s": 0.02})
+    r = p.fit()
+    s = r.summary()
+    for k in ("boom.c_n_N_per_m", "boom.b_n_N_s_per_m"):
+        assert s["parameters"][k]["identifiable"] is False and s["parameters"][k]["standard_error"] is None
+        assert s["parameters"][k]["estimate"] == s["parameters"][k]["guess"]
+        assert any(w.startswith(f"{k} is not identifiable") and "load pin in the boom" in w for w in s["warnings"])
+    assert s["parameters"]["rope.c_N_per_m"]["identifiable"] is True
+
+
+def test_measured_torque_drives_a_smooth_start(tmp_path):
+    """A valve ramp over 1 s, its measured torque the input (a first-order hold of 1 kHz samples follows a
+    smooth start). An exact torque: the intervals hold the truth. A torque with 0.2 % noise of its own: the
+    noise runs through the model, the drum speed's residuals exceed the scatter of its samples, and the fit says
+    that its intervals are too narrow."""
+    k = crane(PAPER)
+    hold, top = k["r"] * k["S_k0"], 0.9 * k["Mp"] * k["iw"] * k["eta"]
+    cmd, _ = table_command([0.0, 1.0], [hold, top], None)
+    ramp = lambda t: cmd(t) if t <= 1.0 else top  # noqa: E731
+    keys = ("rope.c_N_per_m", "rope.b_N_s_per_m", "log.f0")
+    for torque_noise in (0.0, 2.0):
+        noise = {"drive_torque_Nm": torque_noise, "drum_speed_rad_s": 0.02, "rope_tension_N": 150.0}
+        (tmp_path / str(torque_noise)).mkdir()
+        p = fit_problem(tmp_path / str(torque_noise), 11, channels=noise, fit_input="drive_torque_Nm", command=ramp,
+                        keys=keys, t_end=2.5)
+        s = p.fit().summary()
+        misfit = [w for w in s["warnings"] if w.startswith("drum_speed_rad_s: the residuals")]
+        if torque_noise == 0.0:
+            assert not s["warnings"]
+            for key in keys:
+                e = s["parameters"][key]
+                assert abs(e["estimate"] - TRUTH[key]) < 3 * e["standard_error"], (key, e)
+        else:
+            assert misfit and "too narrow" in misfit[0]
+
+
+@pytest.mark.parametrize("i", [0])
+def test_fit_on_a_drawn_crane(i, tmp_path):
+    """A crane drawn at random: its rope and soil recovered from guesses a factor of 2 off."""
+    d = draw(i)
+    truth = {"rope.c_N_per_m": d["rope"]["c_N_per_m"], "rope.b_N_s_per_m": d["rope"]["b_N_s_per_m"],
+             "log.f0": d["log"]["f0"]}
+    keys = tuple(truth)
+    wide = {"rope.c_N_per_m": (1e4, 1e8), "rope.b_N_s_per_m": (1.0, 1e5), "log.f0": (truth["log.f0"] / 3,
+                                                                                  truth["log.f0"] * 1.5)}
+    p = fit_problem(tmp_path, 5, guess={"rope.c_N_per_m": 2.0, "rope.b_N_s_per_m": 0.5, "log.f0": 1.3},
+                    truth=truth, keys=keys, base=d, bounds=wide)
+    s = p.fit().summary()["parameters"]
+    for key in keys:
+        assert abs(s[key]["estimate"] - truth[key]) < 4 * s[key]["standard_error"], (key, s[key])
+
+
+def test_committed_fit_holds_the_truth():
+    """results/paper_fit/fit/: every interval holds problems/paper.yaml's value, the records' truth."""
+    s = json.loads((ROOT / "results" / "paper_fit" / "fit" / "fit.json").read_text())["fit"]
+    for k, v in TRUTH.items():
+        e = s["parameters"][k]
+        assert e["ci95_low"] <= v <= e["ci95_high"], (k, e)
+        assert set(e) >= {"estimate", "standard_error", "ci95_low", "ci95_high", "guess"}
+    assert s["status"] == "Solve_Succeeded" and not s["warnings"]
+    # the residuals are the records' noise: the fitted model leaves nothing else
+    for rec in s["residuals"].values():
+        for c, block in rec.items():
+            assert block["rms"] < 1.1 * s["noise"][c]["standard_deviation"]
+
+
+def test_fit_command_regenerates_committed_example(tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    out = tmp_path / "fit"
+    assert main(["fit", "problems/paper_fit.yaml", "--out", str(out)]) == 0
+    committed = ROOT / "results" / "paper_fit" / "fit"
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed.iterdir())
+    for f in out.iterdir():
+        assert f.read_bytes() == (committed / f.name).read_bytes(), f.name
+    # fitted.yaml is a problem file for any YAML reader, without its fit section, the estimates in place
+    fitted = yaml.safe_load((out / "fitted.yaml").read_text())
+    assert "fit" not in fitted
+    p = Problem.from_dict(fitted)
+    est = json.loads((out / "fit.json").read_text())["fit"]["parameters"]
+    assert p.params.c == pytest.approx(est["rope.c_N_per_m"]["estimate"], rel=1e-11)  # fit.json: 12 digits
+    assert p.params.f0 == pytest.approx(est["log.f0"]["estimate"], rel=1e-11)
+
+
+def test_api_result_and_fitted_problem(capfd):
+    p = load(ROOT / "problems" / "paper_fit.yaml")
+    r = softstart.fit(p)
+    assert capfd.readouterr().err == ""  # stderr is not a terminal here: no progress bar
+    assert isinstance(r, softstart.FitResult)
+    assert r.problem.calibration is None and r.problem.params.c == pytest.approx(TRUTH["rope.c_N_per_m"], rel=1e-3)
+    figs = r.plot()
+    assert len(figs) == 2 and all(f.axes for f in figs)
+    assert r.summary()["correlation"]["parameters"] == list(TRUTH)
+
+
+def test_fit_without_a_fit_section_is_a_one_line_error(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["fit", str(PAPER), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "fit: expected a fit: section" in err[0] and not out.exists()
+
