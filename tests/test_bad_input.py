@@ -44,11 +44,12 @@ def test_corpus_is_large_and_distinct():
 
 @pytest.mark.parametrize("path", CORPUS, ids=[p.stem for p in CORPUS])
 def test_corpus_file_rejected_with_one_line(path, tmp_path, capsys):
-    # sweep_*.yaml are sweep files (softstart sweep), robust_*.yaml fail in softstart robust; the rest problem files
-    # (softstart run)
-    command = next((c for c in ("sweep", "robust") if path.stem.startswith(c + "_")), "run")
+    # sweep_*.yaml are sweep files (softstart sweep), robust_*.yaml fail in softstart robust, fit_*.yaml in softstart
+    # fit (a fault in a record names the record, in bad_problems/records/); the rest problem files (softstart run)
+    command = next((c for c in ("sweep", "robust", "fit") if path.stem.startswith(c + "_")), "run")
     line = assert_rejected(capsys, tmp_path, path, 2, command=command)
-    assert line.startswith(f"softstart: error: {path}: ")
+    assert line.startswith(f"softstart: error: {path}: ") or (
+        command == "fit" and line.startswith(f"softstart: error: {path.parent / 'records'}/"))
     assert expected_key(path) in line
     assert "expected" in line and "Traceback" not in line
 
