@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 import csv
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -458,118 +459,131 @@ def _set(data: dict, key: str, value: float) -> None:
     body[name] = value
 
 
+class Calibration:
+    """A fit prepared: the records read and checked, the unknowns laid out, the least-squares NLP built
+    (``ls``), the first noise levels and what the records can identify; ``solve()`` gives the ``FitResult``."""
+
+    def __init__(self, problem, records=None, hessian: str | None = None, compiled: bool = True):
+        t0 = time.perf_counter()
+        s = problem.calibration
+        if s is None:
+            raise ProblemError(problem.source, "fit", "a fit: section (records, input, parameters) to calibrate on")
+        self.problem, self.settings, self.hessian = problem, s, hessian or s.hessian
+        recs = [r if isinstance(r, Record) else read_record(r) for r in (records or s.records)]
+        if len(recs) != len(s.records) and s.per_record:
+            raise ProblemError(problem.source, "fit.per_record", f"values for each of the {len(recs)} records")
+        self.records, self.channels = recs, _check_channels(problem, recs)
+        self.layout = layout = _Layout(problem, recs)
+        for b in layout.bases:
+            if any(u.key in ("boom.m_n_kg", "boom.c_n_N_per_m") for u in layout.unknowns) and "m_n_kg" not in (
+                    b.data.get("boom") or {}):
+                raise ProblemError(problem.source, "boom", "boom.m_n_kg and boom.c_n_N_per_m (not the geometry) to "
+                                   "fit the boom's reduced mass or stiffness")
+        drive = _drive(problem, s)
+        # RK4 steps short against the fastest mode of every record's guess
+        fastest = max(fastest_mode(b.params, closed_loop=drive.law is not None) for b in layout.bases)
+        self.h = min(STEP_MAX_S, STEP_RESOLUTION / fastest)
+        median = float(np.median(np.concatenate([np.diff(r.t) for r in recs])))
+        self.K = max(1, int(round(BLOCK_S / min(median, self.h))))
+        self.series, self.where = _series(layout, drive, self.channels, self.h, self.K)
+        block = block_function(drive, self.channels, self.K)
+        n = len(layout.unknowns)
+        self.theta0 = np.ones(n)
+        maps = layout.maps()
+        x_scale = np.full(6, 1e-12)  # node scaling from the guess's simulated states
+        for m, srs in zip(maps, self.series):
+            P = ca.DM(m.vector(ca.DM(self.theta0)))
+            xs, _ = block.mapaccum(srs.nb)(initial_state(P), srs.t, srs.dt, srs.a, srs.u, ca.repmat(P, 1, srs.nb))
+            x_scale = np.maximum(x_scale, np.abs(np.asarray(xs)).max(axis=1))
+        self.ls = LeastSquares(self.series, maps, n, block, self.channels,
+                               np.maximum(x_scale, 1e-6 * x_scale.max()), self.hessian, compiled)
+        self.lo = np.array([u.lo / u.scale for u in layout.unknowns])
+        self.hi = np.array([u.hi / u.scale for u in layout.unknowns])
+        self.spread = np.array([scatter(recs, c) for c in self.channels])
+        self.sigma = np.array([s.noise.get(c, sd) for c, sd in zip(self.channels, self.spread)])  # first weights
+        # a parameter no measured channel depends on: its Jacobian column is zero at the guess, exactly (the
+        # derivative of an output it does not enter is a sum of exact zeros), whatever CasADi's sparsity says;
+        # it stays at its guess
+        _, J0 = self.ls.residuals(self.theta0, 1.0 / self.sigma)
+        self.identifiable = tuple(bool(d and np.any(J0[:, k] != 0.0)) for k, d in enumerate(self.ls.depends))
+        for k, ok in enumerate(self.identifiable):
+            if not ok:
+                self.lo[k] = self.hi[k] = 1.0
+        self.build_seconds = time.perf_counter() - t0
+
+    def solve(self) -> FitResult:
+        """Solve, re-estimate the noise levels the file does not give and solve again while they move by more
+        than ``SIGMA_RTOL``; then the covariance, residuals and fitted problem."""
+        ls, channels, series, layout = self.ls, self.channels, self.series, self.layout
+        estimated = np.array([c not in self.settings.noise for c in channels])
+        counts = np.array([sum(float(srs.mask[j].sum()) for srs in series) for j in range(len(channels))])
+        free = int(sum(self.identifiable))
+        total_iter, seconds, nodes, theta, sigma = 0, 0.0, None, self.theta0, self.sigma
+        stages = progress(range(MAX_SOLVES + 1), desc="fit", unit="solve")
+        for _ in range(MAX_SOLVES if estimated.any() else 1):
+            weights = sigma
+            est, nodes = ls.solve(theta, self.lo, self.hi, 1.0 / weights, nodes)
+            stages.update()
+            total_iter += est.iterations
+            seconds += est.seconds
+            step = _gauss_newton_step(ls, est.theta, weights, self.identifiable, self.lo, self.hi)
+            if not (est.success or est.status == "Solved_To_Acceptable_Level") and not step < STATIONARY:
+                raise NumericalFailure(f"{self.problem.source}: the fit failed: Ipopt stopped with {est.status} "
+                                       f"after {est.iterations} iterations; give guesses (the problem file's values) "
+                                       "closer to the crane, bounds that hold the truth, or fit.hessian: exact")
+            theta = est.theta
+            if not estimated.any():
+                break
+            r, _ = ls.residuals(theta, np.ones(len(channels)))
+            dof = np.maximum(counts - free * counts / counts.sum(), 1.0)
+            new = np.where(estimated, np.sqrt(np.maximum(_by_channel(r, series, len(channels)) / dof, 1e-300)),
+                           sigma)
+            moved = float(np.max(np.abs(new / sigma - 1.0)))
+            sigma = new
+            if moved < SIGMA_RTOL:
+                break
+        # the Gauss-Newton covariance, as a sandwich A^-1 B A^-1: A of the weights the fit used, B of the noise
+        # levels (given, or the residuals'), so that it holds when the last solve's weights are a little off
+        n = theta.size
+        r, J = ls.residuals(theta, 1.0 / weights)
+        ids = np.flatnonzero(self.identifiable)
+        Jf = J[:, ids]
+        A_inv = np.linalg.pinv(Jf.T @ Jf)
+        Jb = Jf * np.tile(sigma / weights, r.size // len(channels))[:, None]
+        cov_z = np.full((n, n), np.nan)
+        cov_z[np.ix_(ids, ids)] = A_inv @ (Jb.T @ Jb) @ A_inv
+        covariance = cov_z * np.outer(layout.scale, layout.scale)  # NaN rows and columns stay where they are
+        estimate = theta * layout.scale
+        rw = r * np.tile(weights / sigma, r.size // len(channels))
+        red = float(rw @ rw) / max(float(counts.sum()) - free, 1.0)
+        fitted, rms, samples = [], {}, {}
+        for rec, idx, y in zip(self.records, self.where, ls.outputs(theta)):
+            y = np.asarray(y)[:, idx]
+            model = {c: y[j] for j, c in enumerate(channels)}
+            fitted.append(model)
+            rms[rec.name], samples[rec.name] = {}, {}
+            for c in channels:
+                if c in rec.channels:
+                    ok = np.isfinite(rec.channels[c])
+                    rms[rec.name][c] = float(np.sqrt(np.mean((rec.channels[c][ok] - model[c][ok]) ** 2)))
+                    samples[rec.name][c] = int(ok.sum())
+        stages.close()
+        return FitResult(_fitted(self.problem, layout, estimate), self.problem, tuple(self.records),
+                         tuple(layout.unknowns), estimate, covariance, self.identifiable,
+                         {c: (float(sd), bool(e)) for c, sd, e in zip(channels, sigma, estimated)},
+                         {c: float(v) for c, v in zip(channels, self.spread)}, rms, samples, tuple(fitted), channels,
+                         {"status": est.status, "iterations": total_iter, "hessian": self.hessian,
+                          "gauss_newton_step_in_standard_errors": step, "stationary": bool(step < STATIONARY),
+                          "solve_s": seconds, "build_s": self.build_seconds,
+                          "shooting_intervals": int(sum(ls.n_nodes)), "samples_per_interval": self.K,
+                          "rk4_step_max_s": self.h}, red)
+
+
 def fit(problem, records=None, hessian: str | None = None, compiled: bool = True) -> FitResult:
-    """Calibrate ``problem`` on the records of its ``fit:`` section (or ``records``: paths or ``Record``s)."""
-    s = problem.calibration
-    if s is None:
-        raise ProblemError(problem.source, "fit", "a fit: section (records, input, parameters) to calibrate on")
-    hessian = hessian or s.hessian
-    recs = [r if isinstance(r, Record) else read_record(r) for r in (records or s.records)]
-    if len(recs) != len(s.records) and s.per_record:
-        raise ProblemError(problem.source, "fit.per_record", f"values for each of the {len(recs)} records")
-    channels = _check_channels(problem, recs)
-    layout = _Layout(problem, recs)
-    for b in layout.bases:
-        if any(u.key in ("boom.m_n_kg", "boom.c_n_N_per_m") for u in layout.unknowns) and "m_n_kg" not in (
-                b.data.get("boom") or {}):
-            raise ProblemError(problem.source, "boom", "boom.m_n_kg and boom.c_n_N_per_m (not the geometry) to fit "
-                               "the boom's reduced mass or stiffness")
-    drive = _drive(problem, s)
-    # RK4 steps short against the fastest mode of every record's guess, with room for a stiffer estimate
-    fastest = max(fastest_mode(b.params, closed_loop=drive.law is not None) for b in layout.bases)
-    h = min(STEP_MAX_S, STEP_RESOLUTION / fastest)
-    median = float(np.median(np.concatenate([np.diff(r.t) for r in recs])))
-    K = max(1, int(round(BLOCK_S / min(median, h))))
-    series, where = _series(layout, drive, channels, h, K)
-    block = block_function(drive, channels, K)
-    n = len(layout.unknowns)
-    theta0 = np.ones(n)
-    # node scaling from the guess's simulated states
-    x_scale = np.full(6, 1e-12)
-    maps = layout.maps()
-    for m, srs in zip(maps, series):
-        P = ca.DM(m.vector(ca.DM(theta0)))
-        xs, _ = block.mapaccum(srs.nb)(initial_state(P), srs.t, srs.dt, srs.a, srs.u, ca.repmat(P, 1, srs.nb))
-        x_scale = np.maximum(x_scale, np.abs(np.asarray(xs)).max(axis=1))
-    x_scale = np.maximum(x_scale, 1e-6 * x_scale.max())
-    stages = progress(range(3), desc="fit", unit="stage")
-    ls = LeastSquares(series, maps, n, block, channels, x_scale, hessian, compiled)
-    stages.update()
-    lo = np.array([u.lo / u.scale for u in layout.unknowns])
-    hi = np.array([u.hi / u.scale for u in layout.unknowns])
-    # a parameter no measured channel depends on: its Jacobian column is zero at the guess, exactly (the
-    # derivative of an output it does not enter is a sum of exact zeros), whatever CasADi's sparsity pattern says
-    spread = np.array([scatter(recs, c) for c in channels])
-    sigma = np.array([s.noise.get(c, sd) for c, sd in zip(channels, spread)])  # the first weights
-    _, J0 = ls.residuals(theta0, 1.0 / sigma)
-    identifiable = tuple(bool(d and np.any(J0[:, k] != 0.0)) for k, d in enumerate(ls.depends))
-    for k, ok in enumerate(identifiable):  # a parameter no channel sees stays at its guess
-        if not ok:
-            lo[k] = hi[k] = 1.0
-    estimated = np.array([c not in s.noise for c in channels])
-    counts = np.array([sum(float(srs.mask[j].sum()) for srs in series) for j in range(len(channels))])
-    free = int(sum(identifiable))
-    total_iter, seconds, nodes, theta = 0, 0.0, None, theta0
-    weights = sigma
-    for _ in range(MAX_SOLVES if estimated.any() else 1):
-        weights = sigma
-        est, nodes = ls.solve(theta, lo, hi, 1.0 / weights, nodes)
-        total_iter += est.iterations
-        seconds += est.seconds
-        step = _gauss_newton_step(ls, est.theta, weights, identifiable, lo, hi)
-        if not (est.success or est.status == "Solved_To_Acceptable_Level") and not step < STATIONARY:
-            raise NumericalFailure(f"{problem.source}: the fit failed: Ipopt stopped with {est.status} after "
-                                   f"{est.iterations} iterations; give guesses (the problem file's values) closer "
-                                   "to the crane, bounds that hold the truth, or fit.hessian: exact")
-        theta = est.theta
-        if not estimated.any():
-            break
-        r, _ = ls.residuals(theta, np.ones(len(channels)))
-        rss = _by_channel(r, series, len(channels))
-        dof = np.maximum(counts - free * counts / counts.sum(), 1.0)
-        new = np.where(estimated, np.sqrt(np.maximum(rss / dof, 1e-300)), sigma)
-        moved = float(np.max(np.abs(new / sigma - 1.0)))
-        sigma = new
-        if moved < SIGMA_RTOL:
-            break
-    stages.update()
-    # the Gauss-Newton covariance, as a sandwich A^-1 B A^-1: A of the weights the fit used, B of the noise
-    # levels (given, or the residuals'), so that it holds when the last solve's weights are a little off
-    r, J = ls.residuals(theta, 1.0 / weights)
-    ids = np.flatnonzero(identifiable)
-    Jf = J[:, ids]
-    ratio = np.tile(sigma / weights, r.size // len(channels))
-    A_inv = np.linalg.pinv(Jf.T @ Jf)
-    Jb = Jf * ratio[:, None]
-    cov_z = np.full((n, n), np.nan)
-    cov_z[np.ix_(ids, ids)] = A_inv @ (Jb.T @ Jb) @ A_inv
-    covariance = cov_z * np.outer(layout.scale, layout.scale)  # NaN rows and columns stay where they are
-    estimate = theta * layout.scale
-    rw = r * np.tile(weights / sigma, r.size // len(channels))
-    red = float(rw @ rw) / max(float(counts.sum()) - free, 1.0)
-    raw = ls.outputs(theta)
-    fitted, rms, samples = [], {}, {}
-    for rec, srs, idx, y in zip(recs, series, where, raw):
-        y = np.asarray(y)[:, idx]
-        model = {c: y[j] for j, c in enumerate(channels)}
-        fitted.append(model)
-        rms[rec.name], samples[rec.name] = {}, {}
-        for c in channels:
-            if c in rec.channels:
-                ok = np.isfinite(rec.channels[c])
-                rms[rec.name][c] = float(np.sqrt(np.mean((rec.channels[c][ok] - model[c][ok]) ** 2)))
-                samples[rec.name][c] = int(ok.sum())
-    stages.update()
-    stages.close()
-    fitted_problem = _fitted(problem, layout, estimate)
-    return FitResult(fitted_problem, problem, tuple(recs), tuple(layout.unknowns), estimate, covariance,
-                     identifiable, {c: (float(sd), bool(e)) for c, sd, e in zip(channels, sigma, estimated)},
-                     {c: float(v) for c, v in zip(channels, spread)},
-                     rms, samples, tuple(fitted), channels,
-                     {"status": est.status, "iterations": total_iter, "hessian": hessian,
-                      "gauss_newton_step_in_standard_errors": step, "stationary": bool(step < STATIONARY),
-                      "solve_s": seconds, "build_s": ls.build_seconds, "shooting_intervals": int(sum(ls.n_nodes)),
-                      "samples_per_interval": K, "rk4_step_max_s": h}, red)
+    """Calibrate ``problem`` on the records of its ``fit:`` section (or ``records``: paths or ``Record``s);
+    ``hessian``: "gauss-newton" or "exact" (default: the section's); ``compiled``: the intervals' derivatives
+    compiled to C (``ocp.compiled``)."""
+    return Calibration(problem, records, hessian, compiled).solve()
 
 
 def _gauss_newton_step(ls, theta, weights, identifiable, lo, hi) -> float:
