@@ -58,7 +58,7 @@ def _local_derivatives(phi: ca.Function, compile_blocks: bool):
     return compiled(phi), compiled(jac), compiled(hess)
 
 
-def _scatter(rows, cols, shape):
+def scatter(rows, cols, shape):
     """Sparsity of the (row, col) entries and a sparse 0/1 matrix summing entries onto its nonzeros."""
     rows, cols = np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64)
     lin = cols * shape[0] + rows
@@ -112,8 +112,8 @@ def structured_nlp(nw: int, p: ca.MX, blocks: list[Block], f_fun: ca.Function, n
     h_rows.append(np.asarray(fr, dtype=int))
     h_cols.append(np.asarray(fc, dtype=int))
     g = ca.vertcat(*g_parts)
-    j_sp, J_sum = _scatter(np.concatenate(j_rows), np.concatenate(j_cols), (ng, nw))
-    h_sp, H_sum = _scatter(np.concatenate(h_rows), np.concatenate(h_cols), (nw, nw))
+    j_sp, J_sum = scatter(np.concatenate(j_rows), np.concatenate(j_cols), (ng, nw))
+    h_sp, H_sum = scatter(np.concatenate(h_rows), np.concatenate(h_cols), (nw, nw))
     J = ca.MX(j_sp, ca.mtimes(J_sum, ca.vertcat(*j_vals)))
     H = ca.MX(h_sp, ca.mtimes(H_sum, ca.vertcat(*h_vals)))
     f = f_fun(w, p)

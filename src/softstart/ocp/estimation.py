@@ -29,6 +29,7 @@ import numpy as np
 from ..drives.base import CASADI, DriveLaw
 from ..model import ode
 from ..parameters import DERIVED, VECTOR, Physics, SymbolicParameters
+from .blocks import scatter
 from .compiled import compiled
 
 STEP_MAX_S = 1e-3      # longest RK4 step between two samples [s]
@@ -210,7 +211,7 @@ class LeastSquares:
     Decision vector: theta (scaled estimated scalars), then every record's node states (scaled), interval by
     interval. Each interval is a block of its own variables (theta, its node, the next node): its continuity
     gap, its residuals and their derivatives are small SX functions mapped over the intervals and scattered
-    into the global sparse Jacobian and Hessian by constant index maps (``blocks._scatter``), the way the
+    into the global sparse Jacobian and Hessian by constant index maps (``blocks.scatter``), the way the
     phased starts' NLPs are built. The data of each interval (times, inputs, measurements, the record's map
     from theta) and the channel weights 1/sigma are columns of the NLP's parameter matrix.
     """
@@ -269,7 +270,6 @@ class LeastSquares:
         return np.array(cols).T
 
     def _build(self, series, gap, init, res, n):
-        from .blocks import _scatter
         nb_total = sum(s.nb for s in series)
         nw = n + 6 * nb_total
         self.nw = nw
@@ -334,7 +334,7 @@ class LeastSquares:
         Je = ca.jacobian(es, vs)
         grad = self._fast(ca.Function("grad_res", [vs, qs], [0.5 * ca.sumsqr(es), Je.T @ es]))
         fb, gb = _map(grad, m)(V, Qb)
-        g_sp, G_sum = _scatter(idx.ravel(order="F"), np.zeros(idx.size, dtype=int), (nw, 1))
+        g_sp, G_sum = scatter(idx.ravel(order="F"), np.zeros(idx.size, dtype=int), (nw, 1))
         Hl = ca.triu(Je.T @ Je) if self.hessian == "gauss-newton" else ca.triu(ca.hessian(0.5 * ca.sumsqr(es), vs)[0])
         hess = self._fast(ca.Function("hess_res", [vs, qs], [Hl]))
         hr, hc = hess.sparsity_out(0).get_triplet()
@@ -343,8 +343,8 @@ class LeastSquares:
         h_rows.append(idx[np.asarray(hr, dtype=int)[None, :].repeat(m, 0), inst[:, None]].ravel())
         h_cols.append(idx[np.asarray(hc, dtype=int)[None, :].repeat(m, 0), inst[:, None]].ravel())
         g = ca.vertcat(*g_parts)
-        j_sp, J_sum = _scatter(np.concatenate(j_rows), np.concatenate(j_cols), (ng, nw))
-        h_sp, H_sum = _scatter(np.concatenate(h_rows), np.concatenate(h_cols), (nw, nw))
+        j_sp, J_sum = scatter(np.concatenate(j_rows), np.concatenate(j_cols), (ng, nw))
+        h_sp, H_sum = scatter(np.concatenate(h_rows), np.concatenate(h_cols), (nw, nw))
         J = ca.MX(j_sp, ca.mtimes(J_sum, ca.vertcat(*j_vals)))
         H = ca.MX(h_sp, ca.mtimes(H_sum, ca.vertcat(*h_vals)))
         opts = dict(IPOPT)

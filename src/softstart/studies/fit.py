@@ -44,6 +44,7 @@ from ..problem import VERBS
 from ..records import CHANNELS, Record, cell, read_record
 from ..reports import csv_text
 from ..results import Results, header
+from ..simulation import SimulationSettings, simulate
 
 Z95 = 1.959963984540054  # two-sided 95 % quantile of the normal distribution
 CORRELATED = 0.95        # |correlation| above which two estimates are reported as not separable
@@ -633,7 +634,6 @@ def synthetic_record(problem, t_end: float = 3.0, rate_Hz: float = 1000.0, noise
                      seed: int = 0) -> str:
     """CSV text of an abrupt start of ``problem`` sampled at ``rate_Hz`` over [0, t_end] [s] (CVODES, tight
     tolerances), with independent Gaussian noise of standard deviation ``noise[channel]`` on each channel."""
-    from ..simulation import SimulationSettings, simulate
     noise = SYNTHETIC_NOISE if noise is None else noise
     tr = simulate(problem.params, "abrupt", SimulationSettings(t_end=t_end, dt_out=1.0 / rate_Hz, rtol=1e-10,
                                                                atol=1e-12))
