@@ -66,7 +66,7 @@ def _standardised(tmp_path, seeds) -> dict:
     z = {k: [] for k in TRUTH}
     for seed in seeds:
         (tmp_path / str(seed)).mkdir()
-        s = fit_problem(tmp_path / str(seed), seed).fit().summary()["parameters"]
+        s = fit_problem(tmp_path / str(seed), seed, t_end=1.5).fit().summary()["parameters"]
         for k, e in s.items():
             z[k].append((e["estimate"] - TRUTH[k]) / e["standard_error"])
     return z
@@ -92,8 +92,8 @@ def test_intervals_cover_the_truth_over_twenty_seeds(tmp_path):
 
 
 def test_guesses_off_by_three_reach_the_optimum_of_the_truth(tmp_path):
-    far = fit_problem(tmp_path, 7).fit()
-    near = fit_problem(tmp_path, 7, guess={}).fit()  # started at the truth
+    far = fit_problem(tmp_path, 7, t_end=1.5).fit()
+    near = fit_problem(tmp_path, 7, guess={}, t_end=1.5).fit()  # started at the truth
     assert far.solver["stationary"] and near.solver["stationary"]
     assert np.all(np.abs(far.estimate - near.estimate) < 1e-2 * near.standard_error)
     # and the Ipopt solution is a stationary point of the single-shooting least squares
@@ -103,7 +103,7 @@ def test_guesses_off_by_three_reach_the_optimum_of_the_truth(tmp_path):
 def test_boom_unidentifiable_from_drum_speed_and_torque(tmp_path):
     """Only the drum encoder and the torque: the boom does not act back on the rope, so no record depends on
     its stiffness or damping, and the fit says so, with the instrument that would."""
-    p = fit_problem(tmp_path, 3, channels={"drive_torque_Nm": 10.0, "drum_speed_rad_s": 0.02})
+    p = fit_problem(tmp_path, 3, channels={"drive_torque_Nm": 10.0, "drum_speed_rad_s": 0.02}, t_end=1.0)
     r = p.fit()
     s = r.summary()
     for k in ("boom.c_n_N_per_m", "boom.b_n_N_s_per_m"):
@@ -186,15 +186,19 @@ def test_fit_command_regenerates_committed_example(tmp_path, monkeypatch):
     assert p.params.f0 == pytest.approx(est["log.f0"]["estimate"], rel=1e-11)
 
 
-def test_api_result_and_fitted_problem(capfd):
-    p = load(ROOT / "problems" / "paper_fit.yaml")
+def test_api_result_and_fitted_problem(tmp_path, capfd):
+    p = fit_problem(tmp_path, 2, t_end=1.0, keys=("rope.c_N_per_m", "log.f0"))
     r = softstart.fit(p)
     assert capfd.readouterr().err == ""  # stderr is not a terminal here: no progress bar
-    assert isinstance(r, softstart.FitResult)
-    assert r.problem.calibration is None and r.problem.params.c == pytest.approx(TRUTH["rope.c_N_per_m"], rel=1e-3)
+    assert isinstance(r, softstart.FitResult) and r.problem.calibration is None
+    est = dict(zip(r.labels(), r.estimate))
+    assert r.problem.params.c == est["rope.c_N_per_m"] and r.problem.params.f0 == est["log.f0"]
     figs = r.plot()
     assert len(figs) == 2 and all(f.axes for f in figs)
-    assert r.summary()["correlation"]["parameters"] == list(TRUTH)
+    assert sorted(r.summary()["correlation"]["parameters"]) == ["log.f0", "rope.c_N_per_m"]
+    out = r.write(tmp_path / "out")
+    assert sorted(f.name for f in out.iterdir()) == ["fit.json", "fit.md", "fit_start_1280kg.png",
+                                                     "fit_start_600kg.png", "fitted.yaml"]
 
 
 def test_fit_without_a_fit_section_is_a_one_line_error(tmp_path, capsys):

@@ -209,6 +209,7 @@ def test_verification_excess_triggers_refinement(paper, monkeypatch):
     assert "refined to M = 6" in notes[0] and "still" in notes[1]
 
 
+@pytest.mark.slow  # 8 s of a whole run; the refinement itself is test_verification_excess_triggers_refinement
 def test_refinement_is_reported_loudly(paper_copy, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(starts, "VERIFY_TOL", -1.0)
     monkeypatch.setattr(starts, "MAX_REFINEMENTS", 1)

@@ -254,7 +254,7 @@ class LeastSquares:
 
     def _fast(self, f: ca.Function) -> ca.Function:
         """An interval's derivative, compiled to C (``compiled``: the virtual machine without a compiler)."""
-        return compiled(f) if self.compile_blocks else f
+        return compiled(f, "-O0") if self.compile_blocks else f
 
     def _columns(self, sigma_inv) -> np.ndarray:
         """The parameter matrix (p_rows x intervals) for channel weights ``sigma_inv``."""
