@@ -21,6 +21,7 @@ import numpy as np
 import yaml
 from scipy.optimize import least_squares
 
+from softstart.drives import make_law
 from softstart.problem import load
 from softstart.studies.fit import Calibration, synthetic_record
 
@@ -58,6 +59,41 @@ def scipy_fit(cal: Calibration):
     return sol, time.perf_counter() - t0
 
 
+def input_studies(folder: Path) -> None:
+    """What a measured torque as the input costs: the abrupt start's first sample, and the noise of the torque
+    of a smooth start run through the model."""
+    truth = load(ROOT / "problems" / "paper.yaml")
+    clean = {"drive_torque_Nm": 0.0, "drum_speed_rad_s": 0.0}
+    (folder / "a").mkdir()
+    (folder / "a" / "r.csv").write_text(synthetic_record(truth, 0.05, 1000.0, clean), encoding="utf-8")
+    d = yaml.safe_load((ROOT / "problems" / "paper.yaml").read_text(encoding="utf-8"))
+    d["fit"] = {"records": ["r.csv"], "input": "drive_torque_Nm", "parameters": {"rope.c_N_per_m": {"lo": 1e5,
+                                                                                                   "hi": 2e6}}}
+    (folder / "a" / "p.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
+    cal = Calibration(load(folder / "a" / "p.yaml"))
+    model = np.asarray(cal.ls.outputs(cal.theta0)[0])[0, cal.where[0]]  # at the truth: the guesses are it
+    rec = cal.records[0]
+    M = rec.channels["drive_torque_Nm"]
+    print(f"abrupt start, measured torque as the input: the torque rises by {100 * (M[1] / M[0] - 1):.0f} % in the "
+          f"first 1-ms sample; its linear hold leaves the drum {rec.channels['drum_speed_rad_s'][3] - model[3]:.3f} "
+          "rad/s slow after 3 ms at the true parameters (no noise)")
+    law = make_law(truth, "linear", 1.0)
+    for sd in (0.0, 2.0):
+        f = folder / f"ramp{sd:g}"
+        f.mkdir()
+        noise = {"drive_torque_Nm": sd, "drum_speed_rad_s": 0.02, "rope_tension_N": 150.0}
+        (f / "r.csv").write_text(synthetic_record(truth, 2.5, 1000.0, noise, seed=11, law=law), encoding="utf-8")
+        d["fit"] = {"records": ["r.csv"], "input": "drive_torque_Nm",
+                    "parameters": {"rope.c_N_per_m": {"lo": 1e5, "hi": 2e6}, "log.f0": {"lo": 0.2, "hi": 1.2}}}
+        (f / "p.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
+        r = Calibration(load(f / "p.yaml")).solve()
+        e = dict(zip(r.labels(), zip(r.estimate, r.standard_error)))["log.f0"]
+        print(f"valve ramp over 1 s, measured torque as the input with noise {sd:g} N*m "
+              f"({100 * sd / (truth.params.r * truth.params.S_st):.1f} % of the steady torque): log.f0 "
+              f"{(e[0] - truth.params.f0) / e[1]:+.1f} standard errors from the truth; lack-of-fit warnings: "
+              f"{sum(w.count('the residuals') for w in r.warnings())}")
+
+
 def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         p = problem(Path(tmp))
@@ -87,6 +123,7 @@ def main() -> int:
                  "stops elsewhere)"))
         print(f"first fit on a machine (empty compile cache): {cold:.2f} s, so compiling adds "
               f"{cold - seconds:.1f} s once per structure")
+        input_studies(Path(tmp))
     return 0
 
 

@@ -66,7 +66,7 @@ def _standardised(tmp_path, seeds) -> dict:
     z = {k: [] for k in TRUTH}
     for seed in seeds:
         (tmp_path / str(seed)).mkdir()
-        s = fit_problem(tmp_path / str(seed), seed, t_end=1.5).fit().summary()["parameters"]
+        s = fit_problem(tmp_path / str(seed), seed, t_end=1.0).fit().summary()["parameters"]
         for k, e in s.items():
             z[k].append((e["estimate"] - TRUTH[k]) / e["standard_error"])
     return z
@@ -127,7 +127,7 @@ def test_measured_torque_drives_a_smooth_start(tmp_path):
         noise = {"drive_torque_Nm": torque_noise, "drum_speed_rad_s": 0.02, "rope_tension_N": 150.0}
         (tmp_path / str(torque_noise)).mkdir()
         p = fit_problem(tmp_path / str(torque_noise), 11, channels=noise, fit_input="drive_torque_Nm", command=ramp,
-                        keys=keys, t_end=2.5)
+                        keys=keys, t_end=2.0)
         s = p.fit().summary()
         misfit = [w for w in s["warnings"] if w.startswith("drum_speed_rad_s: the residuals")]
         if torque_noise == 0.0:
@@ -141,17 +141,16 @@ def test_measured_torque_drives_a_smooth_start(tmp_path):
 
 @pytest.mark.parametrize("i", [0])
 def test_fit_on_a_drawn_crane(i, tmp_path):
-    """A crane drawn at random: its rope and soil recovered from guesses a factor of 2 off."""
+    """A crane drawn at random: its rope, boom and soil recovered from guesses a factor of 2 off."""
     d = draw(i)
-    truth = {"rope.c_N_per_m": d["rope"]["c_N_per_m"], "rope.b_N_s_per_m": d["rope"]["b_N_s_per_m"],
-             "log.f0": d["log"]["f0"]}
-    keys = tuple(truth)
-    wide = {"rope.c_N_per_m": (1e4, 1e8), "rope.b_N_s_per_m": (1.0, 1e5), "log.f0": (truth["log.f0"] / 3,
-                                                                                  truth["log.f0"] * 1.5)}
-    p = fit_problem(tmp_path, 5, guess={"rope.c_N_per_m": 2.0, "rope.b_N_s_per_m": 0.5, "log.f0": 1.3},
-                    truth=truth, keys=keys, base=d, bounds=wide)
+    truth = {k: d[k.split(".")[0]][k.split(".")[1]] for k in TRUTH}
+    wide = {k: (v / 4, v * 4) for k, v in truth.items()}
+    wide["log.f0"] = (truth["log.f0"] / 3, truth["log.f0"] * 1.5)  # a log the motor can still start
+    guess = {"rope.c_N_per_m": 2.0, "rope.b_N_s_per_m": 0.5, "boom.c_n_N_per_m": 0.5, "boom.b_n_N_s_per_m": 2.0,
+             "log.f0": 1.3}
+    p = fit_problem(tmp_path, 5, guess=guess, truth=truth, base=d, bounds=wide, t_end=1.0)
     s = p.fit().summary()["parameters"]
-    for key in keys:
+    for key in TRUTH:
         assert abs(s[key]["estimate"] - truth[key]) < 4 * s[key]["standard_error"], (key, s[key])
 
 
@@ -187,7 +186,7 @@ def test_fit_command_regenerates_committed_example(tmp_path, monkeypatch):
 
 
 def test_api_result_and_fitted_problem(tmp_path, capfd):
-    p = fit_problem(tmp_path, 2, t_end=1.0, keys=("rope.c_N_per_m", "log.f0"))
+    p = fit_problem(tmp_path, 2, t_end=1.0)
     r = softstart.fit(p)
     assert capfd.readouterr().err == ""  # stderr is not a terminal here: no progress bar
     assert isinstance(r, softstart.FitResult) and r.problem.calibration is None
@@ -195,7 +194,7 @@ def test_api_result_and_fitted_problem(tmp_path, capfd):
     assert r.problem.params.c == est["rope.c_N_per_m"] and r.problem.params.f0 == est["log.f0"]
     figs = r.plot()
     assert len(figs) == 2 and all(f.axes for f in figs)
-    assert sorted(r.summary()["correlation"]["parameters"]) == ["log.f0", "rope.c_N_per_m"]
+    assert sorted(r.summary()["correlation"]["parameters"]) == sorted(TRUTH)
     out = r.write(tmp_path / "out")
     assert sorted(f.name for f in out.iterdir()) == ["fit.json", "fit.md", "fit_start_1280kg.png",
                                                      "fit_start_600kg.png", "fitted.yaml"]

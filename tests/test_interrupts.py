@@ -81,13 +81,14 @@ class Job:
 
 
 def test_every_command_stops_at_once(tmp_path):
-    """run (early and in the law comparison), compare, pareto and robust on SIGINT, and run on SIGTERM; the
+    """run (early and in the law comparison), compare, pareto, robust and fit on SIGINT, and run on SIGTERM; the
     jobs run side by side, each over its own copy of earlier results."""
     cases = [(["run", str(PROBLEMS / "paper.yaml")], 1.5, signal.SIGINT),
              (["run", str(PROBLEMS / "paper.yaml")], 9.0, signal.SIGINT),
              (["compare", str(PROBLEMS / "paper.yaml")], 4.0, signal.SIGINT),
              (["pareto", str(PROBLEMS / "paper.yaml")], 3.0, signal.SIGINT),
              (["robust", str(PROBLEMS / "paper_robust.yaml")], 4.0, signal.SIGINT),
+             (["fit", str(PROBLEMS / "paper_fit.yaml")], 2.0, signal.SIGINT),
              (["run", str(PROBLEMS / "paper.yaml")], 3.0, signal.SIGTERM)]
     jobs = []
     for i, (args, at, sig) in enumerate(cases):
@@ -108,7 +109,9 @@ SHARES = (0.02, 0.05, 0.1, 0.17, 0.25, 0.34, 0.44, 0.55, 0.67, 0.8)  # moments, 
     (["compare", "paper.yaml"], signal.SIGINT, SHARES),
     (["pareto", "paper.yaml"], signal.SIGINT, SHARES),
     (["robust", "paper_robust.yaml"], signal.SIGINT, SHARES),
-    (["run", "paper.yaml"], signal.SIGTERM, SHARES[::3])], ids=["run", "compare", "pareto", "robust", "run-SIGTERM"])
+    (["fit", "paper_fit.yaml"], signal.SIGINT, SHARES),
+    (["run", "paper.yaml"], signal.SIGTERM, SHARES[::3])],
+    ids=["run", "compare", "pareto", "robust", "fit", "run-SIGTERM"])
 def test_stops_at_every_moment(tmp_path, args, sig, shares):
     """A full job gives the earlier results and the job's length; then the signal at moments spread over it."""
     args = [args[0], str(PROBLEMS / args[1])]

@@ -168,9 +168,26 @@ def test_robust_regenerates_committed_results(tmp_path):
     _regenerate(tmp_path, ["robust", "problems/paper_robust.yaml"], "robust")
 
 
+@pytest.mark.slow  # the 400-point map; its corners regenerate in the default suite (below)
 def test_map_regenerates_committed_results(tmp_path):
     _regenerate(tmp_path, ["map", "problems/paper_robust.yaml", "--x", "log.m_kg:300:2500:20",
                            "--y", "log.f0:0.3:0.9:20"], "map")
+
+
+def test_map_corners_regenerate_committed_rows(tmp_path):
+    """A 2 x 2 map on the committed map's axes: its points are the committed grid's corners, and its rows are
+    the committed rows byte for byte (a point's figures do not depend on the points beside it)."""
+    cwd = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        assert main(["map", "problems/paper_robust.yaml", "--x", "log.m_kg:300:2500:2", "--y", "log.f0:0.3:0.9:2",
+                     "--out", str(tmp_path / "map")]) == 0
+    finally:
+        os.chdir(cwd)
+    rows = (tmp_path / "map" / "map.csv").read_text().splitlines()
+    committed = (ROOT / "results" / "paper_robust" / "map" / "map.csv").read_text().splitlines()
+    assert rows[0] == committed[0] and len(rows) == 5
+    assert set(rows[1:]) <= set(committed[1:])
 
 
 def _sweep_file(tmp_path, body):

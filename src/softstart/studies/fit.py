@@ -631,12 +631,13 @@ SYNTHETIC_NOISE = {"drive_torque_Nm": 10.0, "drum_speed_rad_s": 0.02, "rope_tens
 
 
 def synthetic_record(problem, t_end: float = 3.0, rate_Hz: float = 1000.0, noise: dict | None = None,
-                     seed: int = 0) -> str:
-    """CSV text of an abrupt start of ``problem`` sampled at ``rate_Hz`` over [0, t_end] [s] (CVODES, tight
-    tolerances), with independent Gaussian noise of standard deviation ``noise[channel]`` on each channel."""
+                     seed: int = 0, law=None) -> str:
+    """CSV text of a start of ``problem`` (the abrupt start, or the ``DriveLaw`` ``law``) sampled at ``rate_Hz``
+    over [0, t_end] [s] (CVODES, tight tolerances), with independent Gaussian noise of standard deviation
+    ``noise[channel]`` on each channel."""
     noise = SYNTHETIC_NOISE if noise is None else noise
-    tr = simulate(problem.params, "abrupt", SimulationSettings(t_end=t_end, dt_out=1.0 / rate_Hz, rtol=1e-10,
-                                                               atol=1e-12))
+    tr = simulate(problem.params, "abrupt" if law is None else law,
+                  SimulationSettings(t_end=t_end, dt_out=1.0 / rate_Hz, rtol=1e-10, atol=1e-12))
     rng = np.random.default_rng(seed)
     cols = {"t_s": tr.t}
     for c, sd in noise.items():
