@@ -73,8 +73,8 @@ def _standardised(tmp_path, seeds) -> dict:
 
 
 def test_intervals_cover_the_truth(tmp_path):
-    """Five noise seeds (0-4). Five fits cannot show 85 % per parameter (it would take all five, which five
-    true 95 % intervals of five parameters all manage only 28 % of the time): the 25 intervals pooled hold the
+    """Five noise seeds (0-4). Five fits cannot show 85 % per parameter (it would take all five, which true 95 %
+    intervals of five parameters often miss by chance alone): the 25 intervals pooled hold the
     truth at least 85 % of the time, each parameter's at least 4 times in 5, and the standardised errors have
     a mean square of 1 within the chi-square distribution's 99.8 % range for 25 values (0.36 to 2.1), so that
     intervals too wide fail as well as too narrow."""

@@ -24,8 +24,8 @@ import casadi as ca
 
 FLAGS = ("-ffp-contract=off", "-fPIC", "-shared")
 #: gcc's optimisation level: -O1 by default; -O0 for large functions used in few solves (the fit's intervals
-#: compile four times faster at -O0 and run a third slower); no fused multiply-add either way, so the level
-#: changes no result
+#: compile several times faster at -O0 and run somewhat slower); no fused multiply-add either way, so the
+#: level changes no result
 
 
 def cache_dir() -> Path:

@@ -405,4 +405,4 @@ class LeastSquares:
 
     def outputs(self, theta) -> list:
         """Per record, the model's channels [n_ch x samples] at the grid's samples, by single shooting."""
-        return [np.asarray(y) for y in self.predict(theta)]
+        return [np.asarray(y) for y in self.predict.call([ca.DM(theta)])]
