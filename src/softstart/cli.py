@@ -1,4 +1,5 @@
-"""Command line: ``softstart simulate|run|pareto|compare|modes|robust|map|fit PROBLEM.yaml``, ``softstart sweep SWEEP.yaml``.
+"""Command line: ``softstart simulate|run|pareto|compare|modes|robust|map|fit PROBLEM.yaml``, ``softstart sweep
+SWEEP.yaml``, ``softstart report DIR``.
 
 The CLI parses, delegates to the studies, maps failures to exit codes and
 handles signals. Exit codes: 0 done, 2 bad input (one line on stderr, nothing
@@ -187,6 +188,11 @@ def cmd_fit(problem, out: Path) -> None:
     print(f"timings: {result.timings()['build_s']:.3f} s build + {result.timings()['solve_s']:.3f} s Ipopt")
 
 
+def cmd_report(folder: str) -> None:
+    from .htmlreport import write
+    print(f"report in {write(Path(folder))}")
+
+
 def cmd_sweep(path: str, out: str | None, dask: str | None, workers: int) -> None:
 
     from .studies.sweep import load_sweep, run_sweep
@@ -216,7 +222,7 @@ SUBFOLDER = {"pareto": "pareto", "compare": "compare", "robust": "robust", "map"
 
 
 def _source(args) -> str:
-    return getattr(args, "problem", None) or args.sweep
+    return getattr(args, "problem", None) or getattr(args, "sweep", None) or args.folder
 
 
 def check_start_time(problem, T):
@@ -246,6 +252,8 @@ def main(argv=None) -> int:
             sp.add_argument("--y", required=True, help="KEY:LO:HI:N, e.g. log.f0:0.3:0.9:20")
             sp.add_argument("--laws", default=None,
                             help="comma-separated laws (default: optimal, and robust with scenarios)")
+    sp = sub.add_parser("report", help="rebuild report.html of a results folder from its files")
+    sp.add_argument("folder", help="a results folder that softstart wrote")
     sp = sub.add_parser("sweep", help="a grid or list of overrides of a base problem, simulated or optimised")
     sp.add_argument("sweep", help="sweep file (YAML)")
     sp.add_argument("--out", help="results folder (default: results/sweeps/<sweep name>)")
@@ -273,6 +281,9 @@ def _dispatch(args, began: float) -> int:
     from .problem import ProblemError, load
     from .simulation import IntegrationFailed
     try:
+        if args.command == "report":
+            cmd_report(args.folder)
+            return 0
         if args.command == "sweep":
             if args.workers < 1:
                 raise ProblemError(args.sweep, "--workers", "a positive number of processes", args.workers)

@@ -1,4 +1,5 @@
-"""Results folders: the header every summary file opens with, and one way to write a folder atomically.
+"""Results folders: the header every summary file opens with, and one way to write a folder atomically, its
+report page (``htmlreport``) included.
 
 ``Results.write(folder)`` evaluates the summary first (CasADi would catch a
 Ctrl-C inside its own calls while the folder is being written), then writes
@@ -8,9 +9,11 @@ once (``atomic.atomic_dir``).
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 from ._version import __version__
+from . import htmlreport
 from .atomic import atomic_dir
 from .modes import modes
 from .plots import deferred
@@ -41,10 +44,16 @@ class Results:
     summary_file = "summary.json"
 
     def write(self, folder) -> Path:
-        """Atomically: the result's files and its summary file."""
+        """Atomically: the result's files, its summary file and ``report.html`` (built from those files)."""
         summary = self.file_summary()  # every CasADi evaluation first: it would catch a Ctrl-C while writing
         with atomic_dir(Path(folder), keep=self.keep) as tmp:
             with deferred():  # the figures drawn at the end, in worker processes
                 self.write_files(tmp, summary)
             write_json(tmp / self.summary_file, summary)
+            htmlreport.write(tmp)
         return Path(folder)
+
+    def report(self) -> str:
+        """The text of the ``report.html`` that ``write`` puts in the folder (written to a temporary folder)."""
+        with tempfile.TemporaryDirectory() as tmp:
+            return (self.write(Path(tmp) / "result") / htmlreport.REPORT).read_text(encoding="utf-8")
