@@ -193,7 +193,6 @@ def render(folder) -> str:
     files = sorted(p.name for p in folder.iterdir() if p.is_file() and p.name != REPORT
                    and not p.name.endswith(".png") and not p.name.startswith("."))
     context = {"kind": kind, "s": s, "summary_file": summary_file, "files": files,
-               "subfolders": sorted(p.name for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")),
                "figures": _figures(folder, _figure_names(folder, s), kind), "parameters": _parameters(s),
                "loads": LOADS, "exports": _exports(folder, s), "hoisting_classes": HOISTING_CLASSES}
     if kind == "run":

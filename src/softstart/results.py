@@ -12,8 +12,8 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from ._version import __version__
 from . import htmlreport
+from ._version import __version__
 from .atomic import atomic_dir
 from .modes import modes
 from .plots import deferred
