@@ -78,12 +78,15 @@ def draw_slack(i: int) -> dict:
     return d
 
 
-def problem_file(i: int, folder: Path, slack: bool = False) -> Path:
+def problem_file(i: int, folder: Path, slack: bool = False, laws=None) -> Path:
     """Crane ``i`` (``slack``: from a slack rope, ``draw_slack``) written as a problem file (PyYAML's dump: its
-    numbers are numbers to every YAML reader), with start.M raised where the fastest mode needs it."""
+    numbers are numbers to every YAML reader), with start.M raised where the fastest mode needs it; ``laws``: the
+    laws of its comparison (default: every law)."""
     from softstart import Problem
     from softstart.errors import ProblemError
     d = draw_slack(i) if slack else draw(i)
+    if laws is not None:
+        d["laws"] = list(laws)
     path = Path(folder) / f"{d['name']}.yaml"
     for M in (4, 8, 16, 32):
         d["start"]["M"] = M

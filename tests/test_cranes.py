@@ -25,13 +25,14 @@ DEFAULT, SLOW = 1, 47  # each crane is a whole run: the default suite keeps one 
 LOADS = ("rope_tension_N", "boom_force_N", "drive_torque_Nm")
 
 
-def campaign_one(i: int, folder: str) -> dict:
-    """Run crane ``i`` through the CLI and check it; returns {"exit": code, "faults": [...], ...}."""
+def campaign_one(i: int, folder: str, laws=None) -> dict:
+    """Run crane ``i`` through the CLI (``laws``: its comparison's laws, default every law) and check it; returns
+    {"exit": code, "faults": [...], ...}."""
     from softstart import Problem
     from softstart.cli import main
     from softstart.drives import LAWS
     folder = Path(folder)
-    path = problem_file(i, folder)
+    path = problem_file(i, folder, laws=laws)
     out = folder / f"out_{path.stem}"
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
@@ -68,7 +69,7 @@ def campaign_one(i: int, folder: str) -> dict:
         if rate_limited > 3.0:
             faults.append(f"rope {gap:+.2f}% above the lower bound ({rate_limited:+.2f}% with the rate limit x10)")
     rows = {r["law"]: r for r in _rows(out / "comparison.csv")}
-    for name in LAWS:
+    for name in laws or LAWS:
         r = rows.get(name)
         if r is None:
             faults.append(f"law {name}: no row")
@@ -85,14 +86,20 @@ def _rows(path: Path) -> list:
         return list(csv.DictReader(fh))
 
 
-def _campaign(cranes, folder: Path) -> dict:
+def _campaign(cranes, folder: Path, laws=None) -> dict:
     with ProcessPoolExecutor(max_workers=2) as pool:  # two cores: two cranes at a time
-        return dict(zip(cranes, pool.map(campaign_one, cranes, [str(folder)] * len(cranes))))
+        return dict(zip(cranes, pool.map(campaign_one, cranes, [str(folder)] * len(cranes),
+                                         [laws] * len(cranes))))
+
+
+#: the default suite's crane compares every law but the breakpoint table, whose search for the time to the caps
+#: (a table NLP at every probe) is half of a run; the slow campaign compares every law on its cranes
+DEFAULT_LAWS = ("abrupt", "linear", "s-curve", "exponential", "amplifier", "optimal", "zv", "zvd", "ei")
 
 
 @pytest.fixture(scope="module")
 def default_campaign(tmp_path_factory):
-    return _campaign(list(range(DEFAULT)), tmp_path_factory.mktemp("cranes"))
+    return _campaign(list(range(DEFAULT)), tmp_path_factory.mktemp("cranes"), DEFAULT_LAWS)
 
 
 @pytest.mark.parametrize("i", range(DEFAULT))

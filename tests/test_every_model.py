@@ -147,17 +147,26 @@ def test_robust_slack_start_replays(tmp_path):
     assert worst["robust"] < worst["optimal"]
 
 
-def test_cli_pareto_and_compare_on_a_slack_start(tmp_path, capsys):
+def _slack_file(tmp_path):
     data = yaml.safe_load(SLACK.read_text(encoding="utf-8"))
     data["start"]["caps"] = CAPS
     data.update(pareto={"T_min_s": 1.4, "T_max_s": 1.6, "points": 2}, laws={"abrupt": {}})  # time to caps: above
-    text = yaml.safe_dump(data)
-    (tmp_path / "p.yaml").write_text(text, encoding="utf-8")
-    assert main(["pareto", str(tmp_path / "p.yaml"), "--out", str(tmp_path / "pf")]) == 0
+    (tmp_path / "p.yaml").write_text(yaml.safe_dump(data), encoding="utf-8")
+    return tmp_path / "p.yaml"
+
+
+@pytest.mark.slow  # the front of a slack start is in the default suite through the API (test_pareto_front_...)
+def test_cli_pareto_on_a_slack_start(tmp_path, capsys):
+    f = _slack_file(tmp_path)
+    assert main(["pareto", str(f), "--out", str(tmp_path / "pf")]) == 0
     front = json.loads((tmp_path / "pf" / "pareto.json").read_text())["pareto"]
     assert [pt["start_time_s"] for pt in front["points"]] == [1.4, 1.6]
     assert front["all_verified_within_tolerance"] is True
-    assert main(["compare", str(tmp_path / "p.yaml"), "--out", str(tmp_path / "c")]) == 0
+
+
+def test_cli_compare_on_a_slack_start(tmp_path, capsys):
+    f = _slack_file(tmp_path)
+    assert main(["compare", str(f), "--out", str(tmp_path / "c")]) == 0
     laws = json.loads((tmp_path / "c" / "summary.json").read_text())["comparison"]["laws"]
     assert set(laws) == {"abrupt"} and "error" not in laws["abrupt"]
     assert laws["abrupt"]["overload"]["rope_tension_N"] > 2 and laws["abrupt"]["time_to_cap_s"] is None

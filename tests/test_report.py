@@ -11,11 +11,10 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
+from conftest import ROOT
 
 from softstart import htmlreport
 from softstart.cli import main
-
-from conftest import ROOT
 
 COMMITTED = sorted(p.parent for p in (ROOT / "results").rglob(htmlreport.REPORT))
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
