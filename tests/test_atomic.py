@@ -107,5 +107,5 @@ def test_concurrent_writers_serialise(tmp_path):
         assert proc.returncode == 0, err
     names = sorted(p.name for p in target.iterdir())
     summary = json.loads((target / "summary.json").read_text())
-    assert sorted(["summary.json", "timeseries.csv", "table1.md"] + summary["baseline"]["figures"]) == names
+    assert sorted(["summary.json", "timeseries.csv", "table1.md", "report.html"] + summary["baseline"]["figures"]) == names
     assert leftovers(target) == []

@@ -39,7 +39,7 @@ def test_simulate_regenerates_committed_summary(tmp_path, monkeypatch):
     _close(new["baseline"], committed["baseline"])
     assert (out / "table1.md").read_text() == (ROOT / "results" / "paper" / "table1.md").read_text()
     assert sorted(p.name for p in out.iterdir()) == sorted(
-        ["summary.json", "timeseries.csv", "table1.md"] + new["baseline"]["figures"])
+        ["summary.json", "timeseries.csv", "table1.md", "report.html"] + new["baseline"]["figures"])
 
 
 def test_summary_contract(tmp_path):

@@ -197,7 +197,7 @@ def test_api_result_and_fitted_problem(tmp_path, capfd):
     assert sorted(r.summary()["correlation"]["parameters"]) == sorted(TRUTH)
     out = r.write(tmp_path / "out")
     assert sorted(f.name for f in out.iterdir()) == ["fit.json", "fit.md", "fit_start_1280kg.png",
-                                                     "fit_start_600kg.png", "fitted.yaml"]
+                                                     "fit_start_600kg.png", "fitted.yaml", "report.html"]
 
 
 def test_fit_without_a_fit_section_is_a_one_line_error(tmp_path, capsys):

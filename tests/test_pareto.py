@@ -57,7 +57,7 @@ def test_pareto_command_regenerates_committed_front(tmp_path, monkeypatch, capsy
     out = tmp_path / "pareto"
     assert main(["pareto", "problems/paper.yaml", "--out", str(out)]) == 0
     committed = ROOT / "results" / "paper" / "pareto"
-    assert sorted(p.name for p in out.iterdir()) == ["pareto.csv", "pareto.json", "pareto.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["pareto.csv", "pareto.json", "pareto.png", "report.html"]
     for f in out.iterdir():
         assert f.read_bytes() == (committed / f.name).read_bytes(), f.name
     header = (out / "pareto.csv").read_text().splitlines()[0]

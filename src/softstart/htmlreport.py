@@ -166,7 +166,8 @@ def _before_after(s: dict) -> dict:
 def _parameters(summary: dict) -> list:
     units = {path: (unit, meaning, sym) for _, (sym, path, unit, meaning) in SYMBOLS.items()}
     out = []
-    for key, v in summary.get("problem", {}).get("parameters", {}).items():
+    problem = summary.get("problem")
+    for key, v in (problem.get("parameters", {}) if isinstance(problem, dict) else {}).items():
         unit, meaning, sym = units.get(key, ("", "", ""))
         out.append({"key": key, "symbol": sym, "value": v, "unit": unit, "meaning": meaning})
     return out
