@@ -13,6 +13,7 @@ The template is ``templates/report.html.j2`` (Jinja2, autoescaped).
 from __future__ import annotations
 
 import base64
+import csv
 import json
 import os
 from pathlib import Path
@@ -22,13 +23,11 @@ import jinja2
 from .errors import ProblemError
 from .parameters import SYMBOLS
 from .plots import TIME_HISTORIES
+from .settings import phi_2
 
 SUMMARY_FILES = ("summary.json", "pareto.json", "fit.json")
 REPORT = "report.html"
 LOADS = ("rope_tension_N", "boom_force_N", "drive_torque_Nm")
-#: EN 13001-2 / ISO 8686-1 hoisting classes: phi_2 = phi_2,min + beta_2*v_h (values quoted from the standard,
-#: via shared/controller-notes.md): class -> (phi_2,min [-], beta_2 [s/m])
-HOISTING_CLASSES = {"HC1": (1.05, 0.17), "HC2": (1.10, 0.34), "HC3": (1.15, 0.51), "HC4": (1.20, 0.68)}
 
 _ENV = jinja2.Environment(loader=jinja2.PackageLoader("softstart", "templates"),
                           autoescape=jinja2.select_autoescape(["html", "j2"]), trim_blocks=True,
@@ -81,10 +80,7 @@ def kind_of(summary: dict) -> str:
 
 def hoisting_class(overload: float, v_h: float) -> str:
     """The lowest hoisting class whose phi_2 at the hoisting speed v_h [m/s] the overload stays within."""
-    for name, (phi_min, beta) in HOISTING_CLASSES.items():
-        if overload <= phi_min + beta * v_h:
-            return name
-    return "above HC4"
+    return next((name for name, phi in phi_2(v_h).items() if overload <= phi), "above HC4")
 
 
 def _caption(name: str, kind: str) -> str:
@@ -105,7 +101,9 @@ def _caption(name: str, kind: str) -> str:
     return {"pareto": "The Pareto front: verified overload against start time, beside the lower bound",
             "robust_profile": "Torque increment of the robust and the nominal optimal start",
             "robust_overloads": "Worse of rope and boom overload in each scenario",
-            "robust_rope": "Rope tension of the robust start in every scenario"}.get(stem, stem.replace("_", " "))
+            "robust_rope": "Rope tension of the robust start in every scenario",
+            "export_playback": "The controller table profile_table.st as played back, beside the optimal start, "
+                               "with the hoisting classes' phi_2"}.get(stem, stem.replace("_", " "))
 
 
 def _figures(folder: Path, names: list, kind: str) -> list:
@@ -158,7 +156,7 @@ def _before_after(s: dict) -> dict:
         table.append({"label": label, "overload": [ol[n] for n in LOADS], "optimal": label.startswith("optimal"),
                       "gap": None if not bound else 100.0 * (ol["rope_tension_N"] / bound["rope_tension_N"] - 1),
                       "hoisting_class": hoisting_class(worst, v_h)})
-    phi = {name: phi_min + beta * v_h for name, (phi_min, beta) in HOISTING_CLASSES.items()}
+    phi = phi_2(v_h)
     return {"rows": table, "lower_bound": [bound.get(n) for n in LOADS] if bound else None, "v_h": v_h, "phi": phi,
             "T": s["optimal"]["start_time_s"]}
 
@@ -186,6 +184,19 @@ def _exports(folder: Path, s: dict) -> list:
     return out
 
 
+WORST_POINTS = 10  # rows of a sweep's table that the page shows
+
+
+def _sweep_worst(folder: Path) -> dict:
+    """The sweep's points of the largest rope overload, read from its sweep.csv: {"columns", "rows"}."""
+    with open(folder / "sweep.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    ok = [r for r in rows if not r.get("error") and r.get("rope_overload")]
+    ok.sort(key=lambda r: (-float(r["rope_overload"]), int(r["index"])))
+    columns = [c for c in (rows[0].keys() if rows else []) if c != "error"]
+    return {"columns": columns, "rows": [[r[c] for c in columns] for r in ok[:WORST_POINTS]]}
+
+
 def render(folder) -> str:
     """The report page of a results folder, from its files."""
     folder = Path(folder)
@@ -195,9 +206,11 @@ def render(folder) -> str:
                    and not p.name.endswith(".png") and not p.name.startswith("."))
     context = {"kind": kind, "s": s, "summary_file": summary_file, "files": files,
                "figures": _figures(folder, _figure_names(folder, s), kind), "parameters": _parameters(s),
-               "loads": LOADS, "exports": _exports(folder, s), "hoisting_classes": HOISTING_CLASSES}
+               "loads": LOADS, "exports": _exports(folder, s)}
     if kind == "run":
         context["before_after"] = _before_after(s)
+    if kind == "sweep" and (folder / "sweep.csv").is_file():
+        context["worst"] = _sweep_worst(folder)
     return _ENV.get_template("report.html.j2").render(**context)
 
 

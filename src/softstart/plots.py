@@ -129,3 +129,33 @@ def overlay_figures(trajectories: dict, T: float, lower_bound: dict, gap: dict,
         ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title}: before and after", xlim=(0, t_max))
         _finish(fig, ax, f"compare_{name}.png", names, fontsize=7)
     return names
+
+
+def playback_figure(played, optimal, phi: dict, label: str) -> dict:
+    """{"export_playback.png": Figure}: a controller table as played back beside the optimal start. Top: the
+    table's command (its points marked) and the torque the drum received [kN*m]; bottom: rope tension over its
+    exact steady value for both, with the hoisting classes' phi_2 (``phi``: class -> factor) labelled."""
+    fig = Figure(figsize=(7.5, 6.0), layout="tight")
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    law, tr, o = played.law, played.trajectory, optimal.trajectory
+    t = tr.t
+    command = law.command(tr.p, t)
+    top.plot(t, command * 1e-3, color="C1", lw=1.0, label=f"{label}: command")
+    top.plot(law.times, law.torques * 1e-3, "o", color="C1", ms=3, label=f"{label}: its points")
+    top.plot(t, tr["drive_torque_Nm"] * 1e-3, color="C0", lw=0.9, label=f"{label}: torque at the drum")
+    top.plot(o.t, o["drive_torque_Nm"] * 1e-3, color="0.4", lw=0.8, ls="--", label="optimal start: torque")
+    top.set(ylabel="drum torque [kN*m]", title=f"{label} as played back")
+    ss = tr.steady["rope_tension_N"]
+    bottom.plot(t, tr["rope_tension_N"] / ss, color="C0", lw=0.9,
+                label=f"{label}: rope, overload {tr.overload('rope_tension_N'):.4f}")
+    bottom.plot(o.t, o["rope_tension_N"] / ss, color="0.4", lw=0.8, ls="--",
+                label=f"optimal start: rope, overload {o.overload('rope_tension_N'):.4f}")
+    for i, (hc, v) in enumerate(phi.items()):
+        bottom.axhline(v, color="C3", lw=0.6, ls=":", alpha=0.4 + 0.15 * i)
+        bottom.text(t[-1], v, f"{hc} phi_2 = {v:.3f} ", va="bottom", ha="right", fontsize=7, color="C3")
+    bottom.set(xlabel="time [s]", ylabel="rope tension / exact steady [-]", xlim=(0, t[-1]),
+               ylim=(0.9, max(max(phi.values()) + 0.05, tr.overload("rope_tension_N") + 0.05)))
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=7)
+    return {"export_playback.png": fig}

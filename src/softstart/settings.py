@@ -8,6 +8,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 MAX_START_S = 100.0  # longest start the optimiser is asked for, and the longest a file may ask for [s]
+#: hoisting classes' dynamic factor phi_2 = phi_2,min + beta_2*v [m/s] (EN 13001-2 / ISO 8686-1, quoted in
+#: shared/controller-notes.md): class -> (phi_2,min [-], beta_2 [s/m])
+HOISTING_CLASSES = {"HC1": (1.05, 0.17), "HC2": (1.10, 0.34), "HC3": (1.15, 0.51), "HC4": (1.20, 0.68)}
+
+
+def phi_2(v: float) -> dict[str, float]:
+    """Hoisting classes' dynamic factors at speed v [m/s] (EN 13001-2's phi_2,min and beta_2)."""
+    return {hc: lo + beta * v for hc, (lo, beta) in HOISTING_CLASSES.items()}
 
 
 def _default_weights():

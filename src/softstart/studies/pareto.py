@@ -28,21 +28,12 @@ from ..parallel import Jobs
 from ..plots import new_figure, save
 from ..reports import csv_text
 from ..results import Results, header
-from ..settings import ParetoSettings
+from ..settings import ParetoSettings, phi_2
 from ..starts import minmax, optimise, valve_ramp
 
 COLUMNS = ("start_time_s", "rope_overload", "boom_overload", "torque_overload", "rope_lower_bound",
            "rope_gap_percent", "iterations", "seconds")
 STRETCHES = 2  # of the front on the paper's model, each warm-started along itself from a cold first point
-#: hoisting classes' dynamic factor phi_2 = phi_2,min + beta_2*v (EN 13001-2, quoted in controller-notes.md)
-HOISTING_CLASSES = {"HC1": (1.05, 0.17), "HC2": (1.10, 0.34), "HC3": (1.15, 0.51), "HC4": (1.20, 0.68)}
-
-
-def phi_2(v: float) -> dict[str, float]:
-    """Hoisting classes' dynamic factors at speed v [m/s] (EN 13001-2's phi_2,min and beta_2)."""
-    return {hc: lo + beta * v for hc, (lo, beta) in HOISTING_CLASSES.items()}
-
-
 @dataclass(frozen=True)
 class ParetoPoint:
     T: float
@@ -84,6 +75,7 @@ class ParetoResult(Results):
         return {
             "settings": {"T_min_s": self.settings.T_min, "T_max_s": self.settings.T_max,
                          "points": self.settings.points, "objective": "minmax",
+                         "problem_start_time_s": self.problem.start.T,
                          "weights": self.problem.start.weights},
             "phi_2_at_v_ss": phi_2(v_ss),
             "max_gap_percent": {

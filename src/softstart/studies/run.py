@@ -21,9 +21,10 @@ from ..errors import Failure
 from ..exports import TABLE_POINTS, structured_text
 from ..model import LOADS
 from ..parallel import Jobs
-from ..plots import overlay_figures, save
+from ..plots import overlay_figures, playback_figure, save
 from ..reports import SHORT, breakpoints_csv, comparison, csv_text, timeseries_csv
 from ..results import KEEP, Results, header
+from ..settings import phi_2
 from ..simulation import IntegrationFailed
 from ..starts import (
     SimulationResult,
@@ -158,6 +159,9 @@ class RunResult(Results):
                     breakpoints_csv(self.problem.params, b["t_s"], b["drum_torque_Nm"]), encoding="utf-8")
         if st_text is not None:
             (tmp / "profile_table.st").write_text(st_text, encoding="utf-8")
+            summary["exports"]["profile_table_st"]["figures"] = save(playback_figure(
+                self.st_table, self.optimal, phi_2(self.problem.params.steady["log_speed_m_s"]),
+                "profile_table.st"), tmp)
         (tmp / "comparison.csv").write_text(self.laws.csv(), encoding="utf-8")
         failed = self.warnings()
         (tmp / "comparison.md").write_text(comparison(summary) + "\n" + self.laws.markdown().replace(
