@@ -12,6 +12,7 @@ from __future__ import annotations
 from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from . import parallel
@@ -144,7 +145,9 @@ def playback_figure(played, optimal, phi: dict, label: str) -> dict:
     top.plot(law.times, law.torques * 1e-3, "o", color="C1", ms=3, label=f"{label}: its points")
     top.plot(t, tr["drive_torque_Nm"] * 1e-3, color="C0", lw=0.9, label=f"{label}: torque at the drum")
     top.plot(o.t, o["drive_torque_Nm"] * 1e-3, color="0.4", lw=0.8, ls="--", label="optimal start: torque")
-    top.set(ylabel="drum torque [kN*m]", title=f"{label} as played back")
+    shown = max(float(np.max(law.torques)), float(np.max(tr["drive_torque_Nm"])), float(np.max(o["drive_torque_Nm"])))
+    top.set(ylabel="drum torque [kN*m]", title=f"{label} as played back (the command rises on off the axis)",
+            ylim=(0.0, 1.25 * shown * 1e-3))
     ss = tr.steady["rope_tension_N"]
     bottom.plot(t, tr["rope_tension_N"] / ss, color="C0", lw=0.9,
                 label=f"{label}: rope, overload {tr.overload('rope_tension_N'):.4f}")
@@ -155,7 +158,7 @@ def playback_figure(played, optimal, phi: dict, label: str) -> dict:
         bottom.text(t[-1], v, f"{hc} phi_2 = {v:.3f} ", va="bottom", ha="right", fontsize=7, color="C3")
     bottom.set(xlabel="time [s]", ylabel="rope tension / exact steady [-]", xlim=(0, t[-1]),
                ylim=(0.9, max(max(phi.values()) + 0.05, tr.overload("rope_tension_N") + 0.05)))
-    for ax in (top, bottom):
+    for ax, where in ((top, "lower right"), (bottom, "upper left")):  # where the data leave room
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower right", fontsize=7)
+        ax.legend(loc=where, fontsize=7)
     return {"export_playback.png": fig}
