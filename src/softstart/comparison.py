@@ -34,9 +34,18 @@ from .drives.amplifier import holding_share
 from .errors import Failure
 from .modes import modes
 from .parallel import Jobs
-from .plots import OVERLAYS, TIME_HISTORIES, new_figure, save
+from .plots import (
+    OVERLAYS,
+    TIME_HISTORIES,
+    data_limits,
+    mark_limits,
+    new_figure,
+    outside_legend,
+    save,
+)
 from .reports import csv_text
 from .results import Results, header
+from .settings import phi_2
 from .simulation import IntegrationFailed, Trajectory, simulate, verify_settings
 from .starts import end_time, minmax, optimise, play, table_law, verified_start
 
@@ -313,26 +322,30 @@ class Comparison(Results):
                              f"{items[0][1]}")
         return "\n".join(lines) + "\n"
 
-    def figures(self) -> dict:
-        """{file name: Figure}: one per load, every law overlaid."""
+    def figures(self, ylim: dict | None = None, window: float | None = None) -> dict:
+        """{file name: Figure}: one per load, every law overlaid, with the steady value, the caps and (rope,
+        boom) the hoisting classes' phi_2 labelled; ``ylim`` {name: limits} and ``window`` [s] shared with the
+        before/after figures (default: this comparison's own data)."""
         out = {}
+        trs = [law.trajectory for law in self.laws if law.trajectory is not None]
+        t_max = window or max((tr.t[-1] for tr in trs), default=None)
+        ylim = ylim or data_limits([trs], t_max=t_max)
+        p = self.problem.params
+        phi = phi_2(p.steady["log_speed_m_s"])
         for name in OVERLAYS:
             _, title, ylabel, scale = TIME_HISTORIES[name]
-            fig, ax = new_figure((7.5, 3.8), "tight")
-            t_max = 0.0
+            fig, ax = new_figure((9.0, 3.8), "tight")
             for i, law in enumerate(self.laws):
                 tr = law.trajectory
                 if tr is None:
                     continue
                 ax.plot(tr.t, tr[name] * scale, lw=0.9, color=f"C{i % 10}",
-                        label=f"{law.name}: {tr.overload(name):.3f}")
-                t_max = max(t_max, tr.t[-1])
-            ss = self.problem.params.steady[name]
-            ax.axhline(ss * scale, color="k", ls="--", lw=0.9, label=f"exact steady {ss * scale:.4g}")
+                        label=f"{law.name}: overload {tr.overload(name):.3f}")
+            mark_limits(ax, name, p.steady[name], scale, phi, self.problem.start.caps, ylim.get(name))
             ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title}: start-up laws at T = {self.T:.3g} s",
                    xlim=(0, t_max))
             ax.grid(alpha=0.3)
-            ax.legend(loc="upper right", fontsize=6, ncol=2)
+            outside_legend(ax, fontsize=6)
             out[f"laws_{name}.png"] = fig
         return out
 

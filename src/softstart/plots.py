@@ -9,6 +9,7 @@ the drawing happens at the end, in worker processes (``parallel.each``).
 
 from __future__ import annotations
 
+import math
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -105,30 +106,80 @@ def paper_figures(tr, caption: str = "abrupt start") -> dict:
     return names
 
 OVERLAYS = ("drive_torque_Nm", "rope_tension_N", "boom_force_N", "log_speed_m_s")
+#: loads whose overload the hoisting classes' dynamic factor phi_2 bounds (the hoist load on rope and boom)
+HOISTED = ("rope_tension_N", "boom_force_N")
+
+
+def data_limits(groups, names=OVERLAYS, t_max: float | None = None) -> dict:
+    """{name: (lo, hi)}: y-limits [display units] holding every trajectory of ``groups`` (iterables of
+    trajectories) up to ``t_max`` [s], so that figures comparing starts share their axes."""
+    out = {}
+    for name in names:
+        scale = TIME_HISTORIES[name][3]
+        lo, hi = math.inf, -math.inf
+        for trs in groups:
+            for tr in trs:
+                if tr is None:
+                    continue
+                keep = tr.t <= (t_max if t_max is not None else tr.t[-1])
+                lo, hi = min(lo, float(tr[name][keep].min())), max(hi, float(tr[name][keep].max()))
+        pad = 0.05 * (hi - lo if hi > lo else abs(hi) or 1.0)
+        out[name] = ((lo - pad) * scale, (hi + pad) * scale)
+    return out
+
+
+def mark_limits(ax, name: str, steady: float, scale: float, phi: dict | None = None, caps: dict | None = None,
+                ylim=None) -> None:
+    """The exact steady value, the caps [x steady] and, for rope and boom, the hoisting classes' phi_2 [x steady],
+    each labelled; the y-limits widened to show the lowest class and every cap."""
+    _mark_steady(ax, steady, scale)
+    top = ylim[1] if ylim else ax.get_ylim()[1]
+    if caps and name in caps:
+        ax.axhline(caps[name] * steady * scale, color="C3", ls="--", lw=1.0, label=f"cap {caps[name]:g} x steady")
+        top = max(top, caps[name] * steady * scale * 1.03)
+    if phi and name in HOISTED:  # labelled at the right end, where every start has settled below them
+        for hc, v in phi.items():
+            ax.axhline(v * steady * scale, color="0.45", ls=":", lw=0.7)
+            ax.annotate(f"{hc} phi_2 {v:.3f}", (1.0, v * steady * scale), xycoords=("axes fraction", "data"),
+                        xytext=(-3, 1), textcoords="offset points", va="bottom", ha="right", fontsize=6,
+                        color="0.3")
+        top = max(top, min(phi.values()) * steady * scale * 1.03)
+    if ylim:
+        ax.set_ylim(ylim[0], top)
+
+
+def outside_legend(ax, fontsize: int = 7) -> None:
+    """The legend beside the axes: it never covers the data."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=fontsize, borderaxespad=0.0)
 
 
 def overlay_figures(trajectories: dict, T: float, lower_bound: dict, gap: dict,
-                    window: float | None = None) -> dict:
-    """{file name: Figure} of before/after: each trajectory (label -> Trajectory) on one axis per quantity."""
+                    window: float | None = None, phi: dict | None = None, caps: dict | None = None,
+                    ylim: dict | None = None) -> dict:
+    """{file name: Figure} of before/after: each trajectory (label -> Trajectory) on one axis per quantity, with
+    the steady value, the caps and (rope, boom) the hoisting classes' phi_2 labelled; ``ylim`` {name: limits}
+    shared with the other figures that compare these starts."""
     names = {}
     first = next(iter(trajectories.values()))
     t_max = window or first.t[-1]
     for name in OVERLAYS:
         num, title, ylabel, scale = TIME_HISTORIES[name]
-        fig, ax = new_figure((7.5, 3.8), "tight")
+        fig, ax = new_figure((9.0, 3.8), "tight")
         for i, (label, tr) in enumerate(trajectories.items()):
             keep = tr.t <= t_max
             ol = tr.overload(name)
             ax.plot(tr.t[keep], tr[name][keep] * scale, lw=1.0 if i else 0.8, color=f"C{i}",
                     label=f"{label}: overload {ol:.3f}")
         ss = first.steady[name]
-        _mark_steady(ax, ss, scale)
         if name in lower_bound:
             ax.axhline(lower_bound[name] * ss * scale, color="k", ls=":", lw=1.2,
                        label=f"lower bound for T = {T:.3g} s: {lower_bound[name]:.4f} (gap {gap[name]:+.2f}%)")
-        ax.axvline(T, color="0.5", lw=0.8, ls="-.")
+        ax.axvline(T, color="0.5", lw=0.8, ls="-.", label=f"T = {T:.3g} s")
+        mark_limits(ax, name, ss, scale, phi, caps, (ylim or {}).get(name))
         ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title}: before and after", xlim=(0, t_max))
-        _finish(fig, ax, f"compare_{name}.png", names, fontsize=7)
+        ax.grid(alpha=0.3)
+        outside_legend(ax)
+        names[f"compare_{name}.png"] = fig
     return names
 
 

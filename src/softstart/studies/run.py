@@ -21,7 +21,7 @@ from ..errors import Failure
 from ..exports import TABLE_POINTS, structured_text
 from ..model import LOADS
 from ..parallel import Jobs
-from ..plots import overlay_figures, playback_figure, save
+from ..plots import data_limits, overlay_figures, playback_figure, save
 from ..reports import SHORT, breakpoints_csv, comparison, csv_text, timeseries_csv
 from ..results import KEEP, Results, header
 from ..settings import phi_2
@@ -125,7 +125,16 @@ class RunResult(Results):
         starts["optimal"] = o.trajectory
         if not isinstance(self.table, SideFailed):
             starts[f"{len(self.table.solution.knots)}-point table"] = self.table.trajectory
-        return overlay_figures(starts, T, lb, gap, window=o.trajectory.t[-1])
+        return overlay_figures(starts, T, lb, gap, window=o.trajectory.t[-1],
+                               phi=phi_2(self.problem.params.steady["log_speed_m_s"]), caps=self.problem.start.caps,
+                               ylim=self._limits())
+
+    def _limits(self) -> dict:
+        """y-limits shared by the before/after figures and the laws' figures: they compare starts."""
+        starts = [self.baseline.trajectory, self.optimal.trajectory]
+        starts += [r.trajectory for r in (self.ramp, self.table) if not isinstance(r, SideFailed)]
+        laws = [law.trajectory for law in self.laws.laws if law.trajectory is not None]
+        return data_limits([starts, laws], t_max=self.optimal.trajectory.t[-1])
 
     def plot(self, ax=None) -> list:
         """Before/after overlays of torque, rope tension, boom force and log speed, as Figures."""
@@ -151,7 +160,8 @@ class RunResult(Results):
                 breakpoints_csv(self.problem.params, k["t_s"], k["drum_torque_Nm"]), encoding="utf-8")
         (tmp / "optimal_timeseries.csv").write_text(timeseries_csv(self.optimal.trajectory), encoding="utf-8")
         summary["optimal"]["figures"] = save(self._overlays(), tmp)
-        summary["comparison"]["figures"] = save(self.laws.figures(), tmp)
+        summary["comparison"]["figures"] = save(self.laws.figures(self._limits(), self.optimal.trajectory.t[-1]),
+                                                tmp)
         for n in self.tables:
             b = summary["exports"][f"profile_table_{n}"]
             if b["file"]:
@@ -315,7 +325,8 @@ class SlackRunResult(Results):
         lb = {"rope_tension_N": summary["optimal"]["lower_bound_acceleration"]["rope_tension_N"]}
         gap = {"rope_tension_N": summary["optimal"]["gap_percent"]["rope_tension_N"]}
         summary["optimal"]["figures"] = save(overlay_figures(
-            {label: r.trajectory for label, r in self.rows}, o.T, lb, gap, window=o.trajectory.t[-1]), tmp)
+            {label: r.trajectory for label, r in self.rows}, o.T, lb, gap, window=o.trajectory.t[-1],
+            phi=phi_2(self.problem.params.steady["log_speed_m_s"]), caps=self.problem.start.caps), tmp)
 
 
 def run_slack(problem) -> SlackRunResult:
