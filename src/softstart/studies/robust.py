@@ -15,9 +15,10 @@ import numpy as np
 
 from .. import ocp
 from ..model import LOADS
-from ..plots import new_figure, save
+from ..plots import mark_limits, new_figure, outside_legend, save
 from ..reports import SHORT, csv_text, profile_csv
 from ..results import Results, header
+from ..settings import phi_2
 from ..simulation import Trajectory
 from ..starts import VERIFY_TOL, VerifiedStart, play_scenarios, robust_start
 
@@ -157,31 +158,39 @@ class RobustResult(Results):
         return "\n".join(lines) + "\n"
 
     def figures(self) -> dict:
-        """robust_profile.png (torque increments), robust_overloads.png (per scenario), robust_rope.png."""
+        """robust_profile.png (torque increments), robust_overloads.png (per scenario), robust_rope.png; the
+        hoisting classes' phi_2 at the nominal steady log speed labelled, legends beside the axes."""
         figs = {}
-        fig, ax = new_figure((7, 4))
+        phi = phi_2(self.problem.params.steady["log_speed_m_s"])
+        fig, ax = new_figure((8.5, 4), "tight")
         nom = self.nominal.solution
         ax.plot(self.solution.t, self.solution.increment * 1e-3, label="robust")
         ax.plot(nom.t, (nom.torque - nom.p.r * nom.p.S_initial) * 1e-3, "--", label="nominal optimal")
-        ax.set_xlabel("t [s]"), ax.set_ylabel("torque over holding r*S_k0 [kN*m]")
-        ax.set_title("Torque increment of the start"), ax.grid(True), ax.legend()
+        ax.set_xlabel("time [s]"), ax.set_ylabel("torque over holding r*S_k0 [kN*m]")
+        ax.set_title("Torque increment of the start"), ax.grid(alpha=0.3), outside_legend(ax)
         figs["robust_profile.png"] = fig
-        fig, ax = new_figure((8, 4))
+        fig, ax = new_figure((9, 4), "tight")
         over, k = self.overloads(), np.arange(len(self.problem.scenarios))
         for j, name in enumerate(PROFILES):
             worst = np.maximum(over[name]["rope_tension_N"], over[name]["boom_force_N"])
             ax.bar(k + (j - 0.5) * 0.4, worst, 0.4, label=name if name == "robust" else "nominal optimal")
         ax.set_xticks(k, [str(i) for i in k])
+        ax.set(ylim=(1.0, max(max(phi.values()), float(np.max([np.maximum(over[n]["rope_tension_N"],
+                                                                          over[n]["boom_force_N"])
+                                                               for n in PROFILES]))) * 1.03))
+        mark_limits(ax, "rope_tension_N", 1.0, 1.0, phi, None, ax.get_ylim())
         ax.set_xlabel("scenario (0: nominal)"), ax.set_ylabel("worse of rope and boom overload [-]")
-        ax.set_title("Overload in each scenario"), ax.grid(True, axis="y"), ax.legend()
+        ax.set_title("Overload in each scenario"), ax.grid(alpha=0.3, axis="y"), outside_legend(ax)
         figs["robust_overloads.png"] = fig
-        fig, ax = new_figure((8, 4.5))
+        fig, ax = new_figure((10, 4.5), "tight")
         for k, (tr, sc) in enumerate(zip(self.trajectories, self.problem.scenarios)):
             ax.plot(tr.t, tr["rope_tension_N"] / tr.steady["rope_tension_N"], lw=1.2 if k == 0 else 0.7,
                     label=sc.label if k < 10 else None)
-        ax.axvline(self.T, color="k", lw=0.6, ls=":")
-        ax.set_xlabel("t [s]"), ax.set_ylabel("rope tension / steady [-]")
-        ax.set_title("Robust profile: rope tension in every scenario"), ax.grid(True), ax.legend(fontsize=6)
+        ax.axvline(self.T, color="k", lw=0.6, ls=":", label=f"T = {self.T:.3g} s")
+        mark_limits(ax, "rope_tension_N", 1.0, 1.0, phi, None, None)
+        ax.set_xlabel("time [s]"), ax.set_ylabel("rope tension / exact steady [-]")
+        ax.set_title("Robust profile: rope tension in every scenario"), ax.grid(alpha=0.3)
+        outside_legend(ax, fontsize=6)
         figs["robust_rope.png"] = fig
         return figs
 
