@@ -26,6 +26,7 @@ from ..problem import SCHEMA
 from ..reports import SHORT, csv_text
 from ..results import Results, header
 from ..scenarios import PHYSICAL, nominal_value
+from ..settings import phi_2
 from ..simulation import overloads
 from ..starts import MAP_ATOL, MAP_DT, MAP_RTOL, batch_settings, end_time, robust_start
 
@@ -113,14 +114,20 @@ class MapResult(Results):
                                "window_s": self.T + self.problem.start.settle_window}}
 
     def figures(self) -> dict:
+        """map_LAW.png: the worse of rope and boom overload over the grid, the hoisting classes' phi_2 (at the
+        nominal steady log speed) as labelled contours, the scenarios and the nominal point; legend below."""
         figs = {}
+        phi = phi_2(self.problem.params.steady["log_speed_m_s"])
         for name, loads in self.overload.items():
-            fig, ax = new_figure((7, 5))
+            fig, ax = new_figure((7, 5.6), "tight")
             worst = np.fmax(loads["rope_tension_N"], loads["boom_force_N"])
             mesh = ax.pcolormesh(self.x.values, self.y.values, worst, shading="nearest", cmap="viridis")
             fig.colorbar(mesh, ax=ax, label="worse of rope and boom overload [-]")
-            cs = ax.contour(self.x.values, self.y.values, worst, colors="w", linewidths=0.6)
-            ax.clabel(cs, fontsize=7, fmt="%.2f")
+            levels = sorted(v for v in phi.values() if np.nanmin(worst) < v < np.nanmax(worst))
+            if levels:
+                cs = ax.contour(self.x.values, self.y.values, worst, levels=levels, colors="w", linewidths=0.7)
+                names = {v: hc for hc, v in phi.items()}
+                ax.clabel(cs, fontsize=7, fmt=lambda v: f"{names.get(v, '')} {v:.3f}")
             scs = [dict(sc.values) for sc in self.problem.scenarios]
             if scs and all(self.x.key in s and self.y.key in s for s in scs):
                 ax.plot([s[self.x.key] for s in scs], [s[self.y.key] for s in scs], "s", mfc="none", mec="r",
@@ -128,8 +135,10 @@ class MapResult(Results):
             p = self.problem
             ax.plot([nominal_value(p, self.x.key)], [nominal_value(p, self.y.key)], "r*", ms=12,
                     label="nominal")
+            ax.plot([], [], color="w", lw=0.7, label="hoisting classes' phi_2 at the nominal steady speed")
             ax.set_xlabel(self.x.key), ax.set_ylabel(self.y.key)
-            ax.set_title(f"{name}: start of {self.T:g} s played on every point"), ax.legend(fontsize=7)
+            ax.set_title(f"{name}: start of {self.T:g} s played on every point")
+            ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3, facecolor="0.85")
             figs[f"map_{name}.png"] = fig
         return figs
 
