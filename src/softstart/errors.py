@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_SOLVER = 2, 3, 4
 REQUIRED = object()
 
@@ -16,6 +18,18 @@ class ProblemError(ValueError):
             msg += f", got {shown if len(shown) <= 60 else shown[:57] + '...'}"
         super().__init__(" ".join(msg.split()))  # always one line
         self.key, self.expected, self.value = key, expected, got
+
+
+def read_text(path, what: str) -> str:
+    """The UTF-8 text of a file the user names (``what``: "an existing problem file"...); ``ProblemError`` naming
+    the file otherwise."""
+    path = Path(path)
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ProblemError(path, "(file)", what) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ProblemError(path, "(file)", f"a readable UTF-8 text file ({type(e).__name__})") from None
 
 
 class Failure(Exception):

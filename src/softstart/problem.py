@@ -19,7 +19,7 @@ import yaml
 
 from .calibration import parse_fit
 from .drives import LAWS, check_options
-from .errors import REQUIRED, ProblemError
+from .errors import REQUIRED, ProblemError, read_text
 from .model import LOADS
 from .modes import fastest_mode, modes
 from .parameters import Parameters, boom_from_geometry, rope_stiffness
@@ -470,12 +470,7 @@ def load(path) -> Problem:
 def read(path):
     """The decoded YAML document of a problem file (not yet validated)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ProblemError(path, "(file)", "an existing problem file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ProblemError(path, "(file)", f"a readable UTF-8 text file ({type(e).__name__})") from None
+    text = read_text(path, "an existing problem file")
     try:
         data = yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader)
     except yaml.YAMLError as e:

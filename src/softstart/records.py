@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ProblemError
+from .errors import ProblemError, read_text
 
 #: channel -> what it measures; every name carries its SI unit
 CHANNELS = {
@@ -67,12 +67,7 @@ def cell(path, line: int, column: str, text: str) -> float:
 def read_record(path) -> Record:
     """Read and check a measured start (``ProblemError`` on any fault)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ProblemError(path, "(file)", "an existing record (CSV)") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ProblemError(path, "(file)", f"a readable UTF-8 CSV file ({type(e).__name__})") from None
+    text = read_text(path, "an existing record (CSV)")
     rows = list(csv.reader(text.splitlines()))
     if not rows or not any(c.strip() for c in rows[0]):
         raise ProblemError(path, "line 1", f"a header row naming {TIME} and the measured channels; the file is empty")

@@ -26,7 +26,7 @@ from matplotlib.figure import Figure
 
 from ..console import progress
 from ..drives import TorqueProfile, make_law
-from ..errors import NumericalFailure, ProblemError
+from ..errors import NumericalFailure, ProblemError, read_text
 from ..modes import fastest_mode
 from ..ocp.estimation import (
     BLOCK_S,
@@ -115,12 +115,7 @@ def _input(record: Record, channel: str) -> np.ndarray:
 
 def _profile_law(path: str, problem) -> TorqueProfile:
     rec = Path(path)
-    try:
-        rows = list(csv.reader(rec.read_text(encoding="utf-8").splitlines()))
-    except FileNotFoundError:
-        raise ProblemError(rec, "(file)", "an existing profile CSV (fit.input)") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ProblemError(rec, "(file)", f"a readable UTF-8 CSV file ({type(e).__name__})") from None
+    rows = list(csv.reader(read_text(rec, "an existing profile CSV (fit.input)").splitlines()))
     head = [c.strip() for c in rows[0]] if rows else []
     for col in ("t_s", "drum_torque_Nm"):
         if col not in head:
