@@ -8,13 +8,14 @@ such intervals promise, converge from guesses off by a factor of 3, and say what
 import copy
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
 import yaml
 from conftest import PAPER, ROOT
 from cranes import draw
-from replay import crane, measured_start, table_command, write_csv
+from replay import crane, measured_start, read_csv, table_command, write_csv
 
 import softstart
 from softstart.cli import main
@@ -206,3 +207,79 @@ def test_fit_without_a_fit_section_is_a_one_line_error(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and "fit: expected a fit: section" in err[0] and not out.exists()
 
+
+
+def test_soil_per_record_and_initial_tension_estimated(tmp_path):
+    """Two logs on two soils: log.f0 estimated per record (per_record: true), the initial tension estimated per
+    record; each record's own f0 recovered within its interval's reach."""
+    base = yaml.safe_load(PAPER.read_text())
+    soils = (0.7, 0.5)
+    paths = []
+    for m, f0 in zip(MASSES, soils):
+        true = copy.deepcopy(base)
+        true["log"].update(m_kg=m, f0=f0)
+        f = tmp_path / "true.yaml"
+        f.write_text(yaml.safe_dump(true), encoding="utf-8")
+        cols = measured_start(crane(f), 1.0, 1000.0, SYNTHETIC_NOISE, int(m))
+        paths.append(write_csv(tmp_path / f"start_{int(m)}kg.csv", cols).name)
+    d = copy.deepcopy(base)
+    d["log"]["f0"] = 0.9
+    d["fit"] = {"records": paths, "input": "abrupt", "per_record": {"log.m_kg": list(MASSES)},
+                "initial_tension": "estimated",
+                "parameters": {"rope.c_N_per_m": {"lo": 1e5, "hi": 2e6},
+                               "log.f0": {"lo": 0.2, "hi": 1.2, "per_record": True}}}
+    (tmp_path / "fit.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
+    r = load(tmp_path / "fit.yaml").fit()
+    s = r.summary()["parameters"]
+    assert set(s["log.f0"]["records"]) == {"start_1280kg", "start_600kg"}
+    for name, f0 in zip(("start_1280kg", "start_600kg"), soils):
+        e = s["log.f0"]["records"][name]
+        assert abs(e["estimate"] - f0) < 4 * e["standard_error"], (name, e)
+    tension = s["initial.S_k0_N"]["records"]
+    for name, m, f0 in zip(("start_1280kg", "start_600kg"), MASSES, soils):
+        k = crane(PAPER, {"log.m_kg": m, "log.f0": f0})
+        assert abs(tension[name]["estimate"] - k["S_st"]) < 4 * tension[name]["standard_error"]
+    assert "per-record values: the first record's is in the file" in r.fitted_yaml()
+
+
+def test_motor_pressure_drives_the_model(tmp_path):
+    """The measured motor pressure as the input (the problem's displacement turns it into torque), on a smooth
+    ramp with a drum encoder and a rope load cell: the rope recovered. (With the load cell alone, from this guess,
+    the fit stops in a local minimum and says so by its lack-of-fit warning.)"""
+    disp = 2.0e-5  # [m^3/rev]
+    k = crane(PAPER)
+    hold, top = k["r"] * k["S_k0"], 0.9 * k["Mp"] * k["iw"] * k["eta"]
+    cmd, _ = table_command([0.0, 1.0], [hold, top], None)
+    ramp = lambda t: cmd(t) if t <= 1.0 else top  # noqa: E731
+    cols = measured_start(k, 2.0, 1000.0, {"drive_torque_Nm": 0.0, "drum_speed_rad_s": 0.02, "rope_tension_N": 150.0},
+                          4, ramp)
+    cols["motor_pressure_Pa"] = 2 * math.pi * cols.pop("drive_torque_Nm") / (k["iw"] * k["eta"] * disp)
+    write_csv(tmp_path / "ramp.csv", cols)
+    d = yaml.safe_load(PAPER.read_text())
+    d["drive"]["motor_displacement_m3_rev"] = disp
+    d["rope"]["c_N_per_m"] = 8.0e5
+    d["fit"] = {"records": ["ramp.csv"], "input": "motor_pressure_Pa",
+                "parameters": {"rope.c_N_per_m": {"lo": 1e5, "hi": 2e6}}}
+    (tmp_path / "fit.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
+    e = load(tmp_path / "fit.yaml").fit().summary()["parameters"]["rope.c_N_per_m"]
+    assert abs(e["estimate"] - TRUTH["rope.c_N_per_m"]) < 4 * e["standard_error"], e
+
+
+def test_a_profile_csv_drives_the_model(tmp_path):
+    """The committed optimal profile (results/paper/profile.csv) as the input: the command a PLC played, then the
+    valve's rate limit until the characteristic takes over, as the README's rules of play say."""
+    k = crane(PAPER)
+    prof = read_csv(ROOT / "results" / "paper" / "profile.csv")
+    cmd, _ = table_command(prof["t_s"], prof["drum_torque_Nm"], k["start"]["torque_rate_max_Nm_s"])
+    cols = measured_start(k, 2.0, 1000.0, {"drum_speed_rad_s": 0.02, "rope_tension_N": 150.0}, 6, cmd)
+    write_csv(tmp_path / "start.csv", cols)
+    shutil.copy(ROOT / "results" / "paper" / "profile.csv", tmp_path / "profile.csv")
+    d = yaml.safe_load(PAPER.read_text())
+    d["rope"]["b_N_s_per_m"] = 1000.0
+    d["fit"] = {"records": ["start.csv"], "input": "profile.csv",
+                "parameters": {"rope.b_N_s_per_m": {"lo": 10, "hi": 5000}}}
+    (tmp_path / "fit.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
+    r = load(tmp_path / "fit.yaml").fit()
+    e = r.summary()["parameters"]["rope.b_N_s_per_m"]
+    assert r.input_label == f"the profile {tmp_path / 'profile.csv'}"
+    assert abs(e["estimate"] - TRUTH["rope.b_N_s_per_m"]) < 4 * e["standard_error"], e
