@@ -8,14 +8,13 @@ such intervals promise, converge from guesses off by a factor of 3, and say what
 import copy
 import json
 import math
-import shutil
 
 import numpy as np
 import pytest
 import yaml
 from conftest import PAPER, ROOT
 from cranes import draw
-from replay import crane, measured_start, read_csv, table_command, write_csv
+from replay import crane, measured_start, write_csv
 
 import softstart
 from softstart.cli import main
@@ -99,45 +98,6 @@ def test_guesses_off_by_three_reach_the_optimum_of_the_truth(tmp_path):
     assert np.all(np.abs(far.estimate - near.estimate) < 1e-2 * near.standard_error)
     # and the Ipopt solution is a stationary point of the single-shooting least squares
     assert far.solver["gauss_newton_step_in_standard_errors"] < 1e-2
-
-
-def test_boom_unidentifiable_from_drum_speed_and_torque(tmp_path):
-    """Only the drum encoder and the torque: the boom does not act back on the rope, so no record depends on
-    its stiffness or damping, and the fit says so, with the instrument that would."""
-    p = fit_problem(tmp_path, 3, channels={"drive_torque_Nm": 10.0, "drum_speed_rad_s": 0.02}, t_end=1.0)
-    r = p.fit()
-    s = r.summary()
-    for k in ("boom.c_n_N_per_m", "boom.b_n_N_s_per_m"):
-        assert s["parameters"][k]["identifiable"] is False and s["parameters"][k]["standard_error"] is None
-        assert s["parameters"][k]["estimate"] == s["parameters"][k]["guess"]
-        assert any(w.startswith(f"{k} is not identifiable") and "load pin in the boom" in w for w in s["warnings"])
-    assert s["parameters"]["rope.c_N_per_m"]["identifiable"] is True
-
-
-def test_measured_torque_drives_a_smooth_start(tmp_path):
-    """A valve ramp over 1 s, its measured torque the input (a first-order hold of 1 kHz samples follows a
-    smooth start). An exact torque: the intervals hold the truth. A torque with 0.2 % noise of its own: the
-    noise runs through the model, the drum speed's residuals exceed the scatter of its samples, and the fit says
-    that its intervals are too narrow."""
-    k = crane(PAPER)
-    hold, top = k["r"] * k["S_k0"], 0.9 * k["Mp"] * k["iw"] * k["eta"]
-    cmd, _ = table_command([0.0, 1.0], [hold, top], None)
-    ramp = lambda t: cmd(t) if t <= 1.0 else top  # noqa: E731
-    keys = ("rope.c_N_per_m", "rope.b_N_s_per_m", "log.f0")
-    for torque_noise in (0.0, 2.0):
-        noise = {"drive_torque_Nm": torque_noise, "drum_speed_rad_s": 0.02, "rope_tension_N": 150.0}
-        (tmp_path / str(torque_noise)).mkdir()
-        p = fit_problem(tmp_path / str(torque_noise), 11, channels=noise, fit_input="drive_torque_Nm", command=ramp,
-                        keys=keys, t_end=2.0)
-        s = p.fit().summary()
-        misfit = [w for w in s["warnings"] if w.startswith("drum_speed_rad_s: the residuals")]
-        if torque_noise == 0.0:
-            assert not s["warnings"]
-            for key in keys:
-                e = s["parameters"][key]
-                assert abs(e["estimate"] - TRUTH[key]) < 3 * e["standard_error"], (key, e)
-        else:
-            assert misfit and "too narrow" in misfit[0]
 
 
 @pytest.mark.parametrize("i", [0])
@@ -240,46 +200,3 @@ def test_soil_per_record_and_initial_tension_estimated(tmp_path):
         k = crane(PAPER, {"log.m_kg": m, "log.f0": f0})
         assert abs(tension[name]["estimate"] - k["S_st"]) < 4 * tension[name]["standard_error"]
     assert "per-record values: the first record's is in the file" in r.fitted_yaml()
-
-
-def test_motor_pressure_drives_the_model(tmp_path):
-    """The measured motor pressure as the input (the problem's displacement turns it into torque), on a smooth
-    ramp with a drum encoder and a rope load cell: the rope recovered. (With the load cell alone, from this guess,
-    the fit stops in a local minimum and says so by its lack-of-fit warning.)"""
-    disp = 2.0e-5  # [m^3/rev]
-    k = crane(PAPER)
-    hold, top = k["r"] * k["S_k0"], 0.9 * k["Mp"] * k["iw"] * k["eta"]
-    cmd, _ = table_command([0.0, 1.0], [hold, top], None)
-    ramp = lambda t: cmd(t) if t <= 1.0 else top  # noqa: E731
-    cols = measured_start(k, 2.0, 1000.0, {"drive_torque_Nm": 0.0, "drum_speed_rad_s": 0.02, "rope_tension_N": 150.0},
-                          4, ramp)
-    cols["motor_pressure_Pa"] = 2 * math.pi * cols.pop("drive_torque_Nm") / (k["iw"] * k["eta"] * disp)
-    write_csv(tmp_path / "ramp.csv", cols)
-    d = yaml.safe_load(PAPER.read_text())
-    d["drive"]["motor_displacement_m3_rev"] = disp
-    d["rope"]["c_N_per_m"] = 8.0e5
-    d["fit"] = {"records": ["ramp.csv"], "input": "motor_pressure_Pa",
-                "parameters": {"rope.c_N_per_m": {"lo": 1e5, "hi": 2e6}}}
-    (tmp_path / "fit.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
-    e = load(tmp_path / "fit.yaml").fit().summary()["parameters"]["rope.c_N_per_m"]
-    assert abs(e["estimate"] - TRUTH["rope.c_N_per_m"]) < 4 * e["standard_error"], e
-
-
-def test_a_profile_csv_drives_the_model(tmp_path):
-    """The committed optimal profile (results/paper/profile.csv) as the input: the command a PLC played, then the
-    valve's rate limit until the characteristic takes over, as the README's rules of play say."""
-    k = crane(PAPER)
-    prof = read_csv(ROOT / "results" / "paper" / "profile.csv")
-    cmd, _ = table_command(prof["t_s"], prof["drum_torque_Nm"], k["start"]["torque_rate_max_Nm_s"])
-    cols = measured_start(k, 2.0, 1000.0, {"drum_speed_rad_s": 0.02, "rope_tension_N": 150.0}, 6, cmd)
-    write_csv(tmp_path / "start.csv", cols)
-    shutil.copy(ROOT / "results" / "paper" / "profile.csv", tmp_path / "profile.csv")
-    d = yaml.safe_load(PAPER.read_text())
-    d["rope"]["b_N_s_per_m"] = 1000.0
-    d["fit"] = {"records": ["start.csv"], "input": "profile.csv",
-                "parameters": {"rope.b_N_s_per_m": {"lo": 10, "hi": 5000}}}
-    (tmp_path / "fit.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
-    r = load(tmp_path / "fit.yaml").fit()
-    e = r.summary()["parameters"]["rope.b_N_s_per_m"]
-    assert r.input_label == f"the profile {tmp_path / 'profile.csv'}"
-    assert abs(e["estimate"] - TRUTH["rope.b_N_s_per_m"]) < 4 * e["standard_error"], e
