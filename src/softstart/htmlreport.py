@@ -83,7 +83,7 @@ def hoisting_class(overload: float, v_h: float) -> str:
     return next((name for name, phi in phi_2(v_h).items() if overload <= phi), "above HC4")
 
 
-def _caption(name: str, kind: str) -> str:
+def _caption(name: str) -> str:
     stem = name[:-4]
     for key, (num, title, _, _) in TIME_HISTORIES.items():
         if stem == f"fig{num:02d}_{key}":
@@ -106,11 +106,11 @@ def _caption(name: str, kind: str) -> str:
                                "with the hoisting classes' phi_2"}.get(stem, stem.replace("_", " "))
 
 
-def _figures(folder: Path, names: list, kind: str) -> list:
+def _figures(folder: Path, names: list) -> list:
     out = []
     for name in names:
         data = (folder / name).read_bytes()
-        out.append({"name": name, "caption": _caption(name, kind),
+        out.append({"name": name, "caption": _caption(name),
                     "src": "data:image/png;base64," + base64.b64encode(data).decode("ascii")})
     return out
 
@@ -180,7 +180,7 @@ def _exports(folder: Path, s: dict) -> list:
         out.append({"name": name, "file": f if f and (folder / f).is_file() else None,
                     "points": block.get("points"), "overload": [block.get("overload", {}).get(n) for n in LOADS]
                     if "overload" in block else None, "error": block.get("error") or block.get("playback_failed"),
-                    "about": block.get("about") or block.get("setting") or ""})
+                    "about": ""})
     return out
 
 
@@ -205,7 +205,7 @@ def render(folder) -> str:
     files = sorted(p.name for p in folder.iterdir() if p.is_file() and p.name != REPORT
                    and not p.name.endswith(".png") and not p.name.startswith("."))
     context = {"kind": kind, "s": s, "summary_file": summary_file, "files": files,
-               "figures": _figures(folder, _figure_names(folder, s), kind), "parameters": _parameters(s),
+               "figures": _figures(folder, _figure_names(folder, s)), "parameters": _parameters(s),
                "loads": LOADS, "exports": _exports(folder, s)}
     if kind == "run":
         context["before_after"] = _before_after(s)

@@ -36,9 +36,6 @@ STEP_MAX_S = 1e-3      # longest RK4 step between two samples [s]
 BLOCK_S = 0.005         # target length of a shooting interval [s]
 IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 300,
          "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6, "ipopt.acceptable_iter": 5}
-#: outputs a record may measure, as expressions of the state q, the drum torque M and the parameters p
-OUTPUTS = ("drive_torque_Nm", "motor_pressure_Pa", "drum_speed_rad_s", "rope_tension_N", "boom_force_N",
-           "log_speed_m_s", "log_position_m")
 
 
 def output(name: str, p, q, M, displacement):
@@ -143,7 +140,6 @@ class Series:
     u: np.ndarray        # n_u x (K*nb) law vectors (at least one row)
     y: np.ndarray        # n_ch x (K*nb) measured values (missing: 0)
     mask: np.ndarray     # n_ch x (K*nb): 1 where a sample was measured
-    grid: np.ndarray     # the integration grid's times [s] (the record's samples and the points between)
 
     @property
     def nb(self) -> int:
@@ -165,7 +161,7 @@ def lay_out(t, a, u, y: dict, K: int, channels: tuple) -> Series:
     cols = lambda v: v[:nb * K].reshape(nb, K).T  # noqa: E731
     A = np.stack([ap[b * K:(b + 1) * K + 1] for b in range(nb)], axis=1)
     return Series(cols(tp), cols(np.diff(tp)), A, up, np.where(np.isfinite(Y), Y, 0.0),
-                  np.isfinite(Y).astype(float), np.asarray(t, dtype=float))
+                  np.isfinite(Y).astype(float))
 
 
 @dataclass
@@ -177,7 +173,6 @@ class Estimate:
     iterations: int
     success: bool
     seconds: float
-    objective: float
 
 
 @dataclass(frozen=True)
@@ -395,7 +390,7 @@ class LeastSquares:
         x = np.asarray(sol["x"]).ravel()
         nodes = x[self.n_theta:].reshape(-1, 6).T * self.x_scale[:, None]
         return Estimate(x[:self.n_theta], st["return_status"], int(st["iter_count"]), bool(st["success"]),
-                        seconds, float(sol["f"]) * self.n_meas), nodes
+                        seconds), nodes
 
     def residuals(self, theta, sigma_inv) -> tuple[np.ndarray, np.ndarray]:
         """(weighted residuals, their Jacobian in the scaled parameters), by single shooting from the initial

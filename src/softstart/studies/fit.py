@@ -40,7 +40,7 @@ from ..ocp.estimation import (
 )
 from ..parameters import SYMBOLS, VECTOR
 from ..plots import save
-from ..problem import VERBS
+from ..problem import VERBS, Problem
 from ..records import CHANNELS, Record, cell, read_record
 from ..reports import csv_text
 from ..results import Results, header
@@ -255,7 +255,6 @@ class FitResult(Results):
     solver: dict
     reduced_chi2: float
     summary_file = "fit.json"
-    keep = ()
 
     @property
     def input_label(self) -> str:
@@ -348,8 +347,7 @@ class FitResult(Results):
     # -- files --------------------------------------------------------------------------------------------------
     def fitted_yaml(self) -> str:
         """The problem file with the estimates in place, its ``fit:`` section dropped, a comment block of intervals."""
-        s, data = self.summary(), copy.deepcopy(self.given.data)
-        data.pop("fit", None)
+        s, data = self.summary(), copy.deepcopy(self.problem.data)  # the estimates in place, no fit: section
         data["name"] = f"{self.given.name}_fitted"
         lines = [f"# {self.given.name}, fitted by softstart fit on {', '.join(r.name for r in self.records)}",
                  "# estimate, 95 % interval (Gauss-Newton covariance, normal approximation) and standard error:"]
@@ -358,12 +356,6 @@ class FitResult(Results):
             ci = (f"[{e['ci95_low']:.6g}, {e['ci95_high']:.6g}], s.e. {e['standard_error']:.4g}"
                   if e["identifiable"] else "not identifiable")
             lines.append(f"#   {label} = {e['estimate']:.6g} {e['unit']}  {ci}")
-        for u, est in zip(self.unknowns, self.estimate):
-            if u.key == "initial.S_k0_N":
-                continue
-            if u.record not in (None, 0):
-                continue  # a per-record value: the first record's goes in the file
-            _set(data, u.key, float(est))
         if any(u.record not in (None,) for u in self.unknowns):
             lines.append("# per-record values: the first record's is in the file")
         for w in s["warnings"]:
@@ -441,17 +433,13 @@ class FitResult(Results):
 
 
 def _set(data: dict, key: str, value: float) -> None:
-    """Put a key path's value into a problem document, the geometry it replaces removed."""
+    """Put a key path's value into a problem document, the rope's geometry removed where its stiffness replaces
+    it (a boom given by its geometry is refused before the fit, ``Calibration``)."""
     section, name = key.split(".")
     body = data.setdefault(section, {})
     if key == "rope.c_N_per_m":
         for k in ("E_k_Pa", "d_m", "L_k_m"):
             body.pop(k, None)
-    if key in ("boom.m_n_kg", "boom.c_n_N_per_m"):
-        geometry = [k for k in ("L_m", "a_m", "m_c_kg", "EI_N_m2") if k in body]
-        if geometry:  # the reduced pair replaces the geometry: keep the other of the pair as it was reduced
-            raise ProblemError(key, key, "boom.m_n_kg and boom.c_n_N_per_m in the problem file (not the geometry) to "
-                               "fit them")
     body[name] = value
 
 
@@ -522,7 +510,8 @@ class Calibration:
             stages.update()
             total_iter += est.iterations
             seconds += est.seconds
-            step = _gauss_newton_step(ls, est.theta, weights, self.identifiable, self.lo, self.hi)
+            r, J = ls.residuals(est.theta, 1.0 / weights)  # the weighted residuals and Jacobian at the estimate
+            step = _gauss_newton_step(r, J, est.theta, self.identifiable, self.lo, self.hi)
             if not (est.success or est.status == "Solved_To_Acceptable_Level") and not step < STATIONARY:
                 raise NumericalFailure(f"{self.problem.source}: the fit failed: Ipopt stopped with {est.status} "
                                        f"after {est.iterations} iterations; give guesses (the problem file's values) "
@@ -530,9 +519,9 @@ class Calibration:
             theta = est.theta
             if not estimated.any():
                 break
-            r, _ = ls.residuals(theta, np.ones(len(channels)))
+            raw, _ = ls.residuals(theta, np.ones(len(channels)))
             dof = np.maximum(counts - free * counts / counts.sum(), 1.0)
-            new = np.where(estimated, np.sqrt(np.maximum(_by_channel(r, series, len(channels)) / dof, 1e-300)),
+            new = np.where(estimated, np.sqrt(np.maximum(_by_channel(raw, series, len(channels)) / dof, 1e-300)),
                            sigma)
             moved = float(np.max(np.abs(new / sigma - 1.0)))
             sigma = new
@@ -541,7 +530,6 @@ class Calibration:
         # the Gauss-Newton covariance, as a sandwich A^-1 B A^-1: A of the weights the fit used, B of the noise
         # levels (given, or the residuals'), so that it holds when the last solve's weights are a little off
         n = theta.size
-        r, J = ls.residuals(theta, 1.0 / weights)
         ids = np.flatnonzero(self.identifiable)
         Jf = J[:, ids]
         A_inv = np.linalg.pinv(Jf.T @ Jf)
@@ -582,11 +570,10 @@ def fit(problem, records=None, hessian: str | None = None, compiled: bool = True
     return Calibration(problem, records, hessian, compiled).solve()
 
 
-def _gauss_newton_step(ls, theta, weights, identifiable, lo, hi) -> float:
-    """The largest Gauss-Newton step of the single-shooting least squares at ``theta``, in standard errors
-    (of the weights used): a check of the solution that does not rely on Ipopt's own test. Components that
-    would leave an active bound do not count."""
-    r, J = ls.residuals(theta, 1.0 / weights)
+def _gauss_newton_step(r, J, theta, identifiable, lo, hi) -> float:
+    """The largest Gauss-Newton step of the single-shooting least squares at ``theta`` (its weighted residuals
+    ``r`` and their Jacobian ``J`` there), in standard errors of those weights: a check of the solution that does
+    not rely on Ipopt's own test. Components that would leave an active bound do not count."""
     ids = np.flatnonzero(identifiable)
     if not ids.size:
         return 0.0
@@ -612,11 +599,14 @@ def _by_channel(r: np.ndarray, series: list, n_ch: int) -> np.ndarray:
 
 
 def _fitted(problem, layout: _Layout, estimate) -> object:
-    overrides = {"fit": None}
+    """The fitted problem: the problem document with the estimates in place (a per-record one: the first
+    record's), its ``fit:`` section dropped, validated as a file."""
+    data = copy.deepcopy(problem.data)
+    data.pop("fit", None)
     for u, v in zip(layout.unknowns, estimate):
         if u.key != "initial.S_k0_N" and u.record in (None, 0):
-            overrides[u.key] = float(v)
-    return problem.with_overrides(overrides)
+            _set(data, u.key, float(v))
+    return Problem.from_dict(data, problem.source)
 
 
 #: noise of the synthetic records [each channel's unit]: a load cell and pin of about 1.5 % of the steady
