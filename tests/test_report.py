@@ -106,13 +106,12 @@ def test_report_command_rebuilds_a_folder_and_refuses_others(tmp_path, capsys):
     assert (copy / htmlreport.REPORT).read_bytes() == (ROOT / "results" / "paper_fit" / "fit" /
                                                        htmlreport.REPORT).read_bytes()
     capsys.readouterr()
-    (tmp_path / "other").mkdir()
-    (tmp_path / "other" / "summary.json").write_text('{"not": "softstart"}')
-    for bad in (tmp_path / "other", tmp_path / "missing"):
+    other = ROOT / "tests" / "bad_problems" / "report_not_a_result"  # a summary.json softstart did not write
+    for bad in (other, tmp_path / "missing"):
         assert main(["report", str(bad)]) == 2
         err = capsys.readouterr().err.splitlines()
         assert len(err) == 1 and err[0].startswith(f"softstart: error: {bad}: (folder): expected a softstart")
-    assert not (tmp_path / "other" / htmlreport.REPORT).exists()
+    assert not (other / htmlreport.REPORT).exists()
 
 
 def test_result_report_is_the_written_page(paper, tmp_path):
