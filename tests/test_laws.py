@@ -1,6 +1,7 @@
 """Modes, the law registry, the shapers, the comparison and its time to the caps."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -8,8 +9,8 @@ from conftest import PAPER
 
 from softstart import model
 from softstart.cli import main
-from softstart.comparison import caps_of, compare
-from softstart.drives import LAWS, make_law
+from softstart.comparison import caps_of, compare, shortest_under
+from softstart.drives import LAWS, TorqueProfile, make_law
 from softstart.drives.shapers import impulses
 from softstart.modes import (
     dominant_mode,
@@ -19,6 +20,7 @@ from softstart.modes import (
     steady_state_vector,
 )
 from softstart.problem import ProblemError
+from softstart.starts import minmax, shortest_table, solve_verified
 from softstart.starts import play as run_law
 
 CLASSIC = [n for n in LAWS if not LAWS[n].optimised]
@@ -96,8 +98,7 @@ def test_optimal_no_worse_than_any_classic_law(paper):
         assert best <= min(tr.overload("rope_tension_N"), tr.overload("boom_force_N")) * (1 + 1e-9), name
 
 
-@pytest.mark.parametrize("name", ["linear", "s-curve", "zv", "zvd", "ei", "optimal",
-                                  pytest.param("breakpoints", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("name", ["linear", "s-curve", "zv", "zvd", "ei", "optimal"])
 def test_time_to_cap_is_bracketed(paper, name):
     """At time_to_cap_s the law meets the caps; at 0.98 of it, it does not (slow for the optimiser's laws)."""
     c = compare(paper.with_overrides({"laws": {name: None}}))
@@ -108,6 +109,27 @@ def test_time_to_cap_is_bracketed(paper, name):
     below = run_law(paper, make_law(paper, name, 0.98 * T), 0.98 * T)
     assert all(at.overload(n) <= cap for n, cap in caps.items())
     assert any(below.overload(n) > cap for n, cap in caps.items())
+
+
+def test_table_time_to_cap_is_the_shortest_table(paper):
+    """The breakpoint table's time to cap is the shortest table under the caps: that table plays within them, and
+    at 0.98 of its T neither the min-max table on the same knots nor the law as the registry makes it does."""
+    c = compare(paper.with_overrides({"laws": {"breakpoints": None}}))
+    T = c.laws[0].time_to_cap
+    caps = caps_of(paper)
+    table = shortest_table(minmax(paper), shortest_under(paper, caps))
+    assert table.T == pytest.approx(T, rel=1e-12) and not c.notes
+    sol = table.solution
+    knots = list(sol.knots)
+    law = TorqueProfile(sol.t[knots], sol.torque[knots], rate_after_Nm_s=paper.start.torque_rate_max)
+    at = run_law(paper, law, T)
+    assert all(at.overload(n) <= cap for n, cap in caps.items())
+    st = replace(paper.start, objective="minmax", T=0.98 * T)
+    _, tr, _, _ = solve_verified(paper.params, st, knots=sol.knots, warm=sol)
+    assert any(tr.overload(n) > cap for n, cap in caps.items())
+    registry = run_law(paper, make_law(paper, "breakpoints", 0.98 * T), 0.98 * T)
+    assert any(registry.overload(n) > cap for n, cap in caps.items())
+    assert T < shortest_under(paper, caps).T  # a table hands over to the characteristic: no steady state at T
 
 
 def test_laws_take_options_and_reject_bad_ones(paper):

@@ -47,7 +47,7 @@ from .reports import csv_text
 from .results import Results, header
 from .settings import phi_2
 from .simulation import IntegrationFailed, Trajectory, simulate, verify_settings
-from .starts import end_time, minmax, optimise, play, table_law, verified_start
+from .starts import end_time, minmax, optimise, play, shortest_table, table_law, verified_start
 
 COLUMNS = ("law", "start_time_s", "rope_overload", "boom_overload", "torque_overload", "settle_time_s",
            "rope_gap_percent", "time_to_cap_s", "min_drum_speed_rad_s", "drum_backwards_s", "error")
@@ -167,14 +167,36 @@ def shortest_under(problem, caps: dict):
 
 
 def _table_time_to_cap(problem, shortest, caps: dict, notes: list) -> float | None:
-    """The root search for the breakpoint table (the law as the registry makes it: the table of the min-max
-    optimal start of each T), bracketed from the shortest optimal start, which a table cannot miss by much.
+    """The breakpoint table's time to the caps: the shortest start of a ``start.breakpoints``-point table under
+    them (``starts.shortest_table``: one free-T table NLP, like the optimal start's own), where its play meets the
+    caps; else, and with the model options (whose tables are picked from the profile, not re-optimised), the
+    bisection on the law as the registry makes it (``_table_bisection``)."""
+    if not problem.params.hybrid:
+        try:
+            table = shortest_table(minmax(problem), shortest)
+            knots = list(table.solution.knots)
+            law = TorqueProfile(table.solution.t[knots], table.solution.torque[knots],
+                                rate_after_Nm_s=problem.start.torque_rate_max)
+            g = _excess(play(problem, law, table.T), caps)
+            if g <= 0:
+                return table.T
+            notes.append(("breakpoints", table.T, f"the shortest table plays {100 * g:.2f}% over a cap: bisected "
+                          "on the law instead"))
+        except (Failure, IntegrationFailed) as e:
+            notes.append(("breakpoints", shortest.T, f"no shortest table ({e}): bisected on the law instead"))
+    return _table_bisection(problem, shortest, caps, notes)
+
+
+def _table_bisection(problem, shortest, caps: dict, notes: list) -> float | None:
+    """The root search for the breakpoint table as the registry makes it (the table of the min-max optimal start
+    of each T), bracketed from the shortest optimal start, which a table cannot miss by much.
 
     Where the problem's own caps are the ones searched for, no min-max start, so no table, exists below the
     shortest start: the search does not look there. The table's excess jumps with T (its knots and its window
-    after T move), so the bracket is bisected, not interpolated. Each T's min-max start takes its first guess
-    from the shortest start's nodes: at the shortest T under the problem's own caps only that start is feasible,
-    and from the default guess Ipopt took 129 iterations to find it (problems/paper_shortest.yaml)."""
+    after T move), so the bracket is bisected, not interpolated, and the root found is one crossing of the caps,
+    not necessarily the shortest. Each T's min-max start takes its first guess from the shortest start's nodes:
+    at the shortest T under the problem's own caps only that start is feasible, and from the default guess Ipopt
+    took 129 iterations to find it (problems/paper_shortest.yaml)."""
     mm = minmax(problem)
 
     def excess(T):

@@ -173,8 +173,9 @@ class _One:
 
 
 def _single(p, knots, warm, compiled):
-    """``solve(st, previous)`` of the single start, for ``verified``."""
-    idx = ocp.select_knots(warm.torque, knots) if knots is not None else None
+    """``solve(st, previous)`` of the single start, for ``verified``; ``knots``: a count (placed where ``warm``
+    bends most) or the node indices themselves."""
+    idx = ocp.select_knots(warm.torque, knots) if isinstance(knots, int) else knots
 
     def solve(st, previous):
         if previous is None:
@@ -191,7 +192,8 @@ def solve_verified(p, st, knots: int | None = None, warm=None, compiled: bool = 
     """Solve the single start, re-simulate and refine until verified: (solution, trajectory, notes, within).
 
     ``knots``: restrict the torque to that many linear breakpoints (PLC ramp blocks), placed where the ``warm``
-    solution's torque bends most (``ocp.select_knots``), their torques optimised again.
+    solution's torque bends most (``ocp.select_knots``), their torques optimised again; or a tuple of the node
+    indices of the breakpoints.
     """
     one, trs, notes, within = verified(_single(p, knots, warm, compiled), st)
     return one.sol, trs[0], notes, within
@@ -384,6 +386,22 @@ def breakpoint_table(problem, start: VerifiedStart, points: int | None = None) -
         problem, lambda: solve_verified(problem.params, st, knots=points, warm=start.solution), None,
         f"start.breakpoints: no {points}-point table found ({{error}}); try more breakpoints")
     return VerifiedStart(problem, sol, tr, tuple(notes), within)
+
+
+def shortest_table(problem, shortest: VerifiedStart, points: int | None = None) -> VerifiedStart:
+    """The shortest start of a ``points``-point (default ``start.breakpoints``) table within the caps of
+    ``shortest``, the optimiser's shortest start under them (``shortest.problem`` has the objective 'shortest'
+    and those caps): a free-T table NLP on the knots of the min-max table of ``shortest``'s T, which is its first
+    guess. On the paper's problem Ipopt takes 23 + 24 iterations this way, and 143 from the shortest start.
+    A table hands over to the characteristic instead of reaching the steady state at T, so it may be shorter
+    than ``shortest``."""
+    first = breakpoint_table(problem, shortest, points)
+    sp = shortest.problem
+    st = replace(sp.start, T=shortest.T)
+    sol, tr, notes, within = solved(
+        sp, lambda: solve_verified(sp.params, st, knots=first.solution.knots, warm=first.solution), None,
+        f"the shortest {len(first.solution.knots)}-point table failed ({{error}})")
+    return VerifiedStart(sp, sol, tr, tuple(notes), within)
 
 
 def table_law(problem, start: VerifiedStart, points: int | None = None) -> TorqueProfile:
