@@ -394,9 +394,10 @@ def _search(problem, name: str, options: dict, caps: dict) -> tuple:
     return time_to_cap(problem, name, options, caps, notes), notes
 
 
-def _search_optimised(problem, names: list, caps: dict) -> dict:
-    """{law: (time to cap [s] or None, notes)} of the optimiser's laws ``names``, from one shortest start."""
-    shortest, out = shortest_under(problem, caps), {}
+def _search_optimised(problem, names: list, caps: dict, shortest=None) -> dict:
+    """{law: (time to cap [s] or None, notes)} of the optimiser's laws ``names``, from one shortest start
+    (``shortest``, else solved here)."""
+    shortest, out = shortest_under(problem, caps) if shortest is None else shortest, {}
     for name in names:
         notes: list = []
         out[name] = (time_to_cap(problem, name, problem.laws[name], caps, notes, shortest), notes)
@@ -413,18 +414,18 @@ class _Part:
         return self.handle.get()[self.name]
 
 
-def searches(problem, jobs) -> dict:
+def searches(problem, jobs, shortest=None) -> dict:
     """{law: handle of (time to cap [s] or None, notes)}: every law's search for its time to the caps, started in
     ``jobs`` (``parallel.Jobs``): the optimiser's laws in one task (the longest, first: they share the shortest
-    start under the caps), each other law in its own. Empty where the caps lie below the rope's lower bound for
-    the longest start searched: no time to the caps exists."""
+    start under the caps, ``shortest`` if already solved), each other law in its own. Empty where the caps lie
+    below the rope's lower bound for the longest start searched: no time to the caps exists."""
     caps = caps_of(problem)
     if caps.get("rope_tension_N", math.inf) < rope_bound(problem.params, T_SCAN_MAX):
         return {}
     optimised = [name for name in problem.laws if LAWS[name].optimised]
     out = {}
     if optimised:
-        both = jobs.submit(_search_optimised, problem, optimised, caps)
+        both = jobs.submit(_search_optimised, problem, optimised, caps, shortest)
         out = {name: _Part(both, name) for name in optimised}
     return out | {name: jobs.submit(_search, problem, name, problem.laws[name], caps)
                   for name in problem.laws if name not in out}

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..comparison import amplifier_settings, compare, searches
+from ..comparison import amplifier_settings, caps_of, compare, searches
 from ..drives import TorqueProfile
 from ..errors import Failure
 from ..exports import TABLE_POINTS, structured_text
@@ -181,9 +181,16 @@ class RunResult(Results):
 
 
 def _reusable(problem, table):
-    """The run's table as the comparison's ``breakpoints`` law, which is the table of the min-max start of T: the
-    same table where the file's objective is min-max (for 'shortest' the comparison makes its own)."""
-    return None if isinstance(table, SideFailed) or problem.start.objective != "minmax" else table
+    """The run's table as the comparison's ``breakpoints`` law: the row is the table ``profile_breakpoints.csv``
+    holds, the table of the run's optimal start (min-max, or the shortest start under the file's caps, where
+    only that start exists)."""
+    return None if isinstance(table, SideFailed) else table
+
+
+def _shortest(problem, opt):
+    """The run's optimal start as the comparison's shortest start under the caps, where it is that start (the
+    file asks for the shortest start under caps on rope and boom alone); else None, and the search solves it."""
+    return opt if problem.start.objective == "shortest" and problem.start.caps == caps_of(problem) else None
 
 
 def run(problem) -> RunResult:
@@ -194,7 +201,7 @@ def run(problem) -> RunResult:
     base = simulate_law(problem, "abrupt")
     opt = optimise(problem)
     with Jobs() as jobs:  # the searches in worker processes, the tables here
-        searching = searches(problem, jobs)
+        searching = searches(problem, jobs, _shortest(problem, opt))
         amplifier = jobs.submit(amplifier_settings, problem, opt.T)
         table = side(f"the {problem.start.breakpoints}-point breakpoint table", lambda: breakpoint_table(problem, opt))
         tables = {k: side(f"export profile_table_{k}.csv", lambda k=k: breakpoint_table(problem, opt, k))
