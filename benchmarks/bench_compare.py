@@ -2,7 +2,8 @@
 
 Timed in one process: cold (no integrator or NLP built yet) and again with them reused, both with the searches in
 worker processes (``softstart.parallel``), then again with every search in this process (``SOFTSTART_WORKERS=1``);
-last, each law's search alone in this process, which shows where the time goes.
+then each law's search alone in this process, which shows where the time goes; last, the breakpoint table's
+time to cap as the shortest table against the bisection on the law that it replaced.
 Usage: python benchmarks/bench_compare.py
 """
 
@@ -47,6 +48,13 @@ def main() -> int:
         t0 = time.perf_counter()
         cmp.time_to_cap(problem, name, options, caps, [])
         per_law[name] = time.perf_counter() - t0
+    shortest = cmp.shortest_under(problem, caps)
+    t0 = time.perf_counter()
+    table = cmp._table_time_to_cap(problem, shortest, caps, [])
+    t_table = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    bisected = cmp._table_bisection(problem, shortest, caps, [])
+    t_bisected = time.perf_counter() - t0
     print(f"softstart compare problems/paper.yaml: {len(result.laws)} laws at T = {result.T:g} s, each with its "
           f"time to the caps; {workers()} worker processes")
     print(f"  cold (integrators and NLPs built in the call): {cold:7.3f} s")
@@ -54,6 +62,9 @@ def main() -> int:
     print(f"  again, every search in this process:            {alone:7.3f} s   ({alone / warm:.2f}x the workers' time)")
     print("  time to cap, each law's search alone in this process: " + ", ".join(
         f"{k} {v:.2f} s" for k, v in per_law.items()) + f" (sum {sum(per_law.values()):.2f} s)")
+    print(f"  breakpoints' time to cap from the shortest start under the caps ({shortest.T:.4f} s): the shortest "
+          f"table {table:.4f} s in {t_table:.2f} s; the bisection on the law as the registry makes it (until issue 16) "
+          f"{bisected:.4f} s in {t_bisected:.2f} s: {t_bisected / t_table:.2f}x")
     return 0
 
 

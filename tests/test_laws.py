@@ -9,7 +9,7 @@ from conftest import PAPER
 
 from softstart import model
 from softstart.cli import main
-from softstart.comparison import caps_of, compare, shortest_under
+from softstart.comparison import caps_of, compare, shortest_under, time_to_cap
 from softstart.drives import LAWS, TorqueProfile, make_law
 from softstart.drives.shapers import impulses
 from softstart.modes import (
@@ -113,23 +113,21 @@ def test_time_to_cap_is_bracketed(paper, name):
 
 def test_table_time_to_cap_is_the_shortest_table(paper):
     """The breakpoint table's time to cap is the shortest table under the caps: that table plays within them, and
-    at 0.98 of its T neither the min-max table on the same knots nor the law as the registry makes it does."""
-    c = compare(paper.with_overrides({"laws": {"breakpoints": None}}))
-    T = c.laws[0].time_to_cap
-    caps = caps_of(paper)
-    table = shortest_table(minmax(paper), shortest_under(paper, caps))
-    assert table.T == pytest.approx(T, rel=1e-12) and not c.notes
+    at 0.98 of its T the min-max table on the same knots does not."""
+    caps, notes = caps_of(paper), []
+    shortest = shortest_under(paper, caps)
+    T = time_to_cap(paper, "breakpoints", {}, caps, notes, shortest)
+    table = shortest_table(minmax(paper), shortest)
+    assert table.T == pytest.approx(T, rel=1e-12) and not notes
     sol = table.solution
     knots = list(sol.knots)
     law = TorqueProfile(sol.t[knots], sol.torque[knots], rate_after_Nm_s=paper.start.torque_rate_max)
     at = run_law(paper, law, T)
     assert all(at.overload(n) <= cap for n, cap in caps.items())
     st = replace(paper.start, objective="minmax", T=0.98 * T)
-    _, tr, _, _ = solve_verified(paper.params, st, knots=sol.knots, warm=sol)
-    assert any(tr.overload(n) > cap for n, cap in caps.items())
-    registry = run_law(paper, make_law(paper, "breakpoints", 0.98 * T), 0.98 * T)
-    assert any(registry.overload(n) > cap for n, cap in caps.items())
-    assert T < shortest_under(paper, caps).T  # a table hands over to the characteristic: no steady state at T
+    _, below, _, _ = solve_verified(paper.params, st, knots=sol.knots, warm=sol)
+    assert any(below.overload(n) > cap for n, cap in caps.items())
+    assert T < shortest.T  # a table hands over to the characteristic: no steady state at T
 
 
 def test_laws_take_options_and_reject_bad_ones(paper):

@@ -8,9 +8,9 @@ a geometric scan from ``T_SCAN_MIN`` to ``T_SCAN_MAX`` for the first T whose
 rope and boom overloads are both at or under the caps, then the bracket shrunk
 to ``T_RTOL`` by probes aimed past the interpolated root (``_shrink``: two
 probes where bisection takes six); for the optimal start, the shortest start
-under the caps itself; for the breakpoint table, the same search bracketed
-below that shortest start (``TABLE_RTOL``), and none below it where the caps
-are the problem's own (no min-max start exists there). A start time whose
+under the caps itself; for the breakpoint table, the shortest start of a table
+under the caps (one free-T table NLP, ``starts.shortest_table``), and on the
+model options a bisection on the law below the shortest start. A start time whose
 simulation fails counts as over the caps and is noted. A law
 that fails at the comparison's T is a row with its error, not a failure of the
 comparison. With the model options (a slack or unilateral rope, static
