@@ -59,6 +59,19 @@ def test_tasks_give_their_results_and_their_failures(workers, n):
     assert parallel.each([lambda k=k: square(k) for k in range(4)]) == [0, 1, 4, 9]
 
 
+@pytest.mark.parametrize("n", [1, 2])
+def test_a_task_that_cannot_travel_fails_with_one_worker_too(paper, workers, n):
+    """A task's arguments travel to a worker by pickle: with one worker they are pickled all the same, so the
+    suite (one worker under xdist) meets what a user's two workers would. A verified start's trajectory holds
+    CasADi functions and does not pickle."""
+    workers(n)
+    start = paper.optimise()
+    with parallel.Jobs() as jobs:
+        with pytest.raises(Exception, match="pickle"):
+            jobs.submit(square, start.trajectory).get()
+        assert jobs.submit(square, 3).get() == 9
+
+
 def test_each_runs_what_does_not_pickle_in_workers(workers):
     workers(2)
     parent = os.getpid()

@@ -47,7 +47,15 @@ from .reports import csv_text
 from .results import Results, header
 from .settings import phi_2
 from .simulation import IntegrationFailed, Trajectory, simulate, verify_settings
-from .starts import end_time, minmax, optimise, play, shortest_table, table_law, verified_start
+from .starts import (
+    end_time,
+    minmax,
+    optimise,
+    play,
+    shortest_table,
+    table_law,
+    verified_start,
+)
 
 COLUMNS = ("law", "start_time_s", "rope_overload", "boom_overload", "torque_overload", "settle_time_s",
            "rope_gap_percent", "time_to_cap_s", "min_drum_speed_rad_s", "drum_backwards_s", "error")

@@ -85,14 +85,17 @@ class _There:
 
 
 class _Here:
-    """A task run in the calling process when its result is first asked for."""
+    """A task run in the calling process when its result is first asked for. Its arguments and result are
+    pickled all the same, so that a task that could not travel to a worker fails with one worker too."""
 
     def __init__(self, fn, args):
+        pickle.dumps(args)
         self.fn, self.args, self.done = fn, args, False
 
     def get(self):
         if not self.done:
             self.value, self.done = self.fn(*self.args), True
+            pickle.dumps(self.value)
         return self.value
 
 

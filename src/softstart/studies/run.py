@@ -10,7 +10,7 @@ abrupt start and its optimum (``SlackRunResult``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -189,8 +189,22 @@ def _reusable(problem, table):
 
 def _shortest(problem, opt):
     """The run's optimal start as the comparison's shortest start under the caps, where it is that start (the
-    file asks for the shortest start under caps on rope and boom alone); else None, and the search solves it."""
-    return opt if problem.start.objective == "shortest" and problem.start.caps == caps_of(problem) else None
+    file asks for the shortest start under caps on rope and boom alone); else None, and the search solves it.
+    Without its trajectory, which holds CasADi functions and does not pickle: the search needs the solution."""
+    if problem.start.objective == "shortest" and problem.start.caps == caps_of(problem):
+        return replace(opt, trajectory=None)
+    return None
+
+
+def _table_task(problem, start, points: int):
+    """The ``points``-point table of ``start``, for a worker: without its trajectory, which does not pickle
+    (``_replayed`` simulates it again)."""
+    return replace(breakpoint_table(problem, start, points), trajectory=None)
+
+
+def _replayed(table):
+    """A table of ``_table_task`` with its verified trajectory: the same re-simulation, so the same numbers."""
+    return replace(table, trajectory=table.solution.verify())
 
 
 def run(problem) -> RunResult:
@@ -200,11 +214,13 @@ def run(problem) -> RunResult:
         return run_slack(problem)
     base = simulate_law(problem, "abrupt")
     opt = optimise(problem)
-    with Jobs() as jobs:  # the searches in worker processes, the tables here
+    with Jobs() as jobs:  # the searches and the export tables in worker processes, the breakpoint table here
         searching = searches(problem, jobs, _shortest(problem, opt))
+        light = replace(opt, trajectory=None)
+        exporting = {k: jobs.submit(_table_task, problem, light, k) for k in TABLE_POINTS}
         amplifier = jobs.submit(amplifier_settings, problem, opt.T)
         table = side(f"the {problem.start.breakpoints}-point breakpoint table", lambda: breakpoint_table(problem, opt))
-        tables = {k: side(f"export profile_table_{k}.csv", lambda k=k: breakpoint_table(problem, opt, k))
+        tables = {k: side(f"export profile_table_{k}.csv", lambda k=k: _replayed(exporting[k].get()))
                   for k in TABLE_POINTS}
         t11 = tables[TABLE_POINTS[0]]
         if isinstance(t11, SideFailed):
