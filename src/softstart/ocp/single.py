@@ -20,6 +20,7 @@ from .bounds import lower_bound, shortest_bound
 from .solution import OptimalStart
 from .solver import StartInfeasible, ipopt
 from .transcription import (
+    CAP_MARGIN,
     I_T,
     NX,
     POST_STEP_TABLE,
@@ -95,6 +96,22 @@ def _guess(p: Parameters, s: Structure, D, rate_scale, T_ref, warm: OptimalStart
     return np.concatenate([(X / D[:, None]).ravel(order="F"), U / rate_scale, [z]])
 
 
+def _check_caps(p: Parameters, st: StartSettings, T: float, knots) -> None:
+    """``StartInfeasible`` without a solve where the caps (as the NLP imposes them, ``CAP_MARGIN`` tighter) lie
+    below the steady state itself, or, for a start that reaches the steady state at T (no table: a table hands
+    over to the characteristic instead), below the lower bound of a start of T."""
+    tight = {n: cap * (1 - CAP_MARGIN) for n, cap in st.caps.items()}
+    if any(cap <= 1.0 for cap in tight.values()):
+        raise StartInfeasible(f"the caps {st.caps} lie below the steady state itself (imposed {CAP_MARGIN:.1%} "
+                              "tighter)")
+    if knots is None and st.objective != "shortest":
+        bound = lower_bound(p, T)
+        over = [n for n, cap in tight.items() if n in bound and bound[n] > cap * (1 + 1e-6)]
+        if over:
+            raise StartInfeasible(f"the caps of {', '.join(over)} lie below the lower bound of a start of "
+                                  f"{T:g} s")
+
+
 def solve(p: Parameters, st: StartSettings, T: float | None = None, knots=None,
           warm: OptimalStart | None = None, compiled: bool = False) -> OptimalStart:
     """Solve for duration ``T`` [s] (min-max), or the shortest ``T`` (objective 'shortest').
@@ -106,6 +123,7 @@ def solve(p: Parameters, st: StartSettings, T: float | None = None, knots=None,
     """
     T = st.T if T is None else T
     T_ref = T
+    _check_caps(p, st, T, knots)
     if st.objective == "shortest":
         T_ref = max(T, shortest_bound(p, st.caps))
         if T_ref > MAX_START_S:
