@@ -7,7 +7,8 @@ For each problem, in one process:
   (every part here, one after the other), each the best of ``REPEATS``, and their ratio;
 - the stages of the one-process run, timed alone in the order ``run`` calls them: baseline, optimal start,
   breakpoint table, the 11- and 32-point export tables, the rounded .st table played, the valve ramp, the laws at T,
-  the searches for the time to cap (the optimiser's laws and the classic ones), the amplifier search, writing.
+  the searches for the time to cap (the optimiser's laws from one shortest start, as ``run`` searches them, and
+  the classic ones), the amplifier search, writing.
 
 Then ``softstart run`` as a user types it, in a fresh interpreter (import, building, solving, writing).
 Usage: python benchmarks/bench_run.py
@@ -30,7 +31,7 @@ from softstart.drives import LAWS, TorqueProfile
 from softstart.exports import TABLE_POINTS
 from softstart.parallel import workers
 from softstart.starts import breakpoint_table, optimise, simulate_law, valve_ramp
-from softstart.studies.run import RunResult, _played_st, _reusable, run
+from softstart.studies.run import RunResult, _played_st, _reusable, _shortest, run
 
 ROOT = Path(__file__).resolve().parents[1]
 REPEATS = 2
@@ -71,10 +72,12 @@ def stages(problem) -> dict:
                             rate_after_Nm_s=problem.start.torque_rate_max)
     st_table = timed(".st table played", lambda: _played_st(problem, rounded, opt.T))
     ramp = timed("valve ramp", lambda: valve_ramp(problem, opt.T))
-    for label, optimised in (("time to cap, optimised", True), ("time to cap, classic", False)):
-        names = [n for n in problem.laws if LAWS[n].optimised == optimised]
-        timed(label, lambda names=names: [comparison.time_to_cap(problem, n, problem.laws[n], caps, [])
-                                          for n in names])
+    optimised = [n for n in problem.laws if LAWS[n].optimised]
+    timed("time to cap, optimised", lambda: comparison._search_optimised(problem, optimised, caps,
+                                                                         _shortest(problem, opt)))
+    classic = [n for n in problem.laws if not LAWS[n].optimised]
+    timed("time to cap, classic", lambda: [comparison.time_to_cap(problem, n, problem.laws[n], caps, [])
+                                           for n in classic])
     os.environ["SOFTSTART_WORKERS"] = "1"
     try:  # the laws at T; their searches again (the stage above timed them)
         laws = comparison.compare(problem, opt.T, optimal=opt, table=_reusable(problem, table))

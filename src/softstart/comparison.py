@@ -112,12 +112,14 @@ def _shrink(excess, lo: float, g_lo: float, hi: float, g_hi: float, rtol: float,
     return hi
 
 
-def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list, shortest=None) -> float | None:
+def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list, shortest=None,
+                first=None) -> float | None:
     """Shortest T [s] at which law ``name`` keeps rope and boom at or under ``caps``; None past T_SCAN_MAX.
 
     A start time whose simulation fails (the model leaves its validity, e.g. a drum driven
     backwards) counts as not meeting the caps, and is recorded in ``notes``. ``shortest``: for the optimiser's
-    laws, the shortest start under the caps if already solved (``shortest_under``).
+    laws, the shortest start under the caps if already solved (``shortest_under``); ``first``: the breakpoint
+    table of that start if already solved (``starts.shortest_table``'s first guess).
     """
     if name == "abrupt":  # no start time: the same start for every T
         return T_SCAN_MIN if _within(play(problem, make_law(problem, name, 1.0, options), 1.0), caps) else None
@@ -127,7 +129,7 @@ def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list, shor
             return None
         if name == "optimal":  # the optimiser's shortest start under the caps itself
             return shortest.T
-        return _table_time_to_cap(problem, shortest, caps, notes)
+        return _table_time_to_cap(problem, shortest, caps, notes, first)
 
     def excess(T):
         law = make_law(problem, name, T, options)
@@ -174,14 +176,14 @@ def shortest_under(problem, caps: dict):
         return False
 
 
-def _table_time_to_cap(problem, shortest, caps: dict, notes: list) -> float | None:
+def _table_time_to_cap(problem, shortest, caps: dict, notes: list, first=None) -> float | None:
     """The breakpoint table's time to the caps: the shortest start of a ``start.breakpoints``-point table under
     them (``starts.shortest_table``: one free-T table NLP, like the optimal start's own), where its play meets the
     caps; else, and with the model options (whose tables are picked from the profile, not re-optimised), the
     bisection on the law as the registry makes it (``_table_bisection``)."""
     if not problem.params.hybrid:
         try:
-            table = shortest_table(minmax(problem), shortest)
+            table = shortest_table(minmax(problem), shortest, first=first)
             knots = list(table.solution.knots)
             law = TorqueProfile(table.solution.t[knots], table.solution.torque[knots],
                                 rate_after_Nm_s=problem.start.torque_rate_max)
@@ -402,13 +404,13 @@ def _search(problem, name: str, options: dict, caps: dict) -> tuple:
     return time_to_cap(problem, name, options, caps, notes), notes
 
 
-def _search_optimised(problem, names: list, caps: dict, shortest=None) -> dict:
+def _search_optimised(problem, names: list, caps: dict, shortest=None, first=None) -> dict:
     """{law: (time to cap [s] or None, notes)} of the optimiser's laws ``names``, from one shortest start
-    (``shortest``, else solved here)."""
+    (``shortest``, else solved here; ``first``: its breakpoint table, if solved)."""
     shortest, out = shortest_under(problem, caps) if shortest is None else shortest, {}
     for name in names:
         notes: list = []
-        out[name] = (time_to_cap(problem, name, problem.laws[name], caps, notes, shortest), notes)
+        out[name] = (time_to_cap(problem, name, problem.laws[name], caps, notes, shortest, first), notes)
     return out
 
 
@@ -422,18 +424,19 @@ class _Part:
         return self.handle.get()[self.name]
 
 
-def searches(problem, jobs, shortest=None) -> dict:
+def searches(problem, jobs, shortest=None, first=None) -> dict:
     """{law: handle of (time to cap [s] or None, notes)}: every law's search for its time to the caps, started in
     ``jobs`` (``parallel.Jobs``): the optimiser's laws in one task (the longest, first: they share the shortest
-    start under the caps, ``shortest`` if already solved), each other law in its own. Empty where the caps lie
-    below the rope's lower bound for the longest start searched: no time to the caps exists."""
+    start under the caps, ``shortest`` if already solved, and ``first``, its breakpoint table, if solved), each
+    other law in its own. Empty where the caps lie below the rope's lower bound for the longest start searched:
+    no time to the caps exists."""
     caps = caps_of(problem)
     if caps.get("rope_tension_N", math.inf) < rope_bound(problem.params, T_SCAN_MAX):
         return {}
     optimised = [name for name in problem.laws if LAWS[name].optimised]
     out = {}
     if optimised:
-        both = jobs.submit(_search_optimised, problem, optimised, caps, shortest)
+        both = jobs.submit(_search_optimised, problem, optimised, caps, shortest, first)
         out = {name: _Part(both, name) for name in optimised}
     return out | {name: jobs.submit(_search, problem, name, problem.laws[name], caps)
                   for name in problem.laws if name not in out}

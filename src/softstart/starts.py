@@ -388,14 +388,15 @@ def breakpoint_table(problem, start: VerifiedStart, points: int | None = None) -
     return VerifiedStart(problem, sol, tr, tuple(notes), within)
 
 
-def shortest_table(problem, shortest: VerifiedStart, points: int | None = None) -> VerifiedStart:
+def shortest_table(problem, shortest: VerifiedStart, points: int | None = None,
+                   first: VerifiedStart | None = None) -> VerifiedStart:
     """The shortest start of a ``points``-point (default ``start.breakpoints``) table within the caps of
     ``shortest``, the optimiser's shortest start under them (``shortest.problem`` has the objective 'shortest'
-    and those caps): a free-T table NLP on the knots of the min-max table of ``shortest``'s T, which is its first
-    guess. On the paper's problem Ipopt takes 23 + 24 iterations this way, and 143 from the shortest start.
-    A table hands over to the characteristic instead of reaching the steady state at T, so it may be shorter
-    than ``shortest``."""
-    first = breakpoint_table(problem, shortest, points)
+    and those caps): a free-T table NLP on the knots of the min-max table of ``shortest``'s T (``first`` if
+    already solved: ``breakpoint_table(problem, shortest, points)``), which is its first guess. On the paper's
+    problem Ipopt takes 23 + 24 iterations this way, and 143 from the shortest start. A table hands over to the
+    characteristic instead of reaching the steady state at T, so it may be shorter than ``shortest``."""
+    first = breakpoint_table(problem, shortest, points) if first is None else first
     sp = shortest.problem
     st = replace(sp.start, T=shortest.T)
     sol, tr, notes, within = solved(

@@ -189,8 +189,9 @@ def _reusable(problem, table):
 
 def _shortest(problem, opt):
     """The run's optimal start as the comparison's shortest start under the caps, where it is that start (the
-    file asks for the shortest start under caps on rope and boom alone); else None, and the search solves it.
-    Without its trajectory, which holds CasADi functions and does not pickle: the search needs the solution."""
+    file asks for the shortest start under caps on rope and boom alone; its breakpoint table is then the first
+    guess of the shortest table too); else None, and the search solves it. Without its trajectory, which holds
+    CasADi functions and does not pickle: the search needs the solution."""
     if problem.start.objective == "shortest" and problem.start.caps == caps_of(problem):
         return replace(opt, trajectory=None)
     return None
@@ -214,12 +215,17 @@ def run(problem) -> RunResult:
         return run_slack(problem)
     base = simulate_law(problem, "abrupt")
     opt = optimise(problem)
+    shortest = _shortest(problem, opt)
     with Jobs() as jobs:  # the searches and the export tables in worker processes, the breakpoint table here
-        searching = searches(problem, jobs, _shortest(problem, opt))
+        if shortest is None:
+            searching = searches(problem, jobs)
         light = replace(opt, trajectory=None)
         exporting = {k: jobs.submit(_table_task, problem, light, k) for k in TABLE_POINTS}
         amplifier = jobs.submit(amplifier_settings, problem, opt.T)
         table = side(f"the {problem.start.breakpoints}-point breakpoint table", lambda: breakpoint_table(problem, opt))
+        if shortest is not None:  # the table is the shortest table's first guess: the search waits for it
+            searching = searches(problem, jobs, shortest,
+                                 None if isinstance(table, SideFailed) else replace(table, trajectory=None))
         tables = {k: side(f"export profile_table_{k}.csv", lambda k=k: _replayed(exporting[k].get()))
                   for k in TABLE_POINTS}
         t11 = tables[TABLE_POINTS[0]]
