@@ -73,8 +73,9 @@ def stages(problem) -> dict:
     st_table = timed(".st table played", lambda: _played_st(problem, rounded, opt.T))
     ramp = timed("valve ramp", lambda: valve_ramp(problem, opt.T))
     optimised = [n for n in problem.laws if LAWS[n].optimised]
-    timed("time to cap, optimised", lambda: comparison._search_optimised(problem, optimised, caps,
-                                                                         _shortest(problem, opt)))
+    shortest = _shortest(problem, opt)  # the run's start and table, where run reuses them
+    first = None if shortest is None else table
+    timed("time to cap, optimised", lambda: comparison._search_optimised(problem, optimised, caps, shortest, first))
     classic = [n for n in problem.laws if not LAWS[n].optimised]
     timed("time to cap, classic", lambda: [comparison.time_to_cap(problem, n, problem.laws[n], caps, [])
                                            for n in classic])
