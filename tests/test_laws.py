@@ -6,8 +6,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from conftest import PAPER
+from cranes import problem_file
+from replay import crane, play, table_command
 
-from softstart import model
+from softstart import Problem, model
 from softstart.cli import main
 from softstart.comparison import caps_of, compare, shortest_under, time_to_cap
 from softstart.drives import LAWS, TorqueProfile, make_law
@@ -111,23 +113,53 @@ def test_time_to_cap_is_bracketed(paper, name):
     assert any(below.overload(n) > cap for n, cap in caps.items())
 
 
-def test_table_time_to_cap_is_the_shortest_table(paper):
+def _table_law(problem, table):
+    sol = table.solution
+    knots = list(sol.knots)
+    return TorqueProfile(sol.t[knots], sol.torque[knots], rate_after_Nm_s=problem.start.torque_rate_max)
+
+
+def _none_at_98_percent(problem, table, caps) -> bool:
+    """At 0.98 of the shortest table's T, the min-max table on the same knots exceeds a cap (an independent
+    solve: the shortest table's claim to be the shortest)."""
+    st = replace(problem.start, objective="minmax", T=0.98 * table.T)
+    _, below, _, _ = solve_verified(problem.params, st, knots=table.solution.knots, warm=table.solution)
+    return any(below.overload(n) > cap for n, cap in caps.items())
+
+
+def test_table_time_to_cap_is_the_shortest_table(paper, monkeypatch):
     """The breakpoint table's time to cap is the shortest table under the caps: that table plays within them, and
     at 0.98 of its T the min-max table on the same knots does not."""
+    import softstart.comparison as comparison
+    found = []
+    real = comparison.shortest_table
+    monkeypatch.setattr(comparison, "shortest_table", lambda *a, **k: found.append(real(*a, **k)) or found[-1])
     caps, notes = caps_of(paper), []
     shortest = shortest_under(paper, caps)
     T = time_to_cap(paper, "breakpoints", {}, caps, notes, shortest)
-    table = shortest_table(minmax(paper), shortest)
-    assert table.T == pytest.approx(T, rel=1e-12) and not notes
+    (table,) = found
+    assert table.T == T and not notes
+    at = run_law(paper, _table_law(paper, table), T)
+    assert all(at.overload(n) <= cap for n, cap in caps.items())
+    assert _none_at_98_percent(paper, table, caps)
+    assert T < shortest.T  # a table hands over to the characteristic: no steady state at T
+
+
+def test_shortest_table_on_a_drawn_crane(tmp_path):
+    """On a drawn crane, the shortest table under HC1, replayed from its points through the scipy model (no code
+    shared with softstart), meets the caps as softstart claims, and is the shortest on its knots."""
+    path = problem_file(2, tmp_path)
+    problem = Problem.from_yaml(path)
+    caps = caps_of(problem)
+    table = shortest_table(minmax(problem), shortest_under(problem, caps))
     sol = table.solution
     knots = list(sol.knots)
-    law = TorqueProfile(sol.t[knots], sol.torque[knots], rate_after_Nm_s=paper.start.torque_rate_max)
-    at = run_law(paper, law, T)
-    assert all(at.overload(n) <= cap for n, cap in caps.items())
-    st = replace(paper.start, objective="minmax", T=0.98 * T)
-    _, below, _, _ = solve_verified(paper.params, st, knots=sol.knots, warm=sol)
-    assert any(below.overload(n) > cap for n, cap in caps.items())
-    assert T < shortest.T  # a table hands over to the characteristic: no steady state at T
+    command, breaks = table_command(sol.t[knots], sol.torque[knots], problem.start.torque_rate_max)
+    replayed = play(crane(path), table.T + problem.start.settle_window, command=command, breaks=breaks)
+    for n, cap in caps.items():
+        assert replayed[n] <= cap * (1 + 1e-4)
+        assert replayed[n] == pytest.approx(table.trajectory.overload(n), rel=1e-3)
+    assert _none_at_98_percent(problem, table, caps)
 
 
 def test_laws_take_options_and_reject_bad_ones(paper):
