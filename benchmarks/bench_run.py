@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +32,13 @@ from softstart.drives import LAWS, TorqueProfile
 from softstart.exports import TABLE_POINTS
 from softstart.parallel import workers
 from softstart.starts import breakpoint_table, optimise, simulate_law, valve_ramp
-from softstart.studies.run import RunResult, _played_st, _reusable, _shortest, run
+from softstart.studies.run import (
+    RunResult,
+    _is_shortest_under_caps,
+    _played_st,
+    _reusable,
+    run,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 REPEATS = 2
@@ -73,8 +80,8 @@ def stages(problem) -> dict:
     st_table = timed(".st table played", lambda: _played_st(problem, rounded, opt.T))
     ramp = timed("valve ramp", lambda: valve_ramp(problem, opt.T))
     optimised = [n for n in problem.laws if LAWS[n].optimised]
-    shortest = _shortest(problem, opt)  # the run's start and table, where run reuses them
-    first = None if shortest is None else table
+    shortest = replace(opt, trajectory=None) if _is_shortest_under_caps(problem) else None  # where run reuses
+    first = None if shortest is None else replace(table, trajectory=None)  # them, the run's start and table
     timed("time to cap, optimised", lambda: comparison._search_optimised(problem, optimised, caps, shortest, first))
     classic = [n for n in problem.laws if not LAWS[n].optimised]
     timed("time to cap, classic", lambda: [comparison.time_to_cap(problem, n, problem.laws[n], caps, [])

@@ -187,14 +187,11 @@ def _reusable(problem, table):
     return None if isinstance(table, SideFailed) else table
 
 
-def _shortest(problem, opt):
-    """The run's optimal start as the comparison's shortest start under the caps, where it is that start (the
-    file asks for the shortest start under caps on rope and boom alone; its breakpoint table is then the first
-    guess of the shortest table too); else None, and the search solves it. Without its trajectory, which holds
-    CasADi functions and does not pickle: the search needs the solution."""
-    if problem.start.objective == "shortest" and problem.start.caps == caps_of(problem):
-        return replace(opt, trajectory=None)
-    return None
+def _is_shortest_under_caps(problem) -> bool:
+    """Whether the run's optimal start is the comparison's shortest start under the caps (the file asks for the
+    shortest start under caps on rope and boom alone): then its breakpoint table is the shortest table's first
+    guess too, and the search solves neither again."""
+    return problem.start.objective == "shortest" and problem.start.caps == caps_of(problem)
 
 
 def _table_task(problem, start, points: int):
@@ -215,11 +212,11 @@ def run(problem) -> RunResult:
         return run_slack(problem)
     base = simulate_law(problem, "abrupt")
     opt = optimise(problem)
-    shortest = _shortest(problem, opt)
+    light = replace(opt, trajectory=None)  # for the workers: a trajectory holds CasADi functions, which do not pickle
+    shortest = light if _is_shortest_under_caps(problem) else None
     with Jobs() as jobs:  # the searches and the export tables in worker processes, the breakpoint table here
         if shortest is None:
             searching = searches(problem, jobs)
-        light = replace(opt, trajectory=None)
         exporting = {k: jobs.submit(_table_task, problem, light, k) for k in TABLE_POINTS}
         amplifier = jobs.submit(amplifier_settings, problem, opt.T)
         table = side(f"the {problem.start.breakpoints}-point breakpoint table", lambda: breakpoint_table(problem, opt))
