@@ -12,7 +12,7 @@ from replay import crane, play, table_command
 from softstart import Problem, model
 from softstart.cli import main
 from softstart.comparison import caps_of, compare, shortest_under, time_to_cap
-from softstart.drives import LAWS, TorqueProfile, make_law
+from softstart.drives import LAWS, make_law
 from softstart.drives.shapers import impulses
 from softstart.modes import (
     dominant_mode,
@@ -22,7 +22,7 @@ from softstart.modes import (
     steady_state_vector,
 )
 from softstart.problem import ProblemError
-from softstart.starts import minmax, shortest_table, solve_verified
+from softstart.starts import minmax, points_law, shortest_table, solve_verified
 from softstart.starts import play as run_law
 
 CLASSIC = [n for n in LAWS if not LAWS[n].optimised]
@@ -113,12 +113,6 @@ def test_time_to_cap_is_bracketed(paper, name):
     assert any(below.overload(n) > cap for n, cap in caps.items())
 
 
-def _table_law(problem, table):
-    sol = table.solution
-    knots = list(sol.knots)
-    return TorqueProfile(sol.t[knots], sol.torque[knots], rate_after_Nm_s=problem.start.torque_rate_max)
-
-
 def _none_at_98_percent(problem, table, caps) -> bool:
     """At 0.98 of the shortest table's T, the min-max table on the same knots exceeds a cap (an independent
     solve: the shortest table's claim to be the shortest)."""
@@ -139,7 +133,7 @@ def test_table_time_to_cap_is_the_shortest_table(paper, monkeypatch):
     T = time_to_cap(paper, "breakpoints", {}, caps, notes, shortest)
     (table,) = found
     assert table.T == T and not notes
-    at = run_law(paper, _table_law(paper, table), T)
+    at = run_law(paper, points_law(paper, table), T)
     assert all(at.overload(n) <= cap for n, cap in caps.items())
     assert _none_at_98_percent(paper, table, caps)
     assert T < shortest.T  # a table hands over to the characteristic: no steady state at T

@@ -29,7 +29,7 @@ import numpy as np
 
 from . import ocp
 from .console import progress
-from .drives import LAWS, TorqueProfile, make_law
+from .drives import LAWS, make_law
 from .drives.amplifier import holding_share
 from .errors import Failure
 from .modes import modes
@@ -52,6 +52,7 @@ from .starts import (
     minmax,
     optimise,
     play,
+    points_law,
     shortest_table,
     table_law,
     verified_start,
@@ -184,10 +185,7 @@ def _table_time_to_cap(problem, shortest, caps: dict, notes: list, first=None) -
     if not problem.params.hybrid:
         try:
             table = shortest_table(minmax(problem), shortest, first=first)
-            knots = list(table.solution.knots)
-            law = TorqueProfile(table.solution.t[knots], table.solution.torque[knots],
-                                rate_after_Nm_s=problem.start.torque_rate_max)
-            g = _excess(play(problem, law, table.T), caps)
+            g = _excess(play(problem, points_law(problem, table), table.T), caps)
             if g <= 0:
                 return table.T
             notes.append(("breakpoints", table.T, f"the shortest table plays {100 * g:.2f}% over a cap: bisected "
@@ -470,9 +468,7 @@ def compare(problem, T: float | None = None, optimal=None, table=None, searching
                 law, tr = optimal_start().solution.profile(), optimal_start().trajectory
             else:
                 if name == "breakpoints" and table is not None and table.T == T:
-                    knots = list(table.solution.knots)
-                    law = TorqueProfile(table.solution.t[knots], table.solution.torque[knots],
-                                        rate_after_Nm_s=problem.start.torque_rate_max)
+                    law = points_law(problem, table)
                 elif name == "breakpoints" and optimal is None:
                     law = table_law(minmax(problem), optimal_start())
                 else:

@@ -405,15 +405,21 @@ def shortest_table(problem, shortest: VerifiedStart, points: int | None = None,
     return VerifiedStart(sp, sol, tr, tuple(notes), within)
 
 
+def points_law(problem, table: VerifiedStart) -> TorqueProfile:
+    """A solved breakpoint table (``breakpoint_table``, ``shortest_table``) as the drive law a PLC plays: its
+    points, linear between them, then the command rising at the rate limit."""
+    knots = list(table.solution.knots)
+    return TorqueProfile(table.solution.t[knots], table.solution.torque[knots],
+                         rate_after_Nm_s=problem.start.torque_rate_max)
+
+
 def table_law(problem, start: VerifiedStart, points: int | None = None) -> TorqueProfile:
     """The breakpoint table of ``start`` as the drive law a PLC plays: re-optimised on the paper's model, the
     phase ends and bends of the profile for a multi-phase start."""
     if isinstance(start, VerifiedPhasedStart):
         t, M = start.table(points or problem.start.breakpoints)
-    else:
-        sol = breakpoint_table(problem, start, points).solution
-        t, M = sol.t[list(sol.knots)], sol.torque[list(sol.knots)]
-    return TorqueProfile(t, M, rate_after_Nm_s=problem.start.torque_rate_max)
+        return TorqueProfile(t, M, rate_after_Nm_s=problem.start.torque_rate_max)
+    return points_law(problem, breakpoint_table(problem, start, points))
 
 
 class _Scenarios:
