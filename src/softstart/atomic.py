@@ -47,9 +47,9 @@ def atomic_dir(target: Path, keep: tuple = ()):
     with _locked(target):
         remove_stale(target)
     tmp = target.parent / f".{target.name}.partial-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    try:
+    try:  # made inside the try: an interrupt right after the folder appears still removes it
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
         yield tmp
     except BaseException:
         with interrupts.deferred():  # a second Ctrl-C does not leave half a folder behind
