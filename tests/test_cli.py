@@ -142,3 +142,17 @@ def test_progress_shows_on_a_terminal_only(tmp_path):
     assert proc.wait(timeout=60) == 0
     os.close(leader)
     assert b"pareto" in seen and b"/3 [" in seen  # the bar, cleared at the end (leave=False)
+
+
+@pytest.mark.parametrize("command", [[], ["simulate"], ["run"], ["pareto"], ["compare"], ["modes"], ["robust"],
+                                     ["map"], ["fit"], ["report"], ["sweep"]])
+def test_help_prints_every_command(command, capsys):
+    """``softstart [COMMAND] --help`` prints its usage and exits 0 (a '%' in a help text once made it a traceback)."""
+    with pytest.raises(SystemExit) as e:
+        main(command + ["--help"])
+    assert e.value.code == 0
+    text = capsys.readouterr().out
+    assert text.startswith("usage: softstart")
+    if not command:
+        for name in ("simulate", "run", "pareto", "compare", "modes", "robust", "map", "fit", "report", "sweep"):
+            assert name in text

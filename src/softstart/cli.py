@@ -239,7 +239,7 @@ def main(argv=None) -> int:
     parser.add_argument("--version", action="version", version=f"softstart {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (_, text) in COMMANDS.items():
-        sp = sub.add_parser(name, help=text)
+        sp = sub.add_parser(name, help=text.replace("%", "%%"))  # argparse formats help with %
         sp.add_argument("problem", help="problem file (YAML)")
         if name != "modes":
             sp.add_argument("--out", help="results folder (default: results/<problem name>)")
