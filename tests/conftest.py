@@ -1,5 +1,6 @@
 import os
 import shutil
+import signal
 from pathlib import Path
 
 import pytest
@@ -31,6 +32,21 @@ def paper_copy(tmp_path):
     dst = tmp_path / "paper.yaml"
     shutil.copy(PAPER, dst)
     return dst
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """The suite leaves no process behind: the background builder of compiled blocks that its solves started
+    (``softstart.ocp.compiled``) is stopped; its queue stays in the cache for the next process."""
+    if hasattr(session.config, "workerinput"):
+        return  # an xdist worker: the controller stops it, once
+    from softstart.ocp.compiled import builder_running
+    pid = builder_running()
+    if pid is not None and pid > 0:
+        try:
+            if "_builder.py" in Path(f"/proc/{pid}/cmdline").read_text(errors="replace"):
+                os.killpg(pid, signal.SIGTERM)
+        except OSError:
+            pass  # it ended meanwhile
 
 
 # Fuzzing draws the same examples on every run, so a run's outcome never depends on luck;

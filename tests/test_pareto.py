@@ -76,20 +76,3 @@ def test_points_too_short_for_the_caps_are_empty_rows():
     rows = front.csv().splitlines()
     assert rows[1].startswith("0.6,,,,") and "shortest feasible start" in front.points[0].infeasible
     assert front.points[1].overload["rope_tension_N"] <= 1.15
-
-
-def test_compiled_blocks_cache_and_fallback(tmp_path, monkeypatch):
-    import casadi as ca
-
-    from softstart.ocp.compiled import compiled
-    x = ca.SX.sym("x", 2)
-    f = ca.Function("softstart_test_sq", [x], [ca.vertcat(x[0] ** 2, ca.sin(x[1]))])
-    monkeypatch.setenv("SOFTSTART_CACHE", str(tmp_path / "cache"))
-    g = compiled(f)
-    if g is not f:  # a compiler is there: a library in the cache, the same numbers
-        assert len(list((tmp_path / "cache").glob("softstart_test_sq_*.so"))) == 1
-        assert np.array_equal(np.array(g([1.5, 0.3])), np.array(f([1.5, 0.3])))
-    monkeypatch.setenv("SOFTSTART_CACHE", "/proc/softstart-no-such-cache")
-    assert compiled(f) is f  # no writable cache: the virtual machine
-    monkeypatch.setenv("SOFTSTART_JIT", "0")
-    assert compiled(f) is f

@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 from .. import interrupts
-from .compiled import compiled
+from .compiled import compiled_all
 
 
 @dataclass
@@ -46,16 +46,15 @@ class Block:
         return self.phi.size1_out(0)
 
 
-def _local_derivatives(phi: ca.Function, compile_blocks: bool):
+def _local_derivatives(phi: ca.Function):
+    """(phi, its Jacobian, the upper triangle of its Lagrangian Hessian) as SX functions."""
     v = ca.SX.sym("v", phi.size1_in(0))
     p = ca.SX.sym("p", phi.size1_in(1))
     lam = ca.SX.sym("lam", phi.size1_out(0))
     g = phi(v, p)
     jac = ca.Function("jac_" + phi.name(), [v, p], [ca.jacobian(g, v)])
     hess = ca.Function("hess_" + phi.name(), [v, p, lam], [ca.triu(ca.hessian(ca.dot(lam, g), v)[0])])
-    if not compile_blocks:
-        return phi, jac, hess
-    return compiled(phi), compiled(jac), compiled(hess)
+    return phi, jac, hess
 
 
 def scatter(rows, cols, shape):
@@ -73,7 +72,9 @@ def structured_nlp(nw: int, p: ca.MX, blocks: list[Block], f_fun: ca.Function, n
     """NLP dict and the ``jac_g``/``hess_lag`` functions for ``nlpsol`` options.
 
     ``f_fun(w, p) -> f`` is the (cheap, SX) objective on the whole decision vector;
-    ``compile_blocks``: evaluate the blocks and their derivatives as compiled C;
+    ``compile_blocks``: the blocks and their derivatives as compiled C, built now where the disk cache lacks them;
+    otherwise compiled C where the cache holds them and the virtual machine where not, built in the background
+    for the next process (``compiled.compiled_all``): the same numbers either way;
     ``p_rows``: rows of the parameter matrix that blocks with ``p_cols`` read.
     """
     P_mat = ca.reshape(p, p_rows, p.numel() // p_rows) if p_rows else None
@@ -83,9 +84,13 @@ def structured_nlp(nw: int, p: ca.MX, blocks: list[Block], f_fun: ca.Function, n
     lam_g = ca.MX.sym("lam_g", ng)
     g_parts, g_fast, j_vals, j_rows, j_cols, h_vals, h_rows, h_cols = [], [], [], [], [], [], [], []
     row0 = 0
+    local = []
     for b in blocks:
         interrupts.check()  # building derivatives hashes SX a million times, and SX.__hash__ has a bare except
-        phi, jac, hess = _local_derivatives(b.phi, compile_blocks)
+        local += _local_derivatives(b.phi)
+    fast = compiled_all(local, now=compile_blocks)
+    for i, b in enumerate(blocks):
+        phi, jac, hess = fast[3 * i:3 * i + 3]
         idx = b.var_index
         V = ca.reshape(w[idx.ravel(order="F").tolist()], idx.shape[0], b.n)
         pb = p if b.p_cols is None else P_mat[:, [int(c) for c in b.p_cols]]

@@ -1,23 +1,34 @@
-"""Small SX functions compiled to C once and kept on disk, keyed by their generated code.
+"""Small SX functions compiled to C and kept on disk, keyed by their generated code.
 
-The blocks of a transcription (one shooting interval, its Jacobian and its
-Lagrangian Hessian) are evaluated thousands of times per solve; compiled, they
-run about three times faster than CasADi's virtual machine. The C code is
-generated, hashed, compiled with ``gcc -O1 -ffp-contract=off`` (or ``-O0``; no fused
-multiply-add, so results do not depend on the processor) into
-``$SOFTSTART_CACHE`` (default ``~/.cache/softstart``) and loaded with
-``casadi.external``. A second process with the same structure loads the
-library in milliseconds. Without a C compiler, or with ``SOFTSTART_JIT=0``,
-the functions run in the virtual machine: the same results to rounding.
+The blocks of a transcription (one shooting interval, its Jacobian and its Lagrangian Hessian) are evaluated
+thousands of times per solve; compiled, they run two to three times faster than CasADi's virtual machine. The
+C code is generated, hashed, compiled with ``gcc -O1 -ffp-contract=off`` (or ``-O0``) into ``$SOFTSTART_CACHE``
+(default ``~/.cache/softstart``) and loaded with ``casadi.external``. No fused multiply-add and no reordering,
+so a compiled block computes the virtual machine's numbers bit for bit (``tests/test_compiled.py``): which of
+the two runs changes no result, only the time.
+
+Two ways to get there (``compiled_all``):
+
+- ``now=True`` builds a missing library in the calling process (1 to 5 s the first time): for studies that
+  solve one structure many times (the Pareto front, the robust start, the fit);
+- ``now=False`` loads what the cache holds and otherwise runs the virtual machine at once, while one
+  background builder (``_builder.py``: a detached process at the lowest priority, one per cache at a time)
+  compiles the missing functions for the next process: for single starts and tables, which solve once.
+
+Without a C compiler, without a writable cache, or with ``SOFTSTART_JIT=0``, the functions run in the virtual
+machine.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -26,6 +37,9 @@ FLAGS = ("-ffp-contract=off", "-fPIC", "-shared")
 #: gcc's optimisation level: -O1 by default; -O0 for large functions used in few solves (the fit's intervals
 #: compile several times faster at -O0 and run somewhat slower); no fused multiply-add either way, so the
 #: level changes no result
+BUILDER = Path(__file__).with_name("_builder.py")
+LOCK = "builder.lock"  # in the cache: a background builder runs (its pid inside); removed when it ends
+STALE_S = 600.0  # a lock its builder has not touched for this long is left over from a builder that died
 
 
 def cache_dir() -> Path:
@@ -36,23 +50,44 @@ def enabled() -> bool:
     return os.environ.get("SOFTSTART_JIT", "1") != "0" and shutil.which("gcc") is not None
 
 
-def compiled(f: ca.Function, level: str = "-O1") -> ca.Function:
-    """``f`` compiled at optimisation ``level`` and loaded from the disk cache (built on first use); ``f`` itself
-    if disabled."""
-    if not enabled():
-        return f
+def _generated(f: ca.Function, flags: tuple) -> tuple[bytes, Path]:
+    """The C code of ``f`` and the library it compiles to in the cache."""
     cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
     cg.add(f)
     code = cg.dump().encode()
-    flags = (level,) + FLAGS
     key = hashlib.sha256(code + " ".join(flags).encode() + ca.__version__.encode()).hexdigest()[:24]
-    lib = cache_dir() / f"{f.name()}_{key}.so"
-    try:
-        if not lib.exists():
-            _build(code, lib, f.name(), flags)
-    except (OSError, subprocess.SubprocessError):
-        return f  # no writable cache or no working compiler: the virtual machine, same results to rounding
-    return ca.external(f.name(), str(lib))
+    return code, cache_dir() / f"{f.name()}_{key}.so"
+
+
+def compiled(f: ca.Function, level: str = "-O1") -> ca.Function:
+    """``f`` compiled at optimisation ``level`` and loaded from the disk cache (built now on first use); ``f``
+    itself if disabled."""
+    return compiled_all([f], level, now=True)[0]
+
+
+def compiled_all(fs: list, level: str = "-O1", now: bool = True) -> list:
+    """Each of ``fs`` compiled and loaded from the cache, or itself where that cannot be done. A function the
+    cache lacks is built here if ``now``; otherwise it stays in the virtual machine and is queued for the
+    background builder."""
+    if not enabled():
+        return list(fs)
+    flags = (level,) + FLAGS
+    out, queued = [], []
+    for f in fs:
+        code, lib = _generated(f, flags)
+        try:
+            if not lib.exists():
+                if not now:
+                    queued.append((code, lib))
+                    out.append(f)
+                    continue
+                _build(code, lib, f.name(), flags)
+            out.append(ca.external(f.name(), str(lib)))
+        except (OSError, subprocess.SubprocessError, RuntimeError):
+            out.append(f)  # no writable cache, no working compiler, a library that does not load: the VM
+    if queued:
+        _queue(queued, flags)
+    return out
 
 
 def _build(code: bytes, lib: Path, name: str, flags: tuple) -> None:
@@ -65,3 +100,75 @@ def _build(code: bytes, lib: Path, name: str, flags: tuple) -> None:
         tmp_lib = lib.parent / f".{lib.name}.{os.getpid()}"
         shutil.copyfile(part, tmp_lib)
         os.replace(tmp_lib, lib)
+
+
+def _queue(jobs: list, flags: tuple) -> None:
+    """Leave each (code, library) in the cache's queue, and start the background builder unless one runs. A
+    library that failed to build once (``.failed`` beside it) is not queued again."""
+    queue = cache_dir() / "queue"
+    try:
+        queue.mkdir(parents=True, exist_ok=True)
+        waiting = False
+        for code, lib in jobs:
+            job = queue / f"{lib.stem}.json"
+            if lib.with_suffix(".failed").exists():
+                continue
+            waiting = True
+            if job.exists():
+                continue
+            part = queue / f".{lib.stem}.{os.getpid()}"
+            part.write_text(json.dumps({"lib": str(lib), "flags": list(flags), "code": code.decode()}),
+                            encoding="utf-8")
+            os.replace(part, job)
+        if waiting:
+            _start_builder(cache_dir())
+    except OSError:
+        pass  # a cache that cannot be written: the virtual machine, as without a compiler
+
+
+def _start_builder(cache: Path) -> None:
+    """Start ``_builder.py`` on ``cache`` if no builder holds its lock (a stale lock is taken over)."""
+    lock = cache / LOCK
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            break
+        except FileExistsError:
+            try:
+                if time.time() - lock.stat().st_mtime < STALE_S:
+                    return  # a builder runs: it takes the new jobs too
+                lock.unlink()
+            except FileNotFoundError:
+                pass
+    else:
+        return
+    try:
+        proc = subprocess.Popen([sys.executable, "-I", str(BUILDER), str(cache)], stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, process_group=0,
+                                close_fds=True)
+        os.write(fd, str(proc.pid).encode())
+    except OSError:
+        os.close(fd)
+        lock.unlink(missing_ok=True)
+        raise
+    os.close(fd)
+
+
+def builder_running(cache: Path | None = None) -> int | None:
+    """The pid of the background builder working on ``cache`` (default: this process's), or None."""
+    lock = (cache or cache_dir()) / LOCK
+    try:
+        text = lock.read_text().strip()
+        return int(text) if text else -1  # -1: its launcher has not written the pid yet
+    except (FileNotFoundError, ValueError):
+        return None
+
+
+def wait_for_builder(cache: Path | None = None, timeout: float = 120.0) -> bool:
+    """Wait until no background builder works on ``cache``; False if one still does after ``timeout`` s."""
+    end = time.monotonic() + timeout
+    while builder_running(cache) is not None:
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.05)
+    return True

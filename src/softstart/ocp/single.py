@@ -118,8 +118,10 @@ def solve(p: Parameters, st: StartSettings, T: float | None = None, knots=None,
 
     ``warm``: a solution of the same structure (a neighbouring T or parameter
     set) whose primal and dual values start Ipopt; of another structure, only
-    its nodes serve as the initial guess. ``compiled``: the blocks as compiled C, for
-    studies that solve one structure many times (a first build compiles for about 2 s).
+    its nodes serve as the initial guess. ``compiled``: the blocks compiled to C now where the disk cache
+    lacks them, for studies that solve one structure many times (a first build takes 1 to 5 s); otherwise
+    the cache's compiled blocks, or the virtual machine while a background build fills the cache for the
+    next process (``compiled.compiled_all``). The numbers are the same either way.
     """
     T = st.T if T is None else T
     T_ref = T

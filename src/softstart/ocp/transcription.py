@@ -99,7 +99,8 @@ class Structure:
     post_substeps: int = 1             # RK4 sub-steps per step there (the characteristic's fast pole)
     weighted: tuple = ("rope_tension_N", "boom_force_N")  # loads in the min-max (none for the shortest start)
     capped: tuple = ()
-    compiled: bool = False             # blocks compiled to C (``compiled.py``): for studies that solve many times
+    compiled: bool = False             # blocks compiled now where the disk cache lacks them (studies that solve
+                                       # many times); else from the cache, or built there for the next process
     scenarios: int = 1                 # state copies sharing the rates and z (robust start)
     saturating: bool = False           # the motor gives min(command, characteristic), the command may exceed it
     ramp_after: bool = False           # no steady state at T: the command rises on at the rate limit (robust)

@@ -1,0 +1,65 @@
+"""The background builder of ``compiled.py``: ``python -I _builder.py CACHE``.
+
+Compiles every job in ``CACHE/queue`` (a JSON file: the C code, the library to write, gcc's flags) into its
+library, atomically, in the scheduler's idle class, until the queue is empty; then removes ``CACHE/builder.lock``,
+which ``compiled._start_builder`` created for it. A job that does not compile leaves ``<library>.failed``, so
+that it is not queued again. Standard library only: it runs apart from softstart and its imports.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+
+def _stop(signum, frame):
+    raise SystemExit(1)
+
+
+def build(job: dict, cache: Path) -> None:
+    lib = Path(job["lib"])
+    if lib.exists():
+        return
+    with tempfile.TemporaryDirectory(dir=cache) as tmp:
+        c_file, part = Path(tmp) / "code.c", Path(tmp) / "lib.so"
+        c_file.write_text(job["code"], encoding="utf-8")
+        done = subprocess.run(["gcc", *job["flags"], str(c_file), "-o", str(part)], stdin=subprocess.DEVNULL,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        if done.returncode == 0:
+            os.replace(part, lib)  # the same file system: atomic
+        else:
+            lib.with_suffix(".failed").write_text(f"gcc exited with {done.returncode}\n", encoding="utf-8")
+
+
+def main(cache: Path) -> None:
+    signal.signal(signal.SIGTERM, _stop)
+    # the idle class: it runs where the cores would idle. It stays in its launcher's session (its own process
+    # group, away from the terminal's Ctrl-C): a new session is a new autogroup of the scheduler, which would
+    # share the cores equally with the job that started it, whatever its priority
+    os.nice(19)
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
+    lock, queue = cache / "builder.lock", cache / "queue"
+    try:
+        while True:
+            jobs = sorted(queue.glob("*.json"))
+            if not jobs:
+                return
+            for path in jobs:
+                os.utime(lock)  # alive: not stale
+                try:
+                    build(json.loads(path.read_text(encoding="utf-8")), cache)
+                except (OSError, ValueError, KeyError):
+                    pass
+                path.unlink(missing_ok=True)
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]))

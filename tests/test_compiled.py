@@ -1,0 +1,98 @@
+"""Compiled blocks (``ocp/compiled.py``): the virtual machine's numbers bit for bit, built now or in the
+background for the next process, and the virtual machine wherever compiling cannot be done."""
+
+import os
+import shutil
+import time
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+import pytest
+from cranes import problem_file
+
+from softstart.ocp import compiled as C
+from softstart.ocp.transcription import clear_cache
+from softstart.problem import load
+from softstart.starts import optimise, solve_verified
+
+needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler: the virtual machine only")
+
+
+def _tiny(name):
+    x = ca.SX.sym("x", 2)
+    return ca.Function(name, [x], [ca.vertcat(x[0] ** 2, ca.sin(x[1]))])
+
+
+@needs_gcc
+@pytest.mark.parametrize("crane", [None, 2])
+def test_compiled_blocks_compute_the_virtual_machines_bits(crane, paper, tmp_path, monkeypatch):
+    """Which of the two runs changes no number: a result is the same bytes whether or not the cache held the
+    compiled blocks (the optimal start and its 8-point table, paper and a drawn crane)."""
+    problem = paper if crane is None else load(problem_file(crane, tmp_path))
+    runs = []
+    for jit in ("0", "1"):
+        monkeypatch.setenv("SOFTSTART_JIT", jit)
+        clear_cache()
+        opt = optimise(problem, compiled=True)  # jit 1: compiled now (or loaded from the cache)
+        st = replace(problem.start, objective="minmax", T=opt.T)
+        table = solve_verified(problem.params, st, knots=8, warm=opt.solution, compiled=True)[0]
+        runs.append((opt.solution, table))
+    clear_cache()
+    for vm, c in zip(*runs):
+        assert vm.iterations == c.iterations
+        assert np.array_equal(vm.X, c.X) and np.array_equal(vm.rate, c.rate) and vm.T == c.T
+
+
+@needs_gcc
+def test_a_miss_runs_in_the_virtual_machine_and_builds_in_the_background(tmp_path, monkeypatch):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("SOFTSTART_CACHE", str(cache))
+    f, g = _tiny("softstart_test_bg_a"), _tiny("softstart_test_bg_b")
+    first = C.compiled_all([f, g], now=False)
+    assert first[0] is f and first[1] is g  # not waited for
+    assert C.wait_for_builder(cache, timeout=60)
+    assert sorted(p.name.split("_")[3] for p in cache.glob("*.so")) == ["a", "b"]
+    assert not list((cache / "queue").glob("*.json")) and not (cache / C.LOCK).exists()
+    again = C.compiled_all([f, g], now=False)  # the next process: from the cache
+    assert again[0] is not f and again[1] is not g
+    x = [1.5, 0.3]
+    assert np.array_equal(np.array(again[0](x)), np.array(f(x)))
+
+
+@needs_gcc
+def test_a_stale_lock_is_taken_over_and_a_failed_build_is_not_queued_again(tmp_path, monkeypatch):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    monkeypatch.setenv("SOFTSTART_CACHE", str(cache))
+    lock = cache / C.LOCK
+    lock.write_text("999999")  # a builder that died long ago
+    old = time.time() - 2 * C.STALE_S
+    os.utime(lock, (old, old))
+    monkeypatch.setattr(C, "FLAGS", C.FLAGS + ("-fsoftstart-no-such-flag",))  # gcc refuses it
+    f = _tiny("softstart_test_fails")
+    assert C.compiled_all([f], now=False)[0] is f
+    assert C.wait_for_builder(cache, timeout=60)
+    assert len(list(cache.glob("softstart_test_fails_*.failed"))) == 1 and not list(cache.glob("*.so"))
+    assert C.compiled_all([f], now=False)[0] is f
+    assert not list((cache / "queue").glob("*.json")) and not lock.exists()  # not queued, no builder
+
+
+@needs_gcc
+def test_compiled_now_builds_a_library_in_the_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("SOFTSTART_CACHE", str(tmp_path / "cache"))
+    f = _tiny("softstart_test_sq")
+    g = C.compiled(f)
+    assert g is not f and len(list((tmp_path / "cache").glob("softstart_test_sq_*.so"))) == 1
+    assert np.array_equal(np.array(g([1.5, 0.3])), np.array(f([1.5, 0.3])))
+    assert not (tmp_path / "cache" / C.LOCK).exists()  # built here: no builder
+
+
+def test_the_virtual_machine_without_a_cache_or_with_jit_off(tmp_path, monkeypatch):
+    f = _tiny("softstart_test_off")
+    monkeypatch.setenv("SOFTSTART_CACHE", "/proc/softstart-no-such-cache")
+    assert C.compiled_all([f], now=False)[0] is f and C.compiled(f) is f  # no writable cache
+    monkeypatch.setenv("SOFTSTART_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("SOFTSTART_JIT", "0")
+    assert C.compiled_all([f], now=False)[0] is f and C.compiled(f) is f
+    assert not (tmp_path / "cache").exists()
