@@ -262,8 +262,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     with interrupts.job() as began:
         try:
-            import matplotlib
-            matplotlib.use("Agg")  # the CLI only writes files
+            os.environ["MPLBACKEND"] = "Agg"  # the CLI only writes files (set so: matplotlib loads with the figures)
             code = _dispatch(args, began)
             interrupts.check()  # one that a library swallowed, and that no later check met
             return code

@@ -197,6 +197,11 @@ def _sweep_worst(folder: Path) -> dict:
     return {"columns": columns, "rows": [[r[c] for c in columns] for r in ok[:WORST_POINTS]]}
 
 
+def template() -> jinja2.Template:
+    """The page's template, compiled on first use (a tenth of a second) and kept for the process."""
+    return _ENV.get_template("report.html.j2")
+
+
 def render(folder) -> str:
     """The report page of a results folder, from its files."""
     folder = Path(folder)
@@ -211,7 +216,7 @@ def render(folder) -> str:
         context["before_after"] = _before_after(s)
     if kind == "sweep" and (folder / "sweep.csv").is_file():
         context["worst"] = _sweep_worst(folder)
-    return _ENV.get_template("report.html.j2").render(**context)
+    return template().render(**context)
 
 
 def write(folder) -> Path:

@@ -137,17 +137,21 @@ def _forked(i: int):
     return _FORKED[i]()
 
 
-def each(thunks: list) -> list:
+def each(thunks: list, meanwhile=None) -> list:
     """``[thunk() for thunk in thunks]``, in workers forked here: a thunk need not pickle (the workers inherit it),
-    its result must."""
+    its result must. ``meanwhile()``: called here while the workers work (before the thunks without workers)."""
     global _FORKED
     n = min(workers(), len(thunks))
     if n <= 1:
+        if meanwhile is not None:
+            meanwhile()
         return [thunk() for thunk in thunks]
     _FORKED = list(thunks)
     try:
         with Jobs(n) as jobs:  # forked now: the workers inherit the thunks
             handles = [jobs.submit(_forked, i) for i in range(len(thunks))]
+            if meanwhile is not None:
+                meanwhile()
             return [h.get() for h in handles]
     finally:
         _FORKED = []

@@ -12,11 +12,14 @@ from __future__ import annotations
 import math
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from . import parallel
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 # output name -> (paper figure, title, axis label, display scale)
 TIME_HISTORIES = {
@@ -40,9 +43,21 @@ def _mark_steady(ax, value, scale):
     ax.axhline(value * scale, color="k", ls="--", lw=0.9, label=f"exact steady {value * scale:.4g}")
 
 
+def figure(**kwargs) -> "Figure":
+    """``matplotlib.figure.Figure(**kwargs)``: matplotlib is imported on the first figure, not with softstart
+    (a third of a second that a job spends where it would wait, ``preload``)."""
+    from matplotlib.figure import Figure
+    return Figure(**kwargs)
+
+
+def preload() -> None:
+    """Import matplotlib's figures now: for a job to call while its worker processes compute."""
+    import matplotlib.figure  # noqa: F401
+
+
 def new_figure(figsize, layout: str | None = None):
     """A Figure with one axis; ``layout="tight"``: laid out when drawn."""
-    fig = Figure(figsize=figsize, layout=layout)
+    fig = figure(figsize=figsize, layout=layout)
     return fig, fig.add_subplot()
 
 
@@ -72,8 +87,9 @@ def save(figures: dict, out: Path) -> list[str]:
 
 
 @contextmanager
-def deferred():
-    """Inside it ``save`` only records its figures; when it ends they are drawn and written, in worker processes."""
+def deferred(meanwhile=None):
+    """Inside it ``save`` only records its figures; when it ends they are drawn and written, in worker processes,
+    while this process calls ``meanwhile()``."""
     global _PENDING
     outer, _PENDING = _PENDING, []
     try:
@@ -81,7 +97,7 @@ def deferred():
         pending = _PENDING
     finally:
         _PENDING = outer
-    parallel.each([lambda fig=fig, path=path: _write(fig, path) for fig, path in pending])
+    parallel.each([lambda fig=fig, path=path: _write(fig, path) for fig, path in pending], meanwhile)
 
 
 def paper_figures(tr, caption: str = "abrupt start") -> dict:
@@ -187,7 +203,7 @@ def playback_figure(played, optimal, phi: dict, label: str) -> dict:
     """{"export_playback.png": Figure}: a controller table as played back beside the optimal start. Top: the
     table's command (its points marked) and the torque the drum received [kN*m]; bottom: rope tension over its
     exact steady value for both, with the hoisting classes' phi_2 (``phi``: class -> factor) labelled."""
-    fig = Figure(figsize=(7.5, 6.0), layout="tight")
+    fig = figure(figsize=(7.5, 6.0), layout="tight")
     top, bottom = fig.subplots(2, 1, sharex=True)
     law, tr, o = played.law, played.trajectory, optimal.trajectory
     t = tr.t

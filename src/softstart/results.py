@@ -47,7 +47,8 @@ class Results:
         """Atomically: the result's files, its summary file and ``report.html`` (built from those files)."""
         summary = self.file_summary()  # every CasADi evaluation first: it would catch a Ctrl-C while writing
         with atomic_dir(Path(folder), keep=self.keep) as tmp:
-            with deferred():  # the figures drawn at the end, in worker processes
+            with deferred(htmlreport.template):  # the figures drawn at the end in worker processes; the page's
+                # template compiled here meanwhile
                 self.write_files(tmp, summary)
             write_json(tmp / self.summary_file, summary)
             htmlreport.write(tmp)

@@ -1,9 +1,9 @@
-"""Small SX functions compiled to C and kept on disk, keyed by their generated code.
+"""Small SX functions compiled to C and kept on disk, keyed by the functions themselves.
 
 The blocks of a transcription (one shooting interval, its Jacobian and its Lagrangian Hessian) are evaluated
 thousands of times per solve; compiled, they run two to three times faster than CasADi's virtual machine. The
-C code is generated, hashed, compiled with ``gcc -O1 -ffp-contract=off`` (or ``-O0``) into ``$SOFTSTART_CACHE``
-(default ``~/.cache/softstart``) and loaded with ``casadi.external``. No fused multiply-add and no reordering,
+function is hashed, its C code generated and compiled with ``gcc -O1 -ffp-contract=off`` (or ``-O0``) into
+``$SOFTSTART_CACHE`` (default ``~/.cache/softstart``) and loaded with ``casadi.external``. No fused multiply-add and no reordering,
 so a compiled block computes the virtual machine's numbers bit for bit (``tests/test_compiled.py``): which of
 the two runs changes no result, only the time.
 
@@ -50,13 +50,19 @@ def enabled() -> bool:
     return os.environ.get("SOFTSTART_JIT", "1") != "0" and shutil.which("gcc") is not None
 
 
-def _generated(f: ca.Function, flags: tuple) -> tuple[bytes, Path]:
-    """The C code of ``f`` and the library it compiles to in the cache."""
+def _library(f: ca.Function, flags: tuple) -> Path:
+    """The library ``f`` compiles to in the cache: named by a hash of the function as CasADi serialises it (its
+    algorithm, a third of the time of generating its code), the compiler's flags and CasADi's version, which
+    together fix the generated code."""
+    key = hashlib.sha256(f.serialize().encode() + " ".join(flags).encode() + ca.__version__.encode()).hexdigest()
+    return cache_dir() / f"{f.name()}_{key[:24]}.so"
+
+
+def _code(f: ca.Function) -> bytes:
+    """The C code of ``f``."""
     cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
     cg.add(f)
-    code = cg.dump().encode()
-    key = hashlib.sha256(code + " ".join(flags).encode() + ca.__version__.encode()).hexdigest()[:24]
-    return code, cache_dir() / f"{f.name()}_{key}.so"
+    return cg.dump().encode()
 
 
 def compiled(f: ca.Function, level: str = "-O1") -> ca.Function:
@@ -74,14 +80,14 @@ def compiled_all(fs: list, level: str = "-O1", now: bool = True) -> list:
     flags = (level,) + FLAGS
     out, queued = [], []
     for f in fs:
-        code, lib = _generated(f, flags)
+        lib = _library(f, flags)
         try:
             if not lib.exists():
                 if not now:
-                    queued.append((code, lib))
+                    queued.append((_code(f), lib))
                     out.append(f)
                     continue
-                _build(code, lib, f.name(), flags)
+                _build(_code(f), lib, f.name(), flags)
             out.append(ca.external(f.name(), str(lib)))
         except (OSError, subprocess.SubprocessError, RuntimeError):
             out.append(f)  # no writable cache, no working compiler, a library that does not load: the VM

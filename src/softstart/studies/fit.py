@@ -22,7 +22,6 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import yaml
-from matplotlib.figure import Figure
 
 from ..console import progress
 from ..drives import TorqueProfile, make_law
@@ -39,7 +38,7 @@ from ..ocp.estimation import (
     lay_out,
 )
 from ..parameters import SYMBOLS, VECTOR
-from ..plots import save
+from ..plots import figure, save
 from ..problem import VERBS, Problem
 from ..records import CHANNELS, Record, cell, read_record
 from ..reports import csv_text
@@ -401,7 +400,7 @@ class FitResult(Results):
         figs = {}
         for r, model in zip(self.records, self.fitted):
             chans = [c for c in self.channels if c in r.channels]
-            fig = Figure(figsize=(8, 2.6 * len(chans)), layout="tight")
+            fig = figure(figsize=(8, 2.6 * len(chans)), layout="tight")
             axes = fig.subplots(2 * len(chans), 1, sharex=True,
                                 gridspec_kw={"height_ratios": [3, 1] * len(chans)})
             t = r.t - r.t[0]

@@ -21,7 +21,7 @@ from ..errors import Failure
 from ..exports import TABLE_POINTS, structured_text
 from ..model import LOADS
 from ..parallel import Jobs
-from ..plots import data_limits, overlay_figures, playback_figure, save
+from ..plots import data_limits, overlay_figures, playback_figure, preload, save
 from ..reports import SHORT, breakpoints_csv, comparison, csv_text, timeseries_csv
 from ..results import KEEP, Results, header
 from ..settings import phi_2
@@ -211,18 +211,20 @@ def run(problem) -> RunResult:
     if problem.params.hybrid:
         return run_slack(problem)
     base = simulate_law(problem, "abrupt")
-    opt = optimise(problem)
-    light = replace(opt, trajectory=None)  # for the workers: a trajectory holds CasADi functions, which do not pickle
-    shortest = light if _is_shortest_under_caps(problem) else None
-    with Jobs() as jobs:  # the searches and the export tables in worker processes, the breakpoint table here
-        if shortest is None:
+    reuse = _is_shortest_under_caps(problem)
+    with Jobs() as jobs:  # the searches and the export tables in worker processes, the optimum and its table here
+        if not reuse:  # started first: they need nothing of the optimum
             searching = searches(problem, jobs)
+        opt = optimise(problem)
+        light = replace(opt, trajectory=None)  # for the workers: a trajectory holds CasADi functions, which do not pickle
+        shortest = light if reuse else None
         exporting = {k: jobs.submit(_table_task, problem, light, k) for k in TABLE_POINTS}
         amplifier = jobs.submit(amplifier_settings, problem, opt.T)
         table = side(f"the {problem.start.breakpoints}-point breakpoint table", lambda: breakpoint_table(problem, opt))
         if shortest is not None:  # the table is the shortest table's first guess: the search waits for it
             searching = searches(problem, jobs, shortest,
                                  None if isinstance(table, SideFailed) else replace(table, trajectory=None))
+        preload()  # matplotlib, while the workers compute: the figures come next
         tables = {k: side(f"export profile_table_{k}.csv", lambda k=k: _replayed(exporting[k].get()))
                   for k in TABLE_POINTS}
         t11 = tables[TABLE_POINTS[0]]
