@@ -8,7 +8,9 @@ Ipopt options (MUMPS). Timed end to end as a user experiences it: building
 the problem (rockit's transcription) plus the solve. softstart is timed cold
 (its transcription cache cleared, so the build is included) twice: the solve
 alone, and ``problem.optimise()`` as the API gives it (solve plus verification
-by re-simulation). rockit (rockit-meco) is a benchmark-only dependency:
+by re-simulation), with the compiled blocks from the disk cache (as after a first
+run on the machine, whose background builder fills it) and in CasADi's virtual
+machine (``SOFTSTART_JIT=0``). rockit (rockit-meco) is a benchmark-only dependency:
 pip install rockit-meco.
 Usage: python benchmarks/bench_optimisation.py [N]
 """
@@ -16,6 +18,7 @@ Usage: python benchmarks/bench_optimisation.py [N]
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -24,6 +27,7 @@ import casadi as ca
 from rockit import MultipleShooting, Ocp
 
 from softstart import model, ocp
+from softstart.ocp.compiled import wait_for_builder
 from softstart.ocp.transcription import IPOPT_OPTIONS as IPOPT
 from softstart.ocp.transcription import REG, clear_cache, scales
 from softstart.problem import load
@@ -101,18 +105,26 @@ def main() -> int:
         from dataclasses import replace
         st = replace(st, N=int(sys.argv[1]))
     p = prob.params
+    ocp.solve(p, st)  # a first run fills the compile cache on disk, if empty (in the background)
+    wait_for_builder()
     ss = best_of(lambda: solve_softstart(p, st), 5)
     api = best_of(lambda: optimise_softstart(prob), 5)
+    os.environ["SOFTSTART_JIT"] = "0"
+    try:
+        vm = best_of(lambda: optimise_softstart(prob), 5)
+    finally:
+        os.environ.pop("SOFTSTART_JIT")
     rk = best_of(lambda: solve_rockit(p, st), 1)
     print(f"min-max start, T = {st.T:g} s, N = {st.N}, M = {st.M} RK4 steps, Ipopt/MUMPS; cold, end to end "
           "(problem construction + solve), best of several runs")
     for label, r in (("softstart solve", ss), ("softstart problem.optimise() (+ verification)", api),
-                     ("rockit", rk)):
+                     ("the same, SOFTSTART_JIT=0", vm), ("rockit", rk)):
         ipopt = f"Ipopt {r[3]:.3f} s, " if math.isfinite(r[3]) else ""
         print(f"  {label + ':':48s}{r[0]:7.3f} s  ({ipopt}{r[2]} iterations)  max overload {r[1]:.6f}")
     same = math.isclose(ss[1], rk[1], rel_tol=1e-4)
     print(f"ratio rockit/softstart solve: {rk[0] / ss[0]:.1f}x; rockit/softstart optimise: {rk[0] / api[0]:.1f}x "
-          f"(target >= 30x); cold optimise {api[0]:.3f} s (target <= 0.25 s); same optimum: {same}")
+          f"(target >= 30x); cold optimise {api[0]:.3f} s (issue 7's target <= 0.25 s, issue 16's <= 0.15 s; "
+          f"{vm[0]:.3f} s with the blocks in CasADi's virtual machine); same optimum: {same}")
     return 0
 
 

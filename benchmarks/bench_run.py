@@ -10,7 +10,9 @@ For each problem, in one process:
   the searches for the time to cap (the optimiser's laws from one shortest start, as ``run`` searches them, and
   the classic ones), the amplifier search, writing.
 
-Then ``softstart run`` as a user types it, in a fresh interpreter (import, building, solving, writing).
+Then ``softstart run`` as a user types it, in a fresh interpreter (import, building, solving, writing): the first run
+on a machine (an empty compile cache), again once the background builder has filled it, and with the compiled
+blocks off (``SOFTSTART_JIT=0``). The in-process figures above use the compile cache as they find it.
 Usage: python benchmarks/bench_run.py
 """
 
@@ -30,6 +32,7 @@ import softstart
 from softstart import comparison
 from softstart.drives import LAWS, TorqueProfile
 from softstart.exports import TABLE_POINTS
+from softstart.ocp.compiled import wait_for_builder
 from softstart.parallel import workers
 from softstart.starts import breakpoint_table, optimise, simulate_law, valve_ramp
 from softstart.studies.run import (
@@ -42,6 +45,7 @@ from softstart.studies.run import (
 
 ROOT = Path(__file__).resolve().parents[1]
 REPEATS = 2
+FRESH = 3
 
 
 def whole(problem, n: int) -> float:
@@ -98,6 +102,31 @@ def stages(problem) -> dict:
     return out
 
 
+def _command(name: str, env: dict) -> float:
+    """Seconds of ``softstart run problems/NAME.yaml`` in a fresh interpreter."""
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "softstart.cli", "run", str(ROOT / "problems" / f"{name}.yaml"),
+                        "--out", str(Path(tmp) / "out")], check=True, capture_output=True, env=env)
+        return time.perf_counter() - t0
+
+
+def fresh(name: str) -> None:
+    """``softstart run`` as a user types it: with an empty compile cache (the first run on a machine), after its
+    background builder has filled the cache (median of FRESH runs), and with the compiled blocks off."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, SOFTSTART_CACHE=cache)
+        first = _command(name, env)
+        t0 = time.perf_counter()
+        wait_for_builder(Path(cache), timeout=600)
+        filled = time.perf_counter() - t0
+        again = float(np.median([_command(name, env) for _ in range(FRESH)]))
+        off = float(np.median([_command(name, dict(env, SOFTSTART_JIT="0")) for _ in range(FRESH)]))
+    print(f"  softstart run in a fresh interpreter: {first:.2f} s with an empty compile cache (its builder filled it "
+          f"{filled:.1f} s later); {again:.2f} s with the cache filled, {off:.2f} s with SOFTSTART_JIT=0 (medians of "
+          f"{FRESH}): the cache saves {100 * (1 - again / off):.0f} %")
+
+
 def main() -> int:
     n = workers()
     print(f"workers: {n} (the cores this process may use, at most {softstart.parallel.MAX_WORKERS})")
@@ -112,11 +141,7 @@ def main() -> int:
         print(f"  stages in one process ({total:.2f} s in all):")
         for stage, s in parts.items():
             print(f"    {stage:26s} {s:7.2f} s  {100 * s / total:5.1f} %")
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "softstart.cli", "run", str(ROOT / "problems" / f"{name}.yaml"),
-                            "--out", str(Path(tmp) / "out")], check=True, capture_output=True)
-            print(f"  softstart run in a fresh interpreter: {time.perf_counter() - t0:.2f} s")
+        fresh(name)
     return 0
 
 
