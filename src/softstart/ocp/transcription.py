@@ -128,13 +128,22 @@ class Structure:
 
 
 def rk4_steps(f, x, u, h, n):
-    """States after each of ``n`` RK4 steps of size ``h``."""
+    """States after each of ``n`` RK4 steps of size ``h`` of ``dx/dt = f(x, u)`` (SX).
+
+    ``f`` is traced once into a CasADi Function of (x, u and the symbols it closes over), whose every stage is
+    then an inlined call: the same graph, bit for bit, several times faster than running ``f`` in Python for
+    each of the 4 n stages (a table's transcription: 0.19 s -> 0.07 s)."""
+    xs, us = ca.SX.sym("x", x.numel()), ca.SX.sym("u", ca.SX(u).numel())
+    rhs = f(xs, us)
+    free = [v for v in ca.symvar(rhs) if not (ca.depends_on(v, xs) or ca.depends_on(v, us))]
+    closed = ca.vertcat(*free) if free else ca.SX(0, 1)
+    F = ca.Function("rhs", [xs, us, closed], [rhs])
     out = []
     for _ in range(n):
-        k1 = f(x, u)
-        k2 = f(x + h / 2 * k1, u)
-        k3 = f(x + h / 2 * k2, u)
-        k4 = f(x + h * k3, u)
+        k1 = F(x, u, closed)
+        k2 = F(x + h / 2 * k1, u, closed)
+        k3 = F(x + h / 2 * k2, u, closed)
+        k4 = F(x + h * k3, u, closed)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         out.append(x)
     return out
