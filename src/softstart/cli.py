@@ -262,7 +262,6 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     with interrupts.job() as began:
         try:
-            os.environ["MPLBACKEND"] = "Agg"  # the CLI only writes files (set so: matplotlib loads with the figures)
             code = _dispatch(args, began)
             interrupts.check()  # one that a library swallowed, and that no later check met
             return code
