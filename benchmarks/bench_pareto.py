@@ -9,7 +9,9 @@ point cold as a point solver does: a fresh transcription per point (no
 cache), the default initial guess, Ipopt to tol 1e-8, the same verification.
 Printed: times, the ratio, median iterations, and each front's gap to the
 lower bound; the warm front's objective against the cold one's.
-Usage: python benchmarks/bench_pareto.py [--cold-disk]   (--cold-disk: empty compile cache first)
+The timed front follows a first front whose blocks the background builder has compiled (as on any run after a
+machine's first); --cold-disk times a first front instead, on an empty compile cache (its blocks in CasADi's
+virtual machine). Usage: python benchmarks/bench_pareto.py [--cold-disk]
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import numpy as np
 
 import softstart
 from softstart import ocp
+from softstart.ocp.compiled import wait_for_builder
 from softstart.ocp.transcription import clear_cache
 from softstart.parallel import workers
 from softstart.starts import optimise
@@ -51,6 +54,9 @@ def main() -> int:
     problem = softstart.Problem.from_yaml(ROOT / "problems" / "paper.yaml")
     ps = problem.pareto
     T_grid = np.linspace(ps.T_min, ps.T_max, ps.points)
+    if "--cold-disk" not in sys.argv:  # as after a first front on the machine: its blocks compiled in the background
+        softstart.pareto(problem)
+        wait_for_builder()
     clear_cache()
     t0 = time.perf_counter()
     front = softstart.pareto(problem)
@@ -66,7 +72,7 @@ def main() -> int:
     warm_max = np.array([max(pt.overload["rope_tension_N"], pt.overload["boom_force_N"]) for pt in front.points])
     print(f"Pareto front of problems/paper.yaml: {ps.points} min-max starts, T = {ps.T_min:g} to {ps.T_max:g} s, "
           f"N = {problem.start.N}, M = {problem.start.M}, each verified by re-simulation; compile cache "
-          f"{'empty at start' if '--cold-disk' in sys.argv else 'as found on disk'}")
+          f"{'empty at start' if '--cold-disk' in sys.argv else 'filled by a first front'}")
     print(f"  softstart front (two stretches of warm starts side by side, {workers()} workers): {t_front:7.3f} s  "
           f"median {np.median(tab['iterations']):g} iterations a point (target <= 8)")
     print(f"  the same front in this process alone:             {t_alone:7.3f} s  ({t_alone / t_front:.2f}x)")

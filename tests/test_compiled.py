@@ -28,16 +28,18 @@ def _tiny(name):
 @pytest.mark.parametrize("crane", [None, 2])
 def test_compiled_blocks_compute_the_virtual_machines_bits(crane, paper, tmp_path, monkeypatch):
     """Which of the two runs changes no number: a result is the same bytes whether or not the cache held the
-    compiled blocks (the optimal start and its 8-point table, paper and a drawn crane)."""
+    compiled blocks (the optimal start on the paper's problem and a drawn crane, whose blocks are the same code;
+    the 8-point table on the paper's, whose window after T compiles for 4 s more)."""
     problem = paper if crane is None else load(problem_file(crane, tmp_path))
     runs = []
     for jit in ("0", "1"):
         monkeypatch.setenv("SOFTSTART_JIT", jit)
         clear_cache()
         opt = optimise(problem, compiled=True)  # jit 1: compiled now (or loaded from the cache)
-        st = replace(problem.start, objective="minmax", T=opt.T)
-        table = solve_verified(problem.params, st, knots=8, warm=opt.solution, compiled=True)[0]
-        runs.append((opt.solution, table))
+        runs.append([opt.solution])
+        if crane is None:
+            st = replace(problem.start, objective="minmax", T=opt.T)
+            runs[-1].append(solve_verified(problem.params, st, knots=8, warm=opt.solution, compiled=True)[0])
     clear_cache()
     for vm, c in zip(*runs):
         assert vm.iterations == c.iterations

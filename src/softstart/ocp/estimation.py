@@ -30,7 +30,7 @@ from ..drives.base import CASADI, DriveLaw
 from ..model import ode
 from ..parameters import DERIVED, VECTOR, Physics, SymbolicParameters
 from .blocks import scatter
-from .compiled import compiled
+from .compiled import compiled_all
 
 STEP_MAX_S = 1e-3      # longest RK4 step between two samples [s]
 BLOCK_S = 0.005         # target length of a shooting interval [s]
@@ -212,7 +212,7 @@ class LeastSquares:
     """
 
     def __init__(self, series: list, maps: list, n_theta: int, block: ca.Function, channels: tuple,
-                 x_scale: np.ndarray, hessian: str = "gauss-newton", compile_blocks: bool = True):
+                 x_scale: np.ndarray, hessian: str = "gauss-newton", compile_blocks: bool = False):
         self.compile_blocks = compile_blocks
         self.series, self.maps, self.channels, self.n_theta = series, maps, channels, n_theta
         self.x_scale = np.asarray(x_scale, dtype=float)
@@ -248,8 +248,9 @@ class LeastSquares:
         self._build(series, gap, init, res, n)
 
     def _fast(self, f: ca.Function) -> ca.Function:
-        """An interval's derivative, compiled to C (``compiled``: the virtual machine without a compiler)."""
-        return compiled(f, "-O0") if self.compile_blocks else f
+        """An interval's derivative compiled to C at -O0 from the disk cache; where the cache lacks it, built now
+        if ``compile_blocks``, else in the background while the virtual machine runs it (``compiled_all``)."""
+        return compiled_all([f], "-O0", now=self.compile_blocks)[0]
 
     def _columns(self, sigma_inv) -> np.ndarray:
         """The parameter matrix (p_rows x intervals) for channel weights ``sigma_inv``."""
