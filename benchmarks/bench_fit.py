@@ -123,8 +123,8 @@ def main() -> int:
               f"estimates {gap:.3g} standard errors from softstart's"
               + (" (the same optimum)" if gap < 0.1 else " (another point: single shooting from these guesses "
                  "stops elsewhere)"))
-        print(f"first fit on a machine (empty compile cache: the derivatives in the virtual machine while the "
-              f"background builder compiles them): {cold:.2f} s; the compiled ones save {cold - seconds:.1f} s")
+        print(f"first fit on a machine, in a fresh interpreter (empty compile cache: the derivatives in the virtual "
+              f"machine while the background builder compiles them): {cold:.2f} s, against {seconds:.2f} s above")
         input_studies(Path(tmp))
     return 0
 
