@@ -156,3 +156,16 @@ def test_help_prints_every_command(command, capsys):
     if not command:
         for name in ("simulate", "run", "pareto", "compare", "modes", "robust", "map", "fit", "report", "sweep"):
             assert name in text
+
+
+def test_a_reader_that_leaves_is_not_an_error(tmp_path):
+    """``softstart simulate ... | head -1``: stdout's pipe closes before the command prints; the results are
+    written, the command exits 0 and says nothing of a failure to write them."""
+    out = tmp_path / "r"
+    p = subprocess.Popen([sys.executable, "-m", "softstart.cli", "simulate", str(ROOT / "problems" / "paper.yaml"),
+                          "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p.stdout.close()  # the reader leaves at once: every write to stdout meets a broken pipe
+    err = p.stderr.read()
+    assert p.wait() == 0, err
+    assert "error" not in err and "Traceback" not in err, err
+    assert (out / "summary.json").is_file() and (out / "report.html").is_file()

@@ -81,10 +81,10 @@ class Job:
 
 
 def test_every_command_stops_at_once(tmp_path):
-    """run (early and in the law comparison), compare, pareto, robust and fit on SIGINT, and run on SIGTERM; the
-    jobs run side by side, each over its own copy of earlier results."""
+    """run (early, and late: in the laws' searches or the writing), compare, pareto, robust and fit on SIGINT, and
+    run on SIGTERM; the jobs run side by side, each over its own copy of earlier results."""
     cases = [(["run", str(PROBLEMS / "paper.yaml")], 1.5, signal.SIGINT),
-             (["run", str(PROBLEMS / "paper.yaml")], 9.0, signal.SIGINT),
+             (["run", str(PROBLEMS / "paper.yaml")], 5.0, signal.SIGINT),  # it ends after 7.7 s alongside these
              (["compare", str(PROBLEMS / "paper.yaml")], 4.0, signal.SIGINT),
              (["pareto", str(PROBLEMS / "paper.yaml")], 3.0, signal.SIGINT),
              (["robust", str(PROBLEMS / "paper_robust.yaml")], 4.0, signal.SIGINT),

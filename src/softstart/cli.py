@@ -320,6 +320,9 @@ def _dispatch(args, began: float) -> int:
         print(f"softstart: error: {_source(args)}: the numerical solution failed ({first}); check the "
               "problem's parameters and simulation tolerances", file=sys.stderr)
         return EXIT_SOLVER
+    except BrokenPipeError:  # stdout's reader left (softstart run ... | head): every file was written before
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the last flush goes nowhere
+        return 0
     except OSError as e:
         interrupts.since(began)
         print(f"softstart: error: cannot write results: {e}", file=sys.stderr)
@@ -327,5 +330,19 @@ def _dispatch(args, began: float) -> int:
     return 0
 
 
+def command() -> None:
+    """The ``softstart`` command: ``main()``, then at once the exit with its code. The job is complete when
+    ``main`` returns (its folders written atomically, its worker processes stopped); the interpreter's teardown
+    of the CasADi objects would take another 0.3 s, and an interrupt meanwhile would end a finished job by its
+    signal."""
+    code = main()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass  # a closed pipe: nothing more can reach it
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    command()
