@@ -22,7 +22,6 @@ import yaml
 from scipy.optimize import least_squares
 
 from softstart.drives import make_law
-from softstart.ocp.compiled import wait_for_builder
 from softstart.problem import load
 from softstart.studies.fit import Calibration, synthetic_record
 
@@ -98,8 +97,7 @@ def input_studies(folder: Path) -> None:
 def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         p = problem(Path(tmp))
-        timed_fit(p)  # a first fit queues the intervals' derivatives for the background builder: the figures
-        wait_for_builder()  # are of the compiled derivatives, as after a first fit on the machine
+        timed_fit(p)  # the first fit on a machine compiles the intervals' derivatives; the figures exclude it
         timed_fit(p, "exact")
         res, seconds, cal = timed_fit(p)
         exact, seconds_exact, _ = timed_fit(p, "exact")
@@ -123,8 +121,8 @@ def main() -> int:
               f"estimates {gap:.3g} standard errors from softstart's"
               + (" (the same optimum)" if gap < 0.1 else " (another point: single shooting from these guesses "
                  "stops elsewhere)"))
-        print(f"first fit on a machine, in a fresh interpreter (empty compile cache: the derivatives in the virtual "
-              f"machine while the background builder compiles them): {cold:.2f} s, against {seconds:.2f} s above")
+        print(f"first fit on a machine, in a fresh interpreter (empty compile cache: the intervals' derivatives "
+              f"compiled first): {cold:.2f} s, against {seconds:.2f} s above")
         input_studies(Path(tmp))
     return 0
 

@@ -9,9 +9,8 @@ point cold as a point solver does: a fresh transcription per point (no
 cache), the default initial guess, Ipopt to tol 1e-8, the same verification.
 Printed: times, the ratio, median iterations, and each front's gap to the
 lower bound; the warm front's objective against the cold one's.
-The timed front follows a first front whose blocks the background builder has compiled (as on any run after a
-machine's first); --cold-disk times a first front instead, on an empty compile cache (its blocks in CasADi's
-virtual machine). Usage: python benchmarks/bench_pareto.py [--cold-disk]
+The timed front follows a first front, which compiled its blocks into the disk cache if they were missing (as on
+any run after a machine's first); --cold-disk times a first front instead, on an empty compile cache. Usage: python benchmarks/bench_pareto.py [--cold-disk]
 """
 
 from __future__ import annotations
@@ -26,7 +25,6 @@ import numpy as np
 
 import softstart
 from softstart import ocp
-from softstart.ocp.compiled import wait_for_builder
 from softstart.ocp.transcription import clear_cache
 from softstart.parallel import workers
 from softstart.starts import optimise
@@ -54,9 +52,8 @@ def main() -> int:
     problem = softstart.Problem.from_yaml(ROOT / "problems" / "paper.yaml")
     ps = problem.pareto
     T_grid = np.linspace(ps.T_min, ps.T_max, ps.points)
-    if "--cold-disk" not in sys.argv:  # as after a first front on the machine: its blocks compiled in the background
+    if "--cold-disk" not in sys.argv:  # as after a first front on the machine, which compiled its blocks
         softstart.pareto(problem)
-        wait_for_builder()
     clear_cache()
     t0 = time.perf_counter()
     front = softstart.pareto(problem)

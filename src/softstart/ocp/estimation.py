@@ -212,7 +212,7 @@ class LeastSquares:
     """
 
     def __init__(self, series: list, maps: list, n_theta: int, block: ca.Function, channels: tuple,
-                 x_scale: np.ndarray, hessian: str = "gauss-newton", compile_blocks: bool = False):
+                 x_scale: np.ndarray, hessian: str = "gauss-newton", compile_blocks: bool = True):
         self.compile_blocks = compile_blocks
         self.series, self.maps, self.channels, self.n_theta = series, maps, channels, n_theta
         self.x_scale = np.asarray(x_scale, dtype=float)

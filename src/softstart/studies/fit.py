@@ -446,7 +446,7 @@ class Calibration:
     """A fit prepared: the records read and checked, the unknowns laid out, the least-squares NLP built
     (``ls``), the first noise levels and what the records can identify; ``solve()`` gives the ``FitResult``."""
 
-    def __init__(self, problem, records=None, hessian: str | None = None, compiled: bool = False):
+    def __init__(self, problem, records=None, hessian: str | None = None, compiled: bool = True):
         t0 = time.perf_counter()
         s = problem.calibration
         if s is None:
@@ -562,11 +562,12 @@ class Calibration:
                           "rk4_step_max_s": self.h}, red)
 
 
-def fit(problem, records=None, hessian: str | None = None, compiled: bool = False) -> FitResult:
+def fit(problem, records=None, hessian: str | None = None, compiled: bool = True) -> FitResult:
     """Calibrate ``problem`` on the records of its ``fit:`` section (or ``records``: paths or ``Record``s);
     ``hessian``: "gauss-newton" or "exact" (default: the section's); ``compiled``: the intervals' derivatives
-    compiled to C now where the disk cache lacks them (otherwise from the cache, or built in the background for
-    the next process: ``ocp.compiled``)."""
+    compiled to C now where the disk cache lacks them (the default: a fit's structure is solved again by every
+    fit of the same records' shape); otherwise from the cache, or built in the background for the next process
+    (``ocp.compiled``)."""
     return Calibration(problem, records, hessian, compiled).solve()
 
 

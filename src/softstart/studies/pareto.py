@@ -142,7 +142,7 @@ def _stretch(problem, Ts) -> list:
         common = dict(T=float(T), lower_bound=bound,
                       ramp_overload={n: ramp.overload(n) for n in LOADS})
         try:
-            v = optimise(mm, T=float(T), warm=warm)
+            v = optimise(mm, T=float(T), warm=warm, compiled=not hybrid)  # 40 solves of one structure
         except Infeasible as e:  # too short for the caps: a row of its own, the front goes on
             points.append(ParetoPoint(overload={n: np.nan for n in LOADS}, iterations=0,
                                       seconds=time.perf_counter() - t0, within_tolerance=False,
