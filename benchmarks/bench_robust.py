@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 
 import softstart
-from softstart.ocp.compiled import wait_for_builder
 from softstart.ocp.transcription import cached_transcription
 from softstart.ocp.transcription import clear_cache as clear_nlps
 from softstart.simulation import Batch
@@ -39,10 +38,8 @@ def timed(fn):
 def main() -> int:
     prob = softstart.Problem.from_yaml(ROOT / "problems" / "paper_robust.yaml")
     t0 = time.perf_counter()
-    robust(prob)  # a first run queues its blocks for the background builder (if the disk cache lacks them)
-    print(f"first run in this process (the blocks in the virtual machine unless cached on disk): "
-          f"{time.perf_counter() - t0:.2f} s")
-    wait_for_builder()
+    robust(prob)  # a first run fills the compiled-block cache on disk (if it is empty)
+    print(f"first run in this process (compiling the blocks unless cached on disk): {time.perf_counter() - t0:.2f} s")
     t_rob, res = min((timed(lambda: robust(prob)) for _ in range(3)), key=lambda r: r[0])
     t_nom, _ = min((timed(lambda: prob.optimise()) for _ in range(3)), key=lambda r: r[0])
     s = res.summary()

@@ -461,7 +461,7 @@ def play_scenarios(problem, law, T: float) -> list[Trajectory]:
     return out
 
 
-def robust_start(problem, T: float | None = None, compiled: bool = False):
+def robust_start(problem, T: float | None = None, compiled: bool = True):
     """The nominal optimal start, then the robust start of the problem's scenarios at T [s] (else ``start.T_s``),
     verified on every scenario: (nominal ``VerifiedStart``, ``ocp.RobustStart``, trajectories, refinement notes,
     within tolerance); failures as one-line errors."""

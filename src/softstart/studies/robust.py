@@ -212,7 +212,7 @@ class RobustResult(Results):
         summary["robust"]["figures"] = save(self.figures(), tmp)
 
 
-def robust(problem, T: float | None = None, compiled: bool = False) -> RobustResult:
+def robust(problem, T: float | None = None, compiled: bool = True) -> RobustResult:
     """The verified robust start of the problem's scenarios (at ``T`` [s], else ``start.T_s``)."""
     nominal, sol, trs, notes, within = robust_start(problem, T, compiled)
     played = play_scenarios(problem, nominal.solution.profile().increment_of(problem.params), sol.T)
