@@ -24,26 +24,42 @@ def _tiny(name):
     return ca.Function(name, [x], [ca.vertcat(x[0] ** 2, ca.sin(x[1]))])
 
 
-@needs_gcc
-@pytest.mark.parametrize("crane", [None, 2])
-def test_compiled_blocks_compute_the_virtual_machines_bits(crane, paper, tmp_path, monkeypatch):
-    """Which of the two runs changes no number: a result is the same bytes whether or not the cache held the
-    compiled blocks (the optimal start on the paper's problem and a drawn crane, whose blocks are the same code;
-    the 8-point table on the paper's, whose window after T compiles for 4 s more)."""
-    problem = paper if crane is None else load(problem_file(crane, tmp_path))
+def _vm_and_compiled(problem, table: bool, monkeypatch) -> list:
+    """[(VM solutions), (compiled solutions)]: the optimal start (and its 8-point table), each from a fresh
+    transcription, with SOFTSTART_JIT=0 and with the blocks compiled now (or loaded from the cache)."""
     runs = []
     for jit in ("0", "1"):
         monkeypatch.setenv("SOFTSTART_JIT", jit)
         clear_cache()
-        opt = optimise(problem, compiled=True)  # jit 1: compiled now (or loaded from the cache)
+        opt = optimise(problem, compiled=True)
         runs.append([opt.solution])
-        if crane is None:
+        if table:
             st = replace(problem.start, objective="minmax", T=opt.T)
             runs[-1].append(solve_verified(problem.params, st, knots=8, warm=opt.solution, compiled=True)[0])
     clear_cache()
+    return runs
+
+
+def _same_bits(runs) -> None:
     for vm, c in zip(*runs):
         assert vm.iterations == c.iterations
         assert np.array_equal(vm.X, c.X) and np.array_equal(vm.rate, c.rate) and vm.T == c.T
+
+
+@needs_gcc
+@pytest.mark.parametrize("crane", [None, 2])
+def test_compiled_blocks_compute_the_virtual_machines_bits(crane, paper, tmp_path, monkeypatch):
+    """Which of the two runs changes no number: a result is the same bytes whether or not the cache held the
+    compiled blocks (the optimal start on the paper's problem and a drawn crane, whose blocks are the same code).
+    With a filled cache, the tests that regenerate committed results check the same for every start and table."""
+    _same_bits(_vm_and_compiled(paper if crane is None else load(problem_file(crane, tmp_path)), False, monkeypatch))
+
+
+@pytest.mark.slow
+@needs_gcc
+def test_a_compiled_table_computes_the_virtual_machines_bits(paper, monkeypatch):
+    """The same for the paper's 8-point table, whose window after T takes 4 s more to compile."""
+    _same_bits(_vm_and_compiled(paper, True, monkeypatch))
 
 
 @needs_gcc
