@@ -92,7 +92,7 @@ def stages(problem) -> dict:
                                            for n in classic])
     os.environ["SOFTSTART_WORKERS"] = "1"
     try:  # the laws at T; their searches again (the stage above timed them)
-        laws = comparison.compare(problem, opt.T, optimal=opt, table=_reusable(problem, table))
+        laws = comparison.compare(problem, opt.T, optimal=opt, table=_reusable(table))
     finally:
         os.environ.pop("SOFTSTART_WORKERS")
     amp = timed("amplifier search", lambda: comparison.amplifier_settings(problem, opt.T))

@@ -100,7 +100,7 @@ def test_a_stale_lock_is_taken_over_and_a_failed_build_is_not_queued_again(tmp_p
 def test_compiled_now_builds_a_library_in_the_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("SOFTSTART_CACHE", str(tmp_path / "cache"))
     f = _tiny("softstart_test_sq")
-    g = C.compiled(f)
+    g = C.compiled_all([f])[0]
     assert g is not f and len(list((tmp_path / "cache").glob("softstart_test_sq_*.so"))) == 1
     assert np.array_equal(np.array(g([1.5, 0.3])), np.array(f([1.5, 0.3])))
     assert not (tmp_path / "cache" / C.LOCK).exists()  # built here: no builder
@@ -109,8 +109,8 @@ def test_compiled_now_builds_a_library_in_the_cache(tmp_path, monkeypatch):
 def test_the_virtual_machine_without_a_cache_or_with_jit_off(tmp_path, monkeypatch):
     f = _tiny("softstart_test_off")
     monkeypatch.setenv("SOFTSTART_CACHE", "/proc/softstart-no-such-cache")
-    assert C.compiled_all([f], now=False)[0] is f and C.compiled(f) is f  # no writable cache
+    assert C.compiled_all([f], now=False)[0] is f and C.compiled_all([f])[0] is f  # no writable cache
     monkeypatch.setenv("SOFTSTART_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("SOFTSTART_JIT", "0")
-    assert C.compiled_all([f], now=False)[0] is f and C.compiled(f) is f
+    assert C.compiled_all([f], now=False)[0] is f and C.compiled_all([f])[0] is f
     assert not (tmp_path / "cache").exists()

@@ -3,7 +3,8 @@
 Compiles every job in ``CACHE/queue`` (a JSON file: the C code, the library to write, gcc's flags) into its
 library, atomically, in the scheduler's idle class, until the queue is empty; then removes ``CACHE/builder.lock``,
 which ``compiled._start_builder`` created for it. A job that does not compile leaves ``<library>.failed``, so
-that it is not queued again. Standard library only: it runs apart from softstart and its imports.
+that it is not queued again. Standard library only: it runs apart from softstart and its imports
+(``compiled.py`` compiles a library now through the same ``compile_library``).
 """
 
 import json
@@ -19,19 +20,26 @@ def _stop(signum, frame):
     raise SystemExit(1)
 
 
-def build(job: dict, cache: Path) -> None:
+def compile_library(code: str, flags, lib: Path) -> int:
+    """gcc ``code`` with ``flags`` into ``lib``, atomically (built in a temporary folder beside it, then renamed:
+    a concurrent reader never sees half a library); gcc's exit code."""
+    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+        c_file, part = Path(tmp) / "code.c", Path(tmp) / "lib.so"
+        c_file.write_text(code, encoding="utf-8")
+        done = subprocess.run(["gcc", *flags, str(c_file), "-o", str(part)], stdin=subprocess.DEVNULL,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        if done.returncode == 0:
+            os.replace(part, lib)
+        return done.returncode
+
+
+def build(job: dict) -> None:
     lib = Path(job["lib"])
     if lib.exists():
         return
-    with tempfile.TemporaryDirectory(dir=cache) as tmp:
-        c_file, part = Path(tmp) / "code.c", Path(tmp) / "lib.so"
-        c_file.write_text(job["code"], encoding="utf-8")
-        done = subprocess.run(["gcc", *job["flags"], str(c_file), "-o", str(part)], stdin=subprocess.DEVNULL,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        if done.returncode == 0:
-            os.replace(part, lib)  # the same file system: atomic
-        else:
-            lib.with_suffix(".failed").write_text(f"gcc exited with {done.returncode}\n", encoding="utf-8")
+    code = compile_library(job["code"], job["flags"], lib)
+    if code != 0:
+        lib.with_suffix(".failed").write_text(f"gcc exited with {code}\n", encoding="utf-8")
 
 
 def main(cache: Path) -> None:
@@ -53,7 +61,7 @@ def main(cache: Path) -> None:
             for path in jobs:
                 os.utime(lock)  # alive: not stale
                 try:
-                    build(json.loads(path.read_text(encoding="utf-8")), cache)
+                    build(json.loads(path.read_text(encoding="utf-8")))
                 except (OSError, ValueError, KeyError):
                     pass
                 path.unlink(missing_ok=True)

@@ -27,11 +27,12 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import casadi as ca
+
+from ._builder import compile_library
 
 FLAGS = ("-ffp-contract=off", "-fPIC", "-shared")
 #: gcc's optimisation level: -O1 by default; -O0 for large functions used in few solves (the fit's intervals
@@ -65,12 +66,6 @@ def _code(f: ca.Function) -> bytes:
     return cg.dump().encode()
 
 
-def compiled(f: ca.Function, level: str = "-O1") -> ca.Function:
-    """``f`` compiled at optimisation ``level`` and loaded from the disk cache (built now on first use); ``f``
-    itself if disabled."""
-    return compiled_all([f], level, now=True)[0]
-
-
 def compiled_all(fs: list, level: str = "-O1", now: bool = True) -> list:
     """Each of ``fs`` compiled and loaded from the cache, or itself where that cannot be done. A function the
     cache lacks is built here if ``now``; otherwise it stays in the virtual machine and is queued for the
@@ -87,25 +82,15 @@ def compiled_all(fs: list, level: str = "-O1", now: bool = True) -> list:
                     queued.append((_code(f), lib))
                     out.append(f)
                     continue
-                _build(_code(f), lib, f.name(), flags)
+                lib.parent.mkdir(parents=True, exist_ok=True)
+                if compile_library(_code(f).decode(), flags, lib) != 0:
+                    raise subprocess.SubprocessError(f"gcc failed on {f.name()}")
             out.append(ca.external(f.name(), str(lib)))
         except (OSError, subprocess.SubprocessError, RuntimeError):
             out.append(f)  # no writable cache, no working compiler, a library that does not load: the VM
     if queued:
         _queue(queued, flags)
     return out
-
-
-def _build(code: bytes, lib: Path, name: str, flags: tuple) -> None:
-    """Compile ``code`` into ``lib``, atomically: concurrent builders of one structure never see half a file."""
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory() as tmp:
-        c_file, part = Path(tmp) / f"{name}.c", Path(tmp) / "lib.so"
-        c_file.write_bytes(code)
-        subprocess.run(["gcc", *flags, str(c_file), "-o", str(part)], capture_output=True, check=True)
-        tmp_lib = lib.parent / f".{lib.name}.{os.getpid()}"
-        shutil.copyfile(part, tmp_lib)
-        os.replace(tmp_lib, lib)
 
 
 def _queue(jobs: list, flags: tuple) -> None:

@@ -180,7 +180,7 @@ class RunResult(Results):
             encoding="utf-8")
 
 
-def _reusable(problem, table):
+def _reusable(table):
     """The run's table as the comparison's ``breakpoints`` law: the row is the table ``profile_breakpoints.csv``
     holds, the table of the run's optimal start (min-max, or the shortest start under the file's caps, where
     only that start exists)."""
@@ -217,12 +217,11 @@ def run(problem) -> RunResult:
             searching = searches(problem, jobs)
         opt = optimise(problem)
         light = replace(opt, trajectory=None)  # for the workers: a trajectory holds CasADi functions, which do not pickle
-        shortest = light if reuse else None
         exporting = {k: jobs.submit(_table_task, problem, light, k) for k in TABLE_POINTS}
         amplifier = jobs.submit(amplifier_settings, problem, opt.T)
         table = side(f"the {problem.start.breakpoints}-point breakpoint table", lambda: breakpoint_table(problem, opt))
-        if shortest is not None:  # the table is the shortest table's first guess: the search waits for it
-            searching = searches(problem, jobs, shortest,
+        if reuse:  # the run's start is the shortest start, its table the shortest table's first guess
+            searching = searches(problem, jobs, light,
                                  None if isinstance(table, SideFailed) else replace(table, trajectory=None))
         preload()  # matplotlib, while the workers compute: the figures come next
         tables = {k: side(f"export profile_table_{k}.csv", lambda k=k: _replayed(exporting[k].get()))
@@ -236,7 +235,7 @@ def run(problem) -> RunResult:
                                     rate_after_Nm_s=problem.start.torque_rate_max)
             st_table = side("export profile_table.st", lambda: _played_st(problem, rounded, opt.T))
         return RunResult(problem, base, opt, table, side("the valve ramp", lambda: valve_ramp(problem, opt.T)),
-                         compare(problem, opt.T, optimal=opt, table=_reusable(problem, table), searching=searching),
+                         compare(problem, opt.T, optimal=opt, table=_reusable(table), searching=searching),
                          tables, st_table, side("the amplifier settings", amplifier.get))
 
 
