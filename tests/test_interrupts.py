@@ -18,6 +18,7 @@ import pytest
 from softstart import Problem, interrupts
 from softstart.ocp import robust as ocp_robust
 from softstart.starts import robust_start
+from softstart.studies.fit import Calibration
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
@@ -147,3 +148,33 @@ def test_api_interrupt_is_keyboardinterrupt(monkeypatch):
     with pytest.raises(KeyboardInterrupt) as caught:
         robust_start(Problem.from_yaml(PROBLEMS / "paper_robust.yaml"))
     assert isinstance(caught.value, interrupts.Interrupted) and caught.value.exit_code == 130
+
+
+class _InterruptedInside:
+    """A CasADi solver that sends this process SIGINT ``after`` s into each call, while Ipopt runs."""
+
+    def __init__(self, solver, after: float):
+        self.solver, self.after = solver, after
+
+    def __call__(self, **args):
+        timer = threading.Timer(self.after, os.kill, (os.getpid(), signal.SIGINT))
+        timer.start()
+        try:
+            return self.solver(**args)
+        finally:
+            timer.cancel()
+
+    def stats(self):
+        return self.solver.stats()
+
+
+def test_api_interrupt_inside_the_fit_is_keyboardinterrupt():
+    """Ctrl-C inside the fit's Ipopt raises KeyboardInterrupt: the fit does not take the solve's status
+    (NonIpopt_Exception_Thrown) for an outcome and go on to its next solve."""
+    cal = Calibration(Problem.from_yaml(PROBLEMS / "paper_fit.yaml"), None, None, True)
+    cal.ls.solver = _InterruptedInside(cal.ls.solver, 0.2)
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt) as caught:
+        cal.solve()
+    assert isinstance(caught.value, interrupts.Interrupted) and caught.value.exit_code == 130
+    assert time.monotonic() - t0 < 0.2 + GRACE_S

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .. import interrupts
 from ..drives.base import CASADI, DriveLaw
 from ..model import ode
 from ..parameters import DERIVED, VECTOR, Physics, SymbolicParameters
@@ -379,7 +380,8 @@ class LeastSquares:
         theta0 = np.asarray(theta0, dtype=float)
         S0 = np.asarray(self.nodes(theta0) if nodes is None else nodes) / self.x_scale[:, None]
         inf = np.full(S0.size, np.inf)
-        t0 = time.perf_counter()
+        interrupts.check()
+        t0, began = time.perf_counter(), time.monotonic()
         # the objective per measured sample (weights over sqrt(samples)): a plain sum of squares of that size has
         # a gradient of rounding size ~1e-3 at the optimum, more than Ipopt's absolute tolerances
         per = 1.0 / math.sqrt(self.n_meas)
@@ -387,6 +389,7 @@ class LeastSquares:
                           p=self._columns(np.asarray(sigma_inv) * per).ravel(order="F"),
                           lbx=np.concatenate([lo, -inf]), ubx=np.concatenate([hi, inf]), lbg=0, ubg=0)
         seconds = time.perf_counter() - t0
+        interrupts.since(began)  # CasADi took an interrupt inside Ipopt for an exception: it is the user's
         st = self.solver.stats()
         x = np.asarray(sol["x"]).ravel()
         nodes = x[self.n_theta:].reshape(-1, 6).T * self.x_scale[:, None]
