@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from cranes import problem_file
 
+from softstart.ocp import _builder as B
 from softstart.ocp import compiled as C
 from softstart.ocp.transcription import clear_cache
 from softstart.problem import load
@@ -114,3 +115,48 @@ def test_the_virtual_machine_without_a_cache_or_with_jit_off(tmp_path, monkeypat
     monkeypatch.setenv("SOFTSTART_JIT", "0")
     assert C.compiled_all([f], now=False)[0] is f and C.compiled_all([f])[0] is f
     assert not (tmp_path / "cache").exists()
+
+
+def test_the_cache_keeps_within_its_size_least_recently_used_first(tmp_path, monkeypatch):
+    """``prune`` removes the libraries loaded longest ago until the rest fit; ``SOFTSTART_CACHE_MB`` sets the
+    size, and a value that is not a positive number gives the default."""
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    for age, name in enumerate(["newest", "middle", "oldest"]):
+        lib = cache / f"{name}.so"
+        lib.write_bytes(b"x" * 1000)
+        t = time.time() - 100 * age
+        os.utime(lib, (t, t))
+    (cache / "keep.failed").write_text("gcc exited with 1\n")
+    assert B.prune(cache, 3000) == []
+    assert B.prune(cache, 2500) == ["oldest.so"]
+    assert B.prune(cache, 0) == ["middle.so", "newest.so"]
+    assert [p.name for p in cache.iterdir()] == ["keep.failed"]
+    monkeypatch.setenv("SOFTSTART_CACHE_MB", "0.5")
+    assert B.cap_bytes() == 500_000
+    monkeypatch.setenv("SOFTSTART_CACHE_MB", "inf")
+    assert B.cap_bytes() == 2 ** 62
+    for bad in ("-1", "0", "nan", "lots", ""):
+        monkeypatch.setenv("SOFTSTART_CACHE_MB", bad)
+        assert B.cap_bytes() == int(B.CAP_MB * 1e6)
+
+
+@needs_gcc
+def test_a_library_loaded_is_touched_and_a_build_prunes_the_cache(tmp_path, monkeypatch):
+    """Loading a library makes it the newest; a build beyond ``SOFTSTART_CACHE_MB`` removes the library loaded
+    longest ago and keeps what the call loaded."""
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("SOFTSTART_CACHE", str(cache))
+    f, g = _tiny("softstart_test_lru_f"), _tiny("softstart_test_lru_g")
+    C.compiled_all([f, g])
+    lf, lg = (next(cache.glob(f"softstart_test_lru_{n}_*.so")) for n in "fg")
+    old = time.time() - 1000
+    for lib in (lf, lg):
+        os.utime(lib, (old, old))
+    C.compiled_all([f])  # from the cache: f is now the newer
+    assert lf.stat().st_mtime > lg.stat().st_mtime
+    size = lf.stat().st_size
+    monkeypatch.setenv("SOFTSTART_CACHE_MB", str(2.5 * size / 1e6))  # room for two of the three
+    h = _tiny("softstart_test_lru_h")
+    assert C.compiled_all([h])[0] is not h
+    assert sorted(p.name.split("_")[3] for p in cache.glob("*.so")) == ["f", "h"]

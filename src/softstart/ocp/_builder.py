@@ -1,10 +1,11 @@
 """The background builder of ``compiled.py``: ``python -I _builder.py CACHE``.
 
 Compiles every job in ``CACHE/queue`` (a JSON file: the C code, the library to write, gcc's flags) into its
-library, atomically, in the scheduler's idle class, until the queue is empty; then removes ``CACHE/builder.lock``,
-which ``compiled._start_builder`` created for it. A job that does not compile leaves ``<library>.failed``, so
-that it is not queued again. Standard library only: it runs apart from softstart and its imports
-(``compiled.py`` compiles a library now through the same ``compile_library``).
+library, atomically, in the scheduler's idle class, until the queue is empty; then keeps the cache within its
+size (``prune``) and removes ``CACHE/builder.lock``, which ``compiled._start_builder`` created for it. A job
+that does not compile leaves ``<library>.failed``, so that it is not queued again. Standard library only: it
+runs apart from softstart and its imports (``compiled.py`` compiles a library now through the same
+``compile_library`` and prunes through the same ``prune``).
 """
 
 import json
@@ -14,6 +15,43 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+CAP_MB = 256.0  #: the compile cache's libraries take at most this many MB (1e6 bytes), unless SOFTSTART_CACHE_MB says
+
+
+def cap_bytes() -> int:
+    """The cache's size limit in bytes: ``$SOFTSTART_CACHE_MB`` (a number of MB, 1e6 bytes; ``inf``: no limit),
+    else ``CAP_MB``; a value that is not a positive number gives ``CAP_MB``, as a bad ``SOFTSTART_WORKERS`` gives
+    one worker."""
+    try:
+        mb = float(os.environ.get("SOFTSTART_CACHE_MB", "") or CAP_MB)
+    except ValueError:
+        mb = CAP_MB
+    if not mb > 0:  # also NaN
+        mb = CAP_MB
+    return int(min(mb * 1e6, 2.0 ** 62))
+
+
+def prune(cache: Path, cap: int) -> list:
+    """Remove the least recently used libraries of ``cache`` (oldest modification time first: ``compiled.py``
+    touches a library each time it loads one) until they take at most ``cap`` bytes; the names removed. A process
+    that loaded a removed library keeps it; the next one compiles it again."""
+    libs = []
+    for lib in cache.glob("*.so"):
+        try:
+            st = lib.stat()
+        except FileNotFoundError:
+            continue
+        libs.append((st.st_mtime, lib.name, st.st_size))
+    total = sum(size for _, _, size in libs)
+    removed = []
+    for _, name, size in sorted(libs):
+        if total <= cap:
+            break
+        (cache / name).unlink(missing_ok=True)
+        total -= size
+        removed.append(name)
+    return removed
 
 
 def _stop(signum, frame):
@@ -57,6 +95,7 @@ def main(cache: Path) -> None:
         while True:
             jobs = sorted(queue.glob("*.json"))
             if not jobs:
+                prune(cache, cap_bytes())
                 return
             for path in jobs:
                 os.utime(lock)  # alive: not stale

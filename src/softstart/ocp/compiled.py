@@ -16,11 +16,13 @@ Two ways to get there (``compiled_all``):
   compiles the missing functions for the next process: for single starts and tables, which solve once.
 
 Without a C compiler, without a writable cache, or with ``SOFTSTART_JIT=0``, the functions run in the virtual
-machine.
+machine. The cache keeps within ``$SOFTSTART_CACHE_MB`` (default 256 MB): after a build, the libraries loaded
+least recently go first (``_builder.prune``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -32,7 +34,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from ._builder import compile_library
+from ._builder import cap_bytes, compile_library, prune
 
 FLAGS = ("-ffp-contract=off", "-fPIC", "-shared")
 #: gcc's optimisation level: -O1 by default; -O0 for large functions used in few solves (the fit's intervals
@@ -73,11 +75,14 @@ def compiled_all(fs: list, level: str = "-O1", now: bool = True) -> list:
     if not enabled():
         return list(fs)
     flags = (level,) + FLAGS
-    out, queued = [], []
+    out, queued, built = [], [], False
     for f in fs:
         lib = _library(f, flags)
         try:
-            if not lib.exists():
+            if lib.exists():
+                with contextlib.suppress(OSError):  # a cache that is read-only here still serves
+                    os.utime(lib)  # used now: the last to go when the cache is pruned
+            else:
                 if not now:
                     queued.append((_code(f), lib))
                     out.append(f)
@@ -85,9 +90,13 @@ def compiled_all(fs: list, level: str = "-O1", now: bool = True) -> list:
                 lib.parent.mkdir(parents=True, exist_ok=True)
                 if compile_library(_code(f).decode(), flags, lib) != 0:
                     raise subprocess.SubprocessError(f"gcc failed on {f.name()}")
+                built = True
             out.append(ca.external(f.name(), str(lib)))
         except (OSError, subprocess.SubprocessError, RuntimeError):
             out.append(f)  # no writable cache, no working compiler, a library that does not load: the VM
+    if built:
+        with contextlib.suppress(OSError):
+            prune(cache_dir(), cap_bytes())  # what this call loaded is the newest: it goes last
     if queued:
         _queue(queued, flags)
     return out
