@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from softstart import Problem, interrupts
+from softstart import Problem, interrupts, parallel
 from softstart.ocp import robust as ocp_robust
 from softstart.starts import robust_start
 from softstart.studies.fit import Calibration
@@ -178,3 +178,46 @@ def test_api_interrupt_inside_the_fit_is_keyboardinterrupt():
         cal.solve()
     assert isinstance(caught.value, interrupts.Interrupted) and caught.value.exit_code == 130
     assert time.monotonic() - t0 < 0.2 + GRACE_S
+
+
+def _long_c_call():
+    """About 0.5 to 1 s in C that releases Python's lock and never lets its signal handler run."""
+    return hashlib.pbkdf2_hmac("sha256", b"softstart", b"salt", 2_000_000)
+
+
+def test_interruptible_stops_the_wait_for_a_long_c_call():
+    """A C call (as CasADi's building of a solver) delays Python's signal handler to its end; run through
+    ``interrupts.interruptible`` its wait stops at once. Values and errors pass through as they are."""
+    assert interrupts.interruptible(lambda a, b=0: a + b, 1, b=2) == 3
+    with pytest.raises(ZeroDivisionError):
+        interrupts.interruptible(lambda: 1 / 0)
+    took = {}
+    with interrupts.job():
+        for how, call in (("direct", _long_c_call), ("interruptible", lambda: interrupts.interruptible(_long_c_call))):
+            timer = threading.Timer(0.1, os.kill, (os.getpid(), signal.SIGINT))
+            t0 = time.monotonic()
+            timer.start()
+            with pytest.raises(interrupts.Interrupted):
+                call()
+                time.sleep(5)  # the direct call: the handler runs here, once the call has returned
+            took[how] = time.monotonic() - t0
+            timer.join()
+    assert took["interruptible"] < 0.1 + 0.25 < took["direct"], took
+
+
+def test_a_signal_that_another_thread_receives_stops_the_wait_for_a_worker():
+    """The kernel gives a process's signal to any of its threads (a pool's, tqdm's monitor); the main thread,
+    waiting for a worker's result, still stops at once (it waits with a timeout, so its handler runs)."""
+    with interrupts.job(), parallel.Jobs(2) as jobs:
+        handle = jobs.submit(time.sleep, 3.0)
+        other = threading.Thread(target=time.sleep, args=(1.0,))
+        other.start()
+        timer = threading.Timer(0.2, signal.pthread_kill, (other.ident, signal.SIGINT))
+        t0 = time.monotonic()
+        timer.start()
+        with pytest.raises(interrupts.Interrupted):
+            handle.get()
+        took = time.monotonic() - t0
+        timer.join()
+        other.join()
+    assert took < 0.2 + 0.3, took

@@ -13,6 +13,19 @@ the signal came. Two things can hide it:
   block of an NLP and before a results folder's swap raises any interrupt the
   job received.
 
+And two things delay it. Python runs its handler in the main thread only,
+between bytecodes:
+
+- so it waits for a long C++ call to return (building an Ipopt solver over a
+  large graph, the fit's single-shooting Jacobian: 0.15 s alone, 2 s on a
+  loaded machine). ``interruptible`` runs such a call in a helper thread
+  while the main thread waits for it, where the handler runs at once. CasADi
+  releases Python's lock inside its calls and is built with thread-safe
+  symbolics;
+- and the kernel may give the signal to another thread (a worker pool's,
+  tqdm's monitor), which leaves a main thread blocked in a wait asleep. So
+  the main thread waits for workers with a timeout (``parallel``, the sweep).
+
 Importing softstart puts the handler on SIGINT if Python's own is there;
 ``job`` also puts it on SIGTERM. ``deferred`` holds an interrupt over a
 results folder's swap, so that it lands before or after the swap, never
@@ -71,6 +84,29 @@ def of(error: BaseException, t0: float) -> Interrupted | None:
     except Interrupted as stop:
         return stop
     return None
+
+
+def interruptible(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)``, run in a helper thread while this one waits, so that an interrupt stops the wait at
+    once (the helper, a daemon, finishes the call and its result is dropped). Outside the main thread ``fn`` runs
+    here."""
+    if threading.current_thread() is not threading.main_thread():
+        return fn(*args, **kwargs)
+    box: dict = {}
+
+    def call():
+        try:
+            box["value"] = fn(*args, **kwargs)
+        except BaseException as error:  # handed to the waiting thread as it is
+            box["error"] = error
+
+    helper = threading.Thread(target=call, name="softstart-interruptible", daemon=True)
+    helper.start()
+    while helper.is_alive():
+        helper.join(0.05)  # the signal handler runs here
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
 
 
 def check() -> None:

@@ -21,7 +21,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from . import model
+from . import interrupts, model
 from .parameters import Parameters
 
 COORDINATES = ("drum_m", "boom_m", "log_m")  # r*beta, u, x
@@ -40,6 +40,7 @@ def jacobian(p: Parameters, closed_loop: bool) -> np.ndarray:
     q = ca.SX.sym("q", 6)
     M = p.motor_drum_torque(q[3]) if closed_loop else p.steady["drive_torque_Nm"]
     A = ca.Function("A", [q], [ca.jacobian(model.ode(p, q, M), q)])
+    interrupts.check()  # CasADi's argument conversions swallow an interrupt that lands in them
     return np.array(A(steady_state_vector(p)))
 
 

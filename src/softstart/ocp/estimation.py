@@ -127,6 +127,7 @@ def block_function(drive: Drive, channels: tuple, K: int) -> ca.Function:
         k3 = f(0.5, x + h / 2 * k2)
         k4 = f(1.0, x + h * k3)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        interrupts.check()  # CasADi's argument conversions swallow an interrupt that lands in them
     return ca.Function("block", [x0, t, dt, a, U, P], [x, ca.horzcat(*Y)],
                        ["x0", "t", "dt", "a", "u", "P"], ["xf", "y"])
 
@@ -351,7 +352,7 @@ class LeastSquares:
         opts["hess_lag"] = ca.Function("fit_hess_l", [w, p, lam_f, lam_g], [H],
                                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
         t0 = time.perf_counter()
-        self.solver = ca.nlpsol("fit", "ipopt", {"x": w, "p": p, "f": f, "g": g}, opts)
+        self.solver = interrupts.interruptible(ca.nlpsol, "fit", "ipopt", {"x": w, "p": p, "f": f, "g": g}, opts)
         self.build_seconds = time.perf_counter() - t0
         self.n_nodes = [s.nb for s in series]
         self.n_meas = max(sum(float(s.mask.sum()) for s in series), 1.0)
@@ -366,7 +367,7 @@ class LeastSquares:
             predicted.append(ys)
             chained.append(ca.vec((ys - s.y) * s.mask * ca.repmat(W, 1, ys.shape[1])))
         r = ca.vertcat(*chained)
-        Jr = ca.jacobian(r, theta)
+        Jr = interrupts.interruptible(ca.jacobian, r, theta)
         self.shooting = ca.Function("shooting", [theta, W], [r, Jr])
         self.predict = ca.Function("predict", [theta], predicted)
         self.nodes = ca.Function("nodes", [theta], [ca.horzcat(*starts)])

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .. import interrupts
 from ..model import LOADS, rhs, rope_loads
 from ..parameters import Parameters
 from ..settings import MAX_START_S, StartSettings
@@ -214,7 +215,8 @@ class PhasedTranscription:
                                      compile_blocks=compiled)
         self.lbg, self.ubg = np.concatenate([np.asarray(a, float) for a in lbg]), \
             np.concatenate([np.asarray(a, float) for a in ubg])
-        self.solver = ca.nlpsol("softstart_phases", "ipopt", nlp, dict(IPOPT_OPTIONS, **PHASED_OPTIONS, **derivs))
+        self.solver = interrupts.interruptible(ca.nlpsol, "softstart_phases", "ipopt", nlp,
+                                               dict(IPOPT_OPTIONS, **PHASED_OPTIONS, **derivs))
 
     def _interval(self, ph, n_i):
         """(block function, lower and upper bounds of its outputs) of one interval of phase ``ph``."""

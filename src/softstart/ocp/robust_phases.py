@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .. import interrupts
 from ..drives import TorqueProfile
 from ..model import LOADS, rhs
 from ..modes import fastest_mode
@@ -336,8 +337,8 @@ class RobustPhasedTranscription:
         nlp, derivs = structured_nlp(self.nw, ca.MX.sym("p", 1), blocks, f_fun, "softstart_robust_phases")
         self.lbg = np.concatenate([np.asarray(a, float) for a in lbg])
         self.ubg = np.concatenate([np.asarray(a, float) for a in ubg])
-        self.solver = ca.nlpsol("softstart_robust_phases", "ipopt", nlp, dict(IPOPT_OPTIONS, **ROBUST_OPTIONS,
-                                                                               **derivs))
+        self.solver = interrupts.interruptible(ca.nlpsol, "softstart_robust_phases", "ipopt", nlp,
+                                               dict(IPOPT_OPTIONS, **ROBUST_OPTIONS, **derivs))
 
     def steps(self, riding: bool) -> int:
         """RK4 steps per profile interval: where the drum rides its characteristic, whose slope closes a fast

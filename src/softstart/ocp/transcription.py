@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .. import model
+from .. import interrupts, model
 from ..parameters import DERIVED, VECTOR, Parameters, SymbolicParameters
 from ..simulation import LOADS
 from .blocks import Block, structured_nlp
@@ -197,8 +197,9 @@ class Transcription:
         self.ng = nlp["g"].numel()
         self.lbg, self.ubg = self._g_bounds()
         cold = dict(IPOPT_OPTIONS, **(ROBUST_OPTIONS if s.scenarios > 1 else {}))
-        self.cold = ca.nlpsol("softstart_ocp", "ipopt", nlp, dict(cold, **derivs))
-        self.warm = ca.nlpsol("softstart_ocp_warm", "ipopt", nlp, dict(IPOPT_OPTIONS, **WARM_OPTIONS, **derivs))
+        self.cold = interrupts.interruptible(ca.nlpsol, "softstart_ocp", "ipopt", nlp, dict(cold, **derivs))
+        self.warm = interrupts.interruptible(ca.nlpsol, "softstart_ocp_warm", "ipopt", nlp,
+                                             dict(IPOPT_OPTIONS, **WARM_OPTIONS, **derivs))
 
     def sampler(self, refine: int = 1) -> ca.Function:
         """(nodes 7 x n_nodes, rates, P) -> states at every RK4 step (``refine`` times finer), SI."""

@@ -287,8 +287,12 @@ def run_sweep(sweep: Sweep, folder, workers: int = 2, dask: str | None = None, p
         elif tasks and workers > 1:
             ctx = multiprocessing.get_context("spawn")  # CasADi's threads do not survive a fork
             with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                for fut in cf.as_completed([pool.submit(run_chunk, t) for t in tasks]):
-                    record(fut.result())
+                pending = {pool.submit(run_chunk, t) for t in tasks}
+                while pending:  # waits with a timeout: the signal handler runs between them, also when the kernel
+                    # gave the signal to the pool's thread
+                    finished, pending = cf.wait(pending, timeout=0.05, return_when=cf.FIRST_COMPLETED)
+                    for fut in finished:
+                        record(fut.result())
         else:
             for t in tasks:
                 record(run_chunk(t))
