@@ -180,9 +180,9 @@ def test_api_interrupt_inside_the_fit_is_keyboardinterrupt():
     assert time.monotonic() - t0 < 0.2 + GRACE_S
 
 
-def _long_c_call():
-    """About 0.5 to 1 s in C that releases Python's lock and never lets its signal handler run."""
-    return hashlib.pbkdf2_hmac("sha256", b"softstart", b"salt", 2_000_000)
+def _c_call(rounds: int):
+    """C that releases Python's lock and never lets its signal handler run, ``rounds`` rounds long."""
+    return hashlib.pbkdf2_hmac("sha256", b"softstart", b"salt", rounds)
 
 
 def test_interruptible_stops_the_wait_for_a_long_c_call():
@@ -191,9 +191,13 @@ def test_interruptible_stops_the_wait_for_a_long_c_call():
     assert interrupts.interruptible(lambda a, b=0: a + b, 1, b=2) == 3
     with pytest.raises(ZeroDivisionError):
         interrupts.interruptible(lambda: 1 / 0)
+    t0 = time.perf_counter()
+    _c_call(100_000)
+    rounds = int(100_000 * 0.8 / (time.perf_counter() - t0))  # about 0.8 s on this machine
     took = {}
     with interrupts.job():
-        for how, call in (("direct", _long_c_call), ("interruptible", lambda: interrupts.interruptible(_long_c_call))):
+        for how, call in (("direct", lambda: _c_call(rounds)),
+                          ("interruptible", lambda: interrupts.interruptible(_c_call, rounds))):
             timer = threading.Timer(0.1, os.kill, (os.getpid(), signal.SIGINT))
             t0 = time.monotonic()
             timer.start()
