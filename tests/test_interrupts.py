@@ -225,3 +225,16 @@ def test_a_signal_that_another_thread_receives_stops_the_wait_for_a_worker():
         timer.join()
         other.join()
     assert took < 0.2 + 0.3, took
+
+
+def test_a_swallowed_interrupt_surfaces_at_the_next_figure():
+    """An interrupt that a library swallowed (here: one the handler only recorded) is raised at the next
+    checkpoint: drawing a figure is one (the fit's residuals and outputs, the modes' Jacobian, every solve,
+    simulation and NLP block are others)."""
+    from softstart import plots
+    with interrupts.job():
+        with interrupts.holding():
+            os.kill(os.getpid(), signal.SIGINT)  # recorded, not raised
+            time.sleep(0.05)
+        with pytest.raises(interrupts.Interrupted):
+            plots.figure()

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import parallel
+from . import interrupts, parallel
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -47,12 +47,14 @@ def figure(**kwargs) -> "Figure":
     """``matplotlib.figure.Figure(**kwargs)``: matplotlib is imported on the first figure, not with softstart
     (a third of a second that a job spends where it would wait, ``preload``)."""
     from matplotlib.figure import Figure
+    interrupts.check()  # an interrupt in matplotlib's import can be swallowed there; and a figure is a checkpoint
     return Figure(**kwargs)
 
 
 def preload() -> None:
     """Import matplotlib's figures now: for a job to call while its worker processes compute."""
     import matplotlib.figure  # noqa: F401
+    interrupts.check()
 
 
 def new_figure(figsize, layout: str | None = None):

@@ -401,8 +401,12 @@ class LeastSquares:
         """(weighted residuals, their Jacobian in the scaled parameters), by single shooting from the initial
         state; padding and missing samples give 0."""
         r, J = self.shooting(theta, sigma_inv)
-        return np.asarray(r).ravel(), np.asarray(J)
+        r, J = np.asarray(r).ravel(), np.asarray(J)
+        interrupts.check()  # a CasADi call or its conversion to numpy can swallow an interrupt
+        return r, J
 
     def outputs(self, theta) -> list:
         """Per record, the model's channels [n_ch x samples] at the grid's samples, by single shooting."""
-        return [np.asarray(y) for y in self.predict.call([ca.DM(theta)])]
+        out = [np.asarray(y) for y in self.predict.call([ca.DM(theta)])]
+        interrupts.check()  # a CasADi call or its conversion to numpy can swallow an interrupt
+        return out
