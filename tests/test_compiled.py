@@ -118,8 +118,8 @@ def test_the_virtual_machine_without_a_cache_or_with_jit_off(tmp_path, monkeypat
 
 
 def test_the_cache_keeps_within_its_size_least_recently_used_first(tmp_path, monkeypatch):
-    """``prune`` removes the libraries loaded longest ago until the rest fit; ``SOFTSTART_CACHE_MB`` sets the
-    size, and a value that is not a positive number gives the default."""
+    """``prune`` removes the libraries loaded longest ago and the oldest queued jobs until the rest fit;
+    ``SOFTSTART_CACHE_MB`` sets the size, and a value that is not a positive number gives the default."""
     cache = tmp_path / "cache"
     cache.mkdir()
     for age, name in enumerate(["newest", "middle", "oldest"]):
@@ -128,10 +128,16 @@ def test_the_cache_keeps_within_its_size_least_recently_used_first(tmp_path, mon
         t = time.time() - 100 * age
         os.utime(lib, (t, t))
     (cache / "keep.failed").write_text("gcc exited with 1\n")
-    assert B.prune(cache, 3000) == []
-    assert B.prune(cache, 2500) == ["oldest.so"]
+    (cache / "queue").mkdir()
+    job = cache / "queue" / "queued.json"
+    job.write_bytes(b"{}" * 250)  # 500 bytes, queued between the oldest and the middle library
+    t = time.time() - 150
+    os.utime(job, (t, t))
+    assert B.prune(cache, 3500) == []
+    assert B.prune(cache, 3000) == ["oldest.so"]
+    assert B.prune(cache, 2400) == ["queue/queued.json"]
     assert B.prune(cache, 0) == ["middle.so", "newest.so"]
-    assert [p.name for p in cache.iterdir()] == ["keep.failed"]
+    assert sorted(p.name for p in cache.iterdir()) == ["keep.failed", "queue"]
     monkeypatch.setenv("SOFTSTART_CACHE_MB", "0.5")
     assert B.cap_bytes() == 500_000
     monkeypatch.setenv("SOFTSTART_CACHE_MB", "inf")
@@ -160,3 +166,14 @@ def test_a_library_loaded_is_touched_and_a_build_prunes_the_cache(tmp_path, monk
     h = _tiny("softstart_test_lru_h")
     assert C.compiled_all([h])[0] is not h
     assert sorted(p.name.split("_")[3] for p in cache.glob("*.so")) == ["f", "h"]
+
+
+def test_the_builder_takes_the_newest_job_first(tmp_path):
+    queue = tmp_path / "queue"
+    queue.mkdir()
+    for age, name in enumerate(["c", "a", "b"]):
+        job = queue / f"{name}.json"
+        job.write_text("{}")
+        t = time.time() - 100 * age
+        os.utime(job, (t, t))
+    assert [p.name for p in B.newest_first(queue)] == ["c.json", "a.json", "b.json"]

@@ -16,7 +16,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-CAP_MB = 256.0  #: the compile cache's libraries take at most this many MB (1e6 bytes), unless SOFTSTART_CACHE_MB says
+CAP_MB = 256.0  #: the compile cache (libraries and queue) takes at most this many MB (1e6 bytes), or SOFTSTART_CACHE_MB
 
 
 def cap_bytes() -> int:
@@ -32,26 +32,39 @@ def cap_bytes() -> int:
     return int(min(mb * 1e6, 2.0 ** 62))
 
 
-def prune(cache: Path, cap: int) -> list:
-    """Remove the least recently used libraries of ``cache`` (oldest modification time first: ``compiled.py``
-    touches a library each time it loads one) until they take at most ``cap`` bytes; the names removed. A process
-    that loaded a removed library keeps it; the next one compiles it again."""
-    libs = []
-    for lib in cache.glob("*.so"):
+def _entries(paths) -> list:
+    """(modification time, path, size) of each of ``paths`` that still exists."""
+    out = []
+    for path in paths:
         try:
-            st = lib.stat()
+            st = path.stat()
         except FileNotFoundError:
             continue
-        libs.append((st.st_mtime, lib.name, st.st_size))
-    total = sum(size for _, _, size in libs)
+        out.append((st.st_mtime, str(path), st.st_size))
+    return out
+
+
+def prune(cache: Path, cap: int) -> list:
+    """Remove the least recently used libraries of ``cache`` and the oldest jobs of its queue (oldest
+    modification time first: ``compiled.py`` touches a library each time it loads one, a job is as old as its
+    queuing) until together they take at most ``cap`` bytes; the paths removed, relative to ``cache``. A process
+    that loaded a removed library keeps it; the next one compiles it again."""
+    entries = _entries(list(cache.glob("*.so")) + list((cache / "queue").glob("*.json")))
+    total = sum(size for _, _, size in entries)
     removed = []
-    for _, name, size in sorted(libs):
+    for _, path, size in sorted(entries):
         if total <= cap:
             break
-        (cache / name).unlink(missing_ok=True)
+        Path(path).unlink(missing_ok=True)
         total -= size
-        removed.append(name)
+        removed.append(str(Path(path).relative_to(cache)))
     return removed
+
+
+def newest_first(queue: Path) -> list:
+    """The queue's jobs, the latest queued first: the structures the last processes solved are the likeliest
+    to be solved again (a builder that was stopped leaves older jobs behind)."""
+    return [Path(path) for _, path, _ in sorted(_entries(queue.glob("*.json")), key=lambda e: (-e[0], e[1]))]
 
 
 def _stop(signum, frame):
@@ -93,17 +106,17 @@ def main(cache: Path) -> None:
     lock, queue = cache / "builder.lock", cache / "queue"
     try:
         while True:
-            jobs = sorted(queue.glob("*.json"))
+            jobs = newest_first(queue)
             if not jobs:
                 prune(cache, cap_bytes())
                 return
-            for path in jobs:
-                os.utime(lock)  # alive: not stale
-                try:
-                    build(json.loads(path.read_text(encoding="utf-8")))
-                except (OSError, ValueError, KeyError):
-                    pass
-                path.unlink(missing_ok=True)
+            path = jobs[0]  # one at a time: a job queued meanwhile goes next
+            os.utime(lock)  # alive: not stale
+            try:
+                build(json.loads(path.read_text(encoding="utf-8")))
+            except (OSError, ValueError, KeyError):
+                pass  # a job pruned meanwhile, or a broken one
+            path.unlink(missing_ok=True)
     finally:
         lock.unlink(missing_ok=True)
 

@@ -16,8 +16,9 @@ Two ways to get there (``compiled_all``):
   compiles the missing functions for the next process: for single starts and tables, which solve once.
 
 Without a C compiler, without a writable cache, or with ``SOFTSTART_JIT=0``, the functions run in the virtual
-machine. The cache keeps within ``$SOFTSTART_CACHE_MB`` (default 256 MB): after a build, the libraries loaded
-least recently go first (``_builder.prune``).
+machine. The cache keeps within ``$SOFTSTART_CACHE_MB`` (default 256 MB, its queue included): after a build
+or a queuing, the libraries loaded least recently and the oldest jobs go first (``_builder.prune``); the
+builder takes the newest job first.
 """
 
 from __future__ import annotations
@@ -121,6 +122,7 @@ def _queue(jobs: list, flags: tuple) -> None:
                             encoding="utf-8")
             os.replace(part, job)
         if waiting:
+            prune(cache_dir(), cap_bytes())  # a builder that was stopped leaves its queue: it counts too
             _start_builder(cache_dir())
     except OSError:
         pass  # a cache that cannot be written: the virtual machine, as without a compiler
