@@ -77,11 +77,25 @@ def compile_library(code: str, flags, lib: Path) -> int:
     with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
         c_file, part = Path(tmp) / "code.c", Path(tmp) / "lib.so"
         c_file.write_text(code, encoding="utf-8")
-        done = subprocess.run(["gcc", *flags, str(c_file), "-o", str(part)], stdin=subprocess.DEVNULL,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        if done.returncode == 0:
+        gcc = subprocess.Popen(["gcc", *flags, str(c_file), "-o", str(part)], stdin=subprocess.DEVNULL,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, process_group=0)
+        try:
+            while True:  # polled: a signal handler runs between the waits, whichever thread took the signal
+                try:
+                    code = gcc.wait(0.05)
+                    break
+                except subprocess.TimeoutExpired:
+                    pass
+        except BaseException:  # an interrupt, or the builder's SIGTERM: gcc and its cc1 stop too
+            try:
+                os.killpg(gcc.pid, signal.SIGKILL)
+            except OSError:
+                pass
+            gcc.wait()
+            raise
+        if code == 0:
             os.replace(part, lib)
-        return done.returncode
+        return code
 
 
 def build(job: dict) -> None:
