@@ -41,6 +41,9 @@ import time
 
 SIGINT, SIGTERM = signal.SIGINT, signal.SIGTERM
 SIGNALS = (SIGINT, SIGTERM)
+#: how long a wait of the main thread may block before its signal handler gets to run [s]: the waits for
+#: workers and helper threads take this timeout (the kernel may hand a signal to any thread)
+POLL_S = 0.05
 _last: list = [None]   # (time.monotonic(), signal number) of the latest signal
 _job: list = [None]    # time.monotonic() when the command line's job began (None outside one)
 _held: list = [False]  # inside ``deferred``: record the signal, raise it at the block's end
@@ -103,7 +106,7 @@ def interruptible(fn, *args, **kwargs):
     helper = threading.Thread(target=call, name="softstart-interruptible", daemon=True)
     helper.start()
     while helper.is_alive():
-        helper.join(0.05)  # the signal handler runs here
+        helper.join(POLL_S)  # the signal handler runs here
     if "error" in box:
         raise box["error"]
     return box["value"]

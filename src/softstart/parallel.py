@@ -78,8 +78,8 @@ class _There:
         self.handle = handle
 
     def get(self):
-        while not self.handle.ready():  # a wait with a timeout: the signal handler runs between waits, also when
-            self.handle.wait(0.05)      # the kernel gave the signal to one of the pool's threads
+        while not self.handle.ready():  # the signal handler runs between waits, whichever thread took the signal
+            self.handle.wait(interrupts.POLL_S)
         ok, value = self.handle.get()
         if not ok:
             raise value

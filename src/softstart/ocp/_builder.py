@@ -40,7 +40,7 @@ def _entries(paths) -> list:
             st = path.stat()
         except FileNotFoundError:
             continue
-        out.append((st.st_mtime, str(path), st.st_size))
+        out.append((st.st_mtime, path, st.st_size))
     return out
 
 
@@ -55,16 +55,16 @@ def prune(cache: Path, cap: int) -> list:
     for _, path, size in sorted(entries):
         if total <= cap:
             break
-        Path(path).unlink(missing_ok=True)
+        path.unlink(missing_ok=True)
         total -= size
-        removed.append(str(Path(path).relative_to(cache)))
+        removed.append(str(path.relative_to(cache)))
     return removed
 
 
 def newest_first(queue: Path) -> list:
     """The queue's jobs, the latest queued first: the structures the last processes solved are the likeliest
     to be solved again (a builder that was stopped leaves older jobs behind)."""
-    return [Path(path) for _, path, _ in sorted(_entries(queue.glob("*.json")), key=lambda e: (-e[0], e[1]))]
+    return [path for _, path, _ in sorted(_entries(queue.glob("*.json")), key=lambda e: (-e[0], e[1]))]
 
 
 def _stop(signum, frame):
@@ -82,7 +82,7 @@ def compile_library(code: str, flags, lib: Path) -> int:
         try:
             while True:  # polled: a signal handler runs between the waits, whichever thread took the signal
                 try:
-                    code = gcc.wait(0.05)
+                    code = gcc.wait(0.05)  # interrupts.POLL_S (this file imports nothing of softstart)
                     break
                 except subprocess.TimeoutExpired:
                     pass

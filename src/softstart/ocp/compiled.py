@@ -3,9 +3,9 @@
 The blocks of a transcription (one shooting interval, its Jacobian and its Lagrangian Hessian) are evaluated
 thousands of times per solve; compiled, they run two to three times faster than CasADi's virtual machine. The
 function is hashed, its C code generated and compiled with ``gcc -O1 -ffp-contract=off`` (or ``-O0``) into
-``$SOFTSTART_CACHE`` (default ``~/.cache/softstart``) and loaded with ``casadi.external``. No fused multiply-add and no reordering,
-so a compiled block computes the virtual machine's numbers bit for bit (``tests/test_compiled.py``): which of
-the two runs changes no result, only the time.
+``$SOFTSTART_CACHE`` (default ``~/.cache/softstart``) and loaded with ``casadi.external``. No fused multiply-add
+and no reordering, so a compiled block computes the virtual machine's numbers bit for bit
+(``tests/test_compiled.py``): which of the two runs changes no result, only the time.
 
 Two ways to get there (``compiled_all``):
 
@@ -38,9 +38,6 @@ import casadi as ca
 from ._builder import cap_bytes, compile_library, prune
 
 FLAGS = ("-ffp-contract=off", "-fPIC", "-shared")
-#: gcc's optimisation level: -O1 by default; -O0 for large functions used in few solves (the fit's intervals
-#: compile several times faster at -O0 and run somewhat slower); no fused multiply-add either way, so the
-#: level changes no result
 BUILDER = Path(__file__).with_name("_builder.py")
 LOCK = "builder.lock"  # in the cache: a background builder runs (its pid inside); removed when it ends
 STALE_S = 600.0  # a lock its builder has not touched for this long is left over from a builder that died
@@ -72,7 +69,9 @@ def _code(f: ca.Function) -> bytes:
 def compiled_all(fs: list, level: str = "-O1", now: bool = True) -> list:
     """Each of ``fs`` compiled and loaded from the cache, or itself where that cannot be done. A function the
     cache lacks is built here if ``now``; otherwise it stays in the virtual machine and is queued for the
-    background builder."""
+    background builder. ``level``: gcc's optimisation, -O1, or -O0 for large functions used in few solves (the
+    fit's intervals compile several times faster at -O0 and run somewhat slower); no fused multiply-add either
+    way, so the level changes no result."""
     if not enabled():
         return list(fs)
     flags = (level,) + FLAGS

@@ -216,7 +216,7 @@ def run(problem) -> RunResult:
         if not reuse:  # started first: they need nothing of the optimum
             searching = searches(problem, jobs)
         opt = optimise(problem)
-        light = replace(opt, trajectory=None)  # for the workers: a trajectory holds CasADi functions, which do not pickle
+        light = replace(opt, trajectory=None)  # for the workers: a trajectory's CasADi functions do not pickle
         exporting = {k: jobs.submit(_table_task, problem, light, k) for k in TABLE_POINTS}
         amplifier = jobs.submit(amplifier_settings, problem, opt.T)
         table = side(f"the {problem.start.breakpoints}-point breakpoint table", lambda: breakpoint_table(problem, opt))

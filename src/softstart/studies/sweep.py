@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import interrupts
 from .._version import __version__
 from ..console import quiet_numerics
 from ..drives import check_options, make_law
@@ -288,9 +289,8 @@ def run_sweep(sweep: Sweep, folder, workers: int = 2, dask: str | None = None, p
             ctx = multiprocessing.get_context("spawn")  # CasADi's threads do not survive a fork
             with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
                 pending = {pool.submit(run_chunk, t) for t in tasks}
-                while pending:  # waits with a timeout: the signal handler runs between them, also when the kernel
-                    # gave the signal to the pool's thread
-                    finished, pending = cf.wait(pending, timeout=0.05, return_when=cf.FIRST_COMPLETED)
+                while pending:  # the signal handler runs between waits, whichever thread took the signal
+                    finished, pending = cf.wait(pending, timeout=interrupts.POLL_S, return_when=cf.FIRST_COMPLETED)
                     for fut in finished:
                         record(fut.result())
         else:
