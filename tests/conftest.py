@@ -1,6 +1,6 @@
 import os
 import shutil
-import signal
+import time
 from pathlib import Path
 
 import pytest
@@ -14,6 +14,23 @@ PAPER = ROOT / "problems" / "paper.yaml"
 # a test asks for worker processes (tests/test_parallel.py, the interrupts' jobs). The committed results were made
 # with workers, so every regeneration test also checks that one process gives the same bytes.
 os.environ.setdefault("SOFTSTART_WORKERS", "1")
+
+
+@pytest.fixture(autouse=True)
+def no_process_left_behind():
+    """After every test, no process that it started is left running (its commands' worker processes, gcc):
+    the test process's children, waited for up to 5 s, since a stopped pool's workers take a moment to exit."""
+    import psutil
+    me = psutil.Process()
+    before = {c.pid for c in me.children(recursive=True)}
+    yield
+    end = time.monotonic() + 5.0
+    while True:
+        left = [c for c in me.children(recursive=True) if c.pid not in before and c.status() != psutil.STATUS_ZOMBIE]
+        if not left or time.monotonic() > end:
+            break
+        time.sleep(0.05)
+    assert not left, "processes left behind: " + ", ".join(f"{c.pid} {' '.join(c.cmdline()[:4])}" for c in left)
 
 
 @pytest.fixture(scope="session")
@@ -32,21 +49,6 @@ def paper_copy(tmp_path):
     dst = tmp_path / "paper.yaml"
     shutil.copy(PAPER, dst)
     return dst
-
-
-def pytest_sessionfinish(session, exitstatus):
-    """The suite leaves no process behind: the background builder of compiled blocks that its solves started
-    (``softstart.ocp.compiled``) is stopped; its queue stays in the cache for the next process."""
-    if hasattr(session.config, "workerinput"):
-        return  # an xdist worker: the controller stops it, once
-    from softstart.ocp.compiled import builder_running
-    pid = builder_running()
-    if pid is not None and pid > 0:
-        try:
-            if "_builder.py" in Path(f"/proc/{pid}/cmdline").read_text(errors="replace"):
-                os.killpg(pid, signal.SIGTERM)
-        except OSError:
-            pass  # it ended meanwhile
 
 
 # Fuzzing draws the same examples on every run, so a run's outcome never depends on luck;

@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -169,3 +170,51 @@ def test_a_reader_that_leaves_is_not_an_error(tmp_path):
     assert p.wait() == 0, err
     assert "error" not in err and "Traceback" not in err, err
     assert (out / "summary.json").is_file() and (out / "report.html").is_file()
+
+
+def _session_processes(sid: int) -> list:
+    """The processes of session ``sid`` (from /proc), but zombies."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()
+        if int(fields[3]) == sid and fields[0] != "Z":  # state, ppid, pgrp, session
+            out.append(int(d.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads sessions from /proc")
+def test_no_process_outlives_its_command(tmp_path):
+    """An optimal start with an empty compile cache (its misses queued, no builder started), then ``softstart
+    compile`` (gcc in the foreground, on a queue of one small function): when each returns, nothing of its
+    session runs."""
+    import casadi as ca
+
+    from softstart.ocp import compiled
+    env = dict(os.environ, SOFTSTART_CACHE=str(tmp_path / "cache"))
+    for args in (["simulate", "problems/paper.yaml", "--law", "optimal", "--out", str(tmp_path / "s")],
+                 ["compile"]):
+        if args == ["compile"]:  # the queue the start left, but one small job: gcc's seconds are not the point
+            for job in compiled.queued(tmp_path / "cache"):
+                job.unlink()
+            x = ca.SX.sym("x")
+            os.environ["SOFTSTART_CACHE"], old = str(tmp_path / "cache"), os.environ.get("SOFTSTART_CACHE")
+            try:
+                compiled.compiled_all([ca.Function("softstart_test_session", [x], [x * x])], now=False)
+            finally:
+                os.environ.pop("SOFTSTART_CACHE") if old is None else os.environ.update(SOFTSTART_CACHE=old)
+            assert len(compiled.queued(tmp_path / "cache")) == 1
+        proc = subprocess.Popen([sys.executable, "-m", "softstart.cli", *args], cwd=ROOT, env=env,
+                                start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        out, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+        assert _session_processes(proc.pid) == [], (args, _session_processes(proc.pid))
+        if args == ["compile"]:
+            assert "compiled 1 block(s)" in out.decode() and not compiled.queued(tmp_path / "cache")
+        else:
+            assert compiled.queued(tmp_path / "cache")  # the start ran in the VM and queued its blocks

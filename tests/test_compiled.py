@@ -1,5 +1,5 @@
 """Compiled blocks (``ocp/compiled.py``): the virtual machine's numbers bit for bit, built now or in the
-background for the next process, and the virtual machine wherever compiling cannot be done."""
+queued for ``softstart compile``, and the virtual machine wherever compiling cannot be done."""
 
 import os
 import shutil
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from cranes import problem_file
 
-from softstart.ocp import _builder as B
+from softstart.ocp import cache as B
 from softstart.ocp import compiled as C
 from softstart.ocp.transcription import clear_cache
 from softstart.problem import load
@@ -64,15 +64,17 @@ def test_a_compiled_table_computes_the_virtual_machines_bits(paper, monkeypatch)
 
 
 @needs_gcc
-def test_a_miss_runs_in_the_virtual_machine_and_builds_in_the_background(tmp_path, monkeypatch):
+def test_a_miss_runs_in_the_virtual_machine_and_is_queued_for_softstart_compile(tmp_path, monkeypatch):
+    """No process is started: the miss waits in the queue until ``softstart compile`` builds it."""
     cache = tmp_path / "cache"
     monkeypatch.setenv("SOFTSTART_CACHE", str(cache))
     f, g = _tiny("softstart_test_bg_a"), _tiny("softstart_test_bg_b")
     first = C.compiled_all([f, g], now=False)
-    assert first[0] is f and first[1] is g  # not waited for
-    assert C.wait_for_builder(cache, timeout=60)
+    assert first[0] is f and first[1] is g
+    assert len(C.queued(cache)) == 2 and not list(cache.glob("*.so"))
+    s = C.build_queue()
+    assert s["built"] == 2 and s["failed"] == 0 and not C.queued(cache)
     assert sorted(p.name.split("_")[3] for p in cache.glob("*.so")) == ["a", "b"]
-    assert not list((cache / "queue").glob("*.json")) and not (cache / C.LOCK).exists()
     again = C.compiled_all([f, g], now=False)  # the next process: from the cache
     assert again[0] is not f and again[1] is not g
     x = [1.5, 0.3]
@@ -80,21 +82,21 @@ def test_a_miss_runs_in_the_virtual_machine_and_builds_in_the_background(tmp_pat
 
 
 @needs_gcc
-def test_a_stale_lock_is_taken_over_and_a_failed_build_is_not_queued_again(tmp_path, monkeypatch):
+def test_a_failed_build_is_not_queued_again(tmp_path, monkeypatch):
     cache = tmp_path / "cache"
-    cache.mkdir()
     monkeypatch.setenv("SOFTSTART_CACHE", str(cache))
-    lock = cache / C.LOCK
-    lock.write_text("999999")  # a builder that died long ago
-    old = time.time() - 2 * C.STALE_S
-    os.utime(lock, (old, old))
     monkeypatch.setattr(C, "FLAGS", C.FLAGS + ("-fsoftstart-no-such-flag",))  # gcc refuses it
     f = _tiny("softstart_test_fails")
     assert C.compiled_all([f], now=False)[0] is f
-    assert C.wait_for_builder(cache, timeout=60)
+    assert C.build_queue()["failed"] == 1
     assert len(list(cache.glob("softstart_test_fails_*.failed"))) == 1 and not list(cache.glob("*.so"))
     assert C.compiled_all([f], now=False)[0] is f
-    assert not list((cache / "queue").glob("*.json")) and not lock.exists()  # not queued, no builder
+    assert not C.queued(cache)  # not queued again
+
+
+def test_a_large_function_compiles_at_O0():
+    assert C.level_for("x" * (C.LARGE_CODE_BYTES + 1), "-O1") == "-O0"
+    assert C.level_for("x" * 10, "-O1") == "-O1"
 
 
 @needs_gcc
@@ -104,7 +106,6 @@ def test_compiled_now_builds_a_library_in_the_cache(tmp_path, monkeypatch):
     g = C.compiled_all([f])[0]
     assert g is not f and len(list((tmp_path / "cache").glob("softstart_test_sq_*.so"))) == 1
     assert np.array_equal(np.array(g([1.5, 0.3])), np.array(f([1.5, 0.3])))
-    assert not (tmp_path / "cache" / C.LOCK).exists()  # built here: no builder
 
 
 def test_the_virtual_machine_without_a_cache_or_with_jit_off(tmp_path, monkeypatch):
@@ -168,7 +169,7 @@ def test_a_library_loaded_is_touched_and_a_build_prunes_the_cache(tmp_path, monk
     assert sorted(p.name.split("_")[3] for p in cache.glob("*.so")) == ["f", "h"]
 
 
-def test_the_builder_takes_the_newest_job_first(tmp_path):
+def test_the_queue_is_built_newest_first(tmp_path):
     queue = tmp_path / "queue"
     queue.mkdir()
     for age, name in enumerate(["c", "a", "b"]):

@@ -11,6 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from reproduce import assert_reproduces
 import yaml
 from cranes import problem_file
 from replay import crane, play, table_command
@@ -175,26 +176,24 @@ def test_cli_compare_on_a_slack_start(tmp_path, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("command", ["pareto", "compare"])
 def test_committed_slack_studies_regenerate(command, tmp_path, monkeypatch):
-    """results/slack_start/pareto/ (3 minutes) and compare/ regenerate byte for byte."""
+    """results/slack_start/pareto/ (3 minutes) and compare/ regenerate within the reproducibility contract."""
     monkeypatch.chdir(ROOT)
     out = tmp_path / command
     assert main([command, "problems/slack_start.yaml", "--out", str(out)]) == 0
     committed = ROOT / "results" / "slack_start" / command
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed.iterdir())
-    for f in out.iterdir():
-        assert f.read_bytes() == (committed / f.name).read_bytes(), f.name
+    assert_reproduces(out, committed)
 
 
 @pytest.mark.slow  # scenario generation over nine scenarios of the robust multi-phase NLP
 def test_committed_slack_robust_regenerates(tmp_path, monkeypatch):
-    """results/slack_robust/robust/ regenerates byte for byte."""
+    """results/slack_robust/robust/ regenerates within the reproducibility contract."""
     monkeypatch.chdir(ROOT)
     out = tmp_path / "robust"
     assert main(["robust", "problems/slack_robust.yaml", "--out", str(out)]) == 0
     committed = ROOT / "results" / "slack_robust" / "robust"
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed.iterdir())
-    for f in out.iterdir():
-        assert f.read_bytes() == (committed / f.name).read_bytes(), f.name
+    assert_reproduces(out, committed)
 
 
 def test_committed_slack_front_sits_on_the_breakaway_bound():

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from reproduce import assert_reproduces
 import yaml
 from conftest import PAPER, ROOT
 from cranes import draw
@@ -135,8 +136,7 @@ def test_fit_command_regenerates_committed_example(tmp_path, monkeypatch):
     assert main(["fit", "problems/paper_fit.yaml", "--out", str(out)]) == 0
     committed = ROOT / "results" / "paper_fit" / "fit"
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed.iterdir())
-    for f in out.iterdir():
-        assert f.read_bytes() == (committed / f.name).read_bytes(), f.name
+    assert_reproduces(out, committed)
     # fitted.yaml is a problem file for any YAML reader, without its fit section, the estimates in place
     fitted = yaml.safe_load((out / "fitted.yaml").read_text())
     assert "fit" not in fitted

@@ -153,14 +153,15 @@ SLOW_RUNS = ("paper_shortest", "paper_unilateral")
 @pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.stem in SLOW_RUNS else p
                                   for p in PROBLEMS], ids=[p.stem for p in PROBLEMS])
 def test_run_regenerates_committed_results(tmp_path_factory, path):
-    """Every committed file of ``results/NAME/`` comes back byte for byte (summary.json included)."""
+    """Every committed file of ``results/NAME/`` comes back within the reproducibility contract (byte for byte
+    on the machine that made them; on any other, within the tolerances of ``softstart.reproducibility``)."""
+    from reproduce import assert_reproduces
     from test_cli import ROOT
     out = run_problem(tmp_path_factory, path)
     committed_dir = ROOT / "results" / path.stem
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in committed_dir.iterdir()
                                                             if p.name not in KEEP and not p.name.startswith("."))
-    for f in sorted(out.iterdir()):
-        assert f.read_bytes() == (committed_dir / f.name).read_bytes(), f.name
+    assert_reproduces(out, committed_dir, skip=KEEP)
 
 
 @pytest.mark.slow  # a second whole run; the default suite's byte-for-byte regeneration is the stronger check

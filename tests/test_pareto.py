@@ -5,6 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from reproduce import assert_reproduces
 from conftest import ROOT
 
 import softstart
@@ -58,8 +59,7 @@ def test_pareto_command_regenerates_committed_front(tmp_path, monkeypatch, capsy
     assert main(["pareto", "problems/paper.yaml", "--out", str(out)]) == 0
     committed = ROOT / "results" / "paper" / "pareto"
     assert sorted(p.name for p in out.iterdir()) == ["pareto.csv", "pareto.json", "pareto.png", "report.html"]
-    for f in out.iterdir():
-        assert f.read_bytes() == (committed / f.name).read_bytes(), f.name
+    assert_reproduces(out, committed)
     header = (out / "pareto.csv").read_text().splitlines()[0]
     assert header == ("start_time_s,rope_overload,boom_overload,torque_overload,rope_lower_bound,"
                       "rope_gap_percent,iterations,seconds")

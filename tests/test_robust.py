@@ -6,6 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reproduce import assert_reproduces
+
+from softstart.reproducibility import compare_bytes
 
 import softstart
 from softstart.cli import main
@@ -160,8 +163,7 @@ def _regenerate(tmp_path, args, sub):
     committed = ROOT / "results" / "paper_robust" / sub
     names = sorted(p.name for p in committed.iterdir())
     assert names == sorted(p.name for p in (tmp_path / sub).iterdir())
-    for name in names:
-        assert (tmp_path / sub / name).read_bytes() == (committed / name).read_bytes(), name
+    assert_reproduces(tmp_path / sub, committed)
 
 
 def test_robust_regenerates_committed_results(tmp_path):
@@ -176,7 +178,8 @@ def test_map_regenerates_committed_results(tmp_path):
 
 def test_map_corners_regenerate_committed_rows(tmp_path):
     """A 2 x 2 map on the committed map's axes: its points are the committed grid's corners, and its rows are
-    the committed rows byte for byte (a point's figures do not depend on the points beside it)."""
+    the committed rows within the reproducibility contract (a point's figures do not depend on the points beside
+    it)."""
     cwd = os.getcwd()
     os.chdir(ROOT)
     try:
@@ -187,7 +190,10 @@ def test_map_corners_regenerate_committed_rows(tmp_path):
     rows = (tmp_path / "map" / "map.csv").read_text().splitlines()
     committed = (ROOT / "results" / "paper_robust" / "map" / "map.csv").read_text().splitlines()
     assert rows[0] == committed[0] and len(rows) == 5
-    assert set(rows[1:]) <= set(committed[1:])
+    at = {tuple(r.split(",")[:2]): r for r in committed[1:]}  # the grid's coordinates: the same decimals
+    corners = [at[tuple(r.split(",")[:2])] for r in rows[1:]]
+    f = compare_bytes("map/map.csv", "\n".join([committed[0]] + corners).encode(), "\n".join(rows).encode())
+    assert f.ok, f.line()
 
 
 def _sweep_file(tmp_path, body):

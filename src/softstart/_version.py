@@ -1,3 +1,3 @@
 """The package version, written into every results file (``softstart_version``)."""
 
-__version__ = "0.2.0"
+__version__ = "0.5.0"

@@ -1,5 +1,5 @@
 """Command line: ``softstart simulate|run|pareto|compare|modes|robust|map|fit PROBLEM.yaml``, ``softstart sweep
-SWEEP.yaml``, ``softstart report DIR``.
+SWEEP.yaml``, ``softstart report DIR``, ``softstart compile [PROBLEM.yaml]``.
 
 The CLI parses, delegates to the studies, maps failures to exit codes and
 handles signals. Exit codes: 0 done, 2 bad input (one line on stderr, nothing
@@ -188,6 +188,14 @@ def cmd_fit(problem, out: Path) -> None:
     print(f"timings: {result.timings()['build_s']:.3f} s build + {result.timings()['solve_s']:.3f} s Ipopt")
 
 
+def cmd_compile(problem_path: str | None) -> None:
+    from .studies.warm import warm_cache
+    s = warm_cache(problem_path)
+    print(f"compiled {s['built']} block(s) in {s['seconds']:.1f} s"
+          + (f" ({s['failed']} did not compile and stay in the virtual machine)" if s["failed"] else "")
+          + f"; the cache {s['cache']} holds {s['cache_MB']:.1f} MB")
+
+
 def cmd_report(folder: str) -> None:
     from .htmlreport import write
     print(f"report in {write(Path(folder))}")
@@ -222,7 +230,7 @@ SUBFOLDER = {"pareto": "pareto", "compare": "compare", "robust": "robust", "map"
 
 
 def _source(args) -> str:
-    return getattr(args, "problem", None) or getattr(args, "sweep", None) or args.folder
+    return getattr(args, "problem", None) or getattr(args, "sweep", None) or getattr(args, "folder", "softstart")
 
 
 def check_start_time(problem, T):
@@ -252,6 +260,9 @@ def main(argv=None) -> int:
             sp.add_argument("--y", required=True, help="KEY:LO:HI:N, e.g. log.f0:0.3:0.9:20")
             sp.add_argument("--laws", default=None,
                             help="comma-separated laws (default: optimal, and robust with scenarios)")
+    sp = sub.add_parser("compile", help="warm the compile cache: build the blocks that earlier commands (or a "
+                        "run of PROBLEM, its results discarded) ran in CasADi's virtual machine")
+    sp.add_argument("problem", nargs="?", default=None, help="problem file (YAML) to run first (optional)")
     sp = sub.add_parser("report", help="rebuild report.html of a results folder from its files")
     sp.add_argument("folder", help="a results folder that softstart wrote")
     sp = sub.add_parser("sweep", help="a grid or list of overrides of a base problem, simulated or optimised")
@@ -281,6 +292,9 @@ def _dispatch(args, began: float) -> int:
     try:
         if args.command == "report":
             cmd_report(args.folder)
+            return 0
+        if args.command == "compile":
+            cmd_compile(args.problem)
             return 0
         if args.command == "sweep":
             if args.workers < 1:

@@ -369,8 +369,8 @@ class Comparison(Results):
                 tr = law.trajectory
                 if tr is None:
                     continue
-                ax.plot(tr.t, tr[name] * scale, lw=0.9, color=f"C{i % 10}",
-                        label=f"{law.name}: overload {tr.overload(name):.3f}")
+                t, y = tr.series(name)
+                ax.plot(t, y * scale, lw=0.9, color=f"C{i % 10}", label=f"{law.name}: overload {tr.overload(name):.3f}")
             mark_limits(ax, name, p.steady[name], scale, phi, self.problem.start.caps, ylim.get(name))
             ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title}: start-up laws at T = {self.T:.3g} s",
                    xlim=(0, t_max))

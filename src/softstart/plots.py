@@ -107,7 +107,8 @@ def paper_figures(tr, caption: str = "abrupt start") -> dict:
     names = {}
     for name, (num, title, ylabel, scale) in TIME_HISTORIES.items():
         fig, ax = new_figure((7, 3.6), "tight")
-        ax.plot(tr.t, tr[name] * scale, lw=0.9, label=caption)
+        t, y = tr.series(name)
+        ax.plot(t, y * scale, lw=0.9, label=caption)
         ss = tr.steady[name]
         _mark_steady(ax, ss, scale)
         tp, vp = tr.peak(name)
@@ -184,10 +185,9 @@ def overlay_figures(trajectories: dict, T: float, lower_bound: dict, gap: dict,
         num, title, ylabel, scale = TIME_HISTORIES[name]
         fig, ax = new_figure((9.0, 3.8), "tight")
         for i, (label, tr) in enumerate(trajectories.items()):
-            keep = tr.t <= t_max
+            t, y = tr.series(name, t_max)
             ol = tr.overload(name)
-            ax.plot(tr.t[keep], tr[name][keep] * scale, lw=1.0 if i else 0.8, color=f"C{i}",
-                    label=f"{label}: overload {ol:.3f}")
+            ax.plot(t, y * scale, lw=1.0 if i else 0.8, color=f"C{i}", label=f"{label}: overload {ol:.3f}")
         ss = first.steady[name]
         if name in lower_bound:
             ax.axhline(lower_bound[name] * ss * scale, color="k", ls=":", lw=1.2,
@@ -201,6 +201,11 @@ def overlay_figures(trajectories: dict, T: float, lower_bound: dict, gap: dict,
     return names
 
 
+def _scaled(series, factor):
+    t, y = series
+    return t, y * factor
+
+
 def playback_figure(played, optimal, phi: dict, label: str) -> dict:
     """{"export_playback.png": Figure}: a controller table as played back beside the optimal start. Top: the
     table's command (its points marked) and the torque the drum received [kN*m]; bottom: rope tension over its
@@ -212,15 +217,15 @@ def playback_figure(played, optimal, phi: dict, label: str) -> dict:
     command = law.command(tr.p, t)
     top.plot(t, command * 1e-3, color="C1", lw=1.0, label=f"{label}: command")
     top.plot(law.times, law.torques * 1e-3, "o", color="C1", ms=3, label=f"{label}: its points")
-    top.plot(t, tr["drive_torque_Nm"] * 1e-3, color="C0", lw=0.9, label=f"{label}: torque at the drum")
-    top.plot(o.t, o["drive_torque_Nm"] * 1e-3, color="0.4", lw=0.8, ls="--", label="optimal start: torque")
+    top.plot(*_scaled(tr.series("drive_torque_Nm"), 1e-3), color="C0", lw=0.9, label=f"{label}: torque at the drum")
+    top.plot(*_scaled(o.series("drive_torque_Nm"), 1e-3), color="0.4", lw=0.8, ls="--", label="optimal start: torque")
     shown = max(float(np.max(law.torques)), float(np.max(tr["drive_torque_Nm"])), float(np.max(o["drive_torque_Nm"])))
     top.set(ylabel="drum torque [kN*m]", title=f"{label} as played back (the command rises on off the axis)",
             ylim=(0.0, 1.25 * shown * 1e-3))
     ss = tr.steady["rope_tension_N"]
-    bottom.plot(t, tr["rope_tension_N"] / ss, color="C0", lw=0.9,
+    bottom.plot(*_scaled(tr.series("rope_tension_N"), 1 / ss), color="C0", lw=0.9,
                 label=f"{label}: rope, overload {tr.overload('rope_tension_N'):.4f}")
-    bottom.plot(o.t, o["rope_tension_N"] / ss, color="0.4", lw=0.8, ls="--",
+    bottom.plot(*_scaled(o.series("rope_tension_N"), 1 / ss), color="0.4", lw=0.8, ls="--",
                 label=f"optimal start: rope, overload {o.overload('rope_tension_N'):.4f}")
     for i, (hc, v) in enumerate(phi.items()):
         bottom.axhline(v, color="C3", lw=0.6, ls=":", alpha=0.4 + 0.15 * i)

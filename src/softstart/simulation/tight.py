@@ -286,6 +286,20 @@ class Trajectory:
         """(time [s], value) of the maximum of ``name`` (``sign=-1``: the minimum), refined."""
         return self.peaks([name], sign)[name]
 
+    def series(self, name: str, t_max: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(t [s], values) of ``name`` for a figure: the output grid up to ``t_max`` with the refined maximum and
+        minimum inserted at their times, so that a curve shows the peak the summary states (between grid points
+        a short spike such as the abrupt start's torque peak would be missed)."""
+        t, y = self.t, self[name]
+        keep = t <= (t_max if t_max is not None else t[-1])
+        t, y = t[keep], y[keep]
+        extra = [pt for pt in (self.peak(name), self.peak(name, sign=-1)) if pt[0] <= t[-1]]
+        if not extra:
+            return t, y
+        te, ye = np.array([e[0] for e in extra]), np.array([e[1] for e in extra])
+        order = np.argsort(np.concatenate([t, te]), kind="stable")
+        return np.concatenate([t, te])[order], np.concatenate([y, ye])[order]
+
     def amplitude(self, name: str) -> float:
         """Largest magnitude of ``name``, refined between grid points."""
         return max(abs(self.peak(name)[1]), abs(self.peak(name, sign=-1)[1]))

@@ -184,7 +184,8 @@ class RobustResult(Results):
         figs["robust_overloads.png"] = fig
         fig, ax = new_figure((10, 4.5), "tight")
         for k, (tr, sc) in enumerate(zip(self.trajectories, self.problem.scenarios)):
-            ax.plot(tr.t, tr["rope_tension_N"] / tr.steady["rope_tension_N"], lw=1.2 if k == 0 else 0.7,
+            t, y = tr.series("rope_tension_N")
+            ax.plot(t, y / tr.steady["rope_tension_N"], lw=1.2 if k == 0 else 0.7,
                     label=sc.label if k < 10 else None)
         ax.axvline(self.T, color="k", lw=0.6, ls=":", label=f"T = {self.T:.3g} s")
         mark_limits(ax, "rope_tension_N", 1.0, 1.0, phi, None, None)
