@@ -16,17 +16,38 @@ PAPER = ROOT / "problems" / "paper.yaml"
 os.environ.setdefault("SOFTSTART_WORKERS", "1")
 
 
+def _descendants(proc):
+    import psutil
+    try:
+        return proc.children(recursive=True)
+    except psutil.Error:
+        return []
+
+
+def _alive(proc) -> bool:
+    import psutil
+    try:
+        return proc.status() != psutil.STATUS_ZOMBIE
+    except psutil.Error:
+        return False
+
+
 @pytest.fixture(autouse=True)
 def no_process_left_behind():
     """After every test, no process that it started is left running (its commands' worker processes, gcc):
     the test process's children, waited for up to 5 s, since a stopped pool's workers take a moment to exit."""
     import psutil
     me = psutil.Process()
-    before = {c.pid for c in me.children(recursive=True)}
+    before = me.children()  # a module's browser, say, which starts its helpers as it goes
+
+    def started_here():
+        kept = {d.pid for c in before for d in _descendants(c)} | {c.pid for c in before}
+        return [c for c in me.children(recursive=True) if c.pid not in kept and _alive(c)]
+
     yield
     end = time.monotonic() + 5.0
     while True:
-        left = [c for c in me.children(recursive=True) if c.pid not in before and c.status() != psutil.STATUS_ZOMBIE]
+        left = started_here()
         if not left or time.monotonic() > end:
             break
         time.sleep(0.05)

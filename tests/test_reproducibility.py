@@ -1,0 +1,99 @@
+"""The reproducibility contract (``softstart.reproducibility``): the same bytes on one machine, the committed
+figures within stated tolerances on any machine, and a real change told from noise."""
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+import pytest
+from conftest import ROOT
+from reproduce import assert_reproduces
+
+from softstart.cli import main
+from softstart.reproducibility import compare_bytes, compare_folders, kind_of
+
+PAPER = ROOT / "results" / "paper"
+_NUM = re.compile(r"(?<![\w.])(\d+\.\d{6,})")
+
+
+def _nudge(text: str, rel: float) -> str:
+    """Every number of 7 or more digits moved by ``rel`` (relative): another machine's last digits."""
+    return _NUM.sub(lambda m: repr(float(m.group(1)) * (1 + rel)), text)
+
+
+def test_last_digits_that_differ_keep_the_contract(tmp_path):
+    """The committed run of the paper with every long number moved by 1e-9 (the size of the difference that
+    numpy's AVX-512 kernels make) is within the contract; the figures by their size, not their bytes."""
+    other = tmp_path / "paper"
+    shutil.copytree(PAPER, other)
+    moved = 0
+    for f in other.rglob("*"):
+        if f.suffix in (".csv", ".json"):
+            new = _nudge(f.read_text(), 1e-9)
+            moved += new != f.read_text()
+            f.write_text(new)
+    assert moved >= 5
+    assert_reproduces(other, PAPER)
+    assert any(not f.identical for f in compare_folders(PAPER, other))
+
+
+def test_an_overload_moved_by_1e_4_breaks_the_contract_and_is_named(tmp_path):
+    rows = (PAPER / "comparison.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    col = header.index("rope_overload")
+    k = next(i for i, r in enumerate(rows) if r.startswith("optimal,"))
+    cells = rows[k].split(",")
+    cells[col] = repr(float(cells[col]) * (1 + 1e-4))
+    rows[k] = ",".join(cells)
+    f = compare_bytes("comparison.csv", (PAPER / "comparison.csv").read_bytes(), ("\n".join(rows) + "\n").encode())
+    assert not f.ok and len(f.errors) == 1
+    assert f"row {k + 1}, column rope_overload" in f.errors[0] and "comparison.csv" in f.line()
+    # and in JSON, by its key path
+    s = json.loads((PAPER / "summary.json").read_text())
+    s["optimal"]["overload"]["rope_tension_N"] *= 1 + 1e-4
+    f = compare_bytes("summary.json", (PAPER / "summary.json").read_bytes(), json.dumps(s).encode())
+    assert not f.ok and "optimal.overload.rope_tension_N" in f.errors[0]
+
+
+def test_words_and_structure_must_match_exactly():
+    a = b"law,rope_overload\noptimal,1.0989\n"
+    assert not compare_bytes("x.csv", a, b"law,rope_overload\nramp,1.0989\n").ok
+    assert not compare_bytes("x.csv", a, b"law,boom_overload\noptimal,1.0989\n").ok
+    assert not compare_bytes("x.md", b"| rope | 1.0989 |", b"| boom | 1.0989 |").ok
+    assert compare_bytes("x.md", b"| rope | 1.0989 |", b"| rope | 1.0990 |").ok  # one unit of the last digit
+    assert not compare_bytes("x.md", b"| rope | 1.0989 |", b"| rope | 1.0991 |").ok
+
+
+def test_kinds_of_numbers():
+    assert kind_of("optimal.overload.rope_tension_N") == kind_of("rope_overload") == "overload"
+    assert kind_of("baseline.peak.rope_tension_N") == kind_of("min_rope_tension_N") == "peak"
+    assert kind_of("optimal.peak_time_s.boom_force_N") == kind_of("breakaway_s") == "time"
+    assert kind_of("rope_gap_percent") == "percent" and kind_of("iterations") == "iterations"
+    assert kind_of("drum_speed_rad_s") == "other"
+
+
+def test_a_command_run_twice_writes_the_same_bytes(tmp_path, monkeypatch):
+    """On one machine, the same input gives the same bytes: the optimal start as a law (an Ipopt solve, its
+    verification, figures and report) run twice."""
+    monkeypatch.chdir(ROOT)
+    for k in (1, 2):
+        assert main(["simulate", "problems/paper.yaml", "--law", "optimal", "--out", str(tmp_path / str(k))]) == 0
+    names = sorted(p.name for p in (tmp_path / "1").iterdir())
+    assert names == sorted(p.name for p in (tmp_path / "2").iterdir()) and any(n.endswith(".png") for n in names)
+    for n in names:
+        assert (tmp_path / "1" / n).read_bytes() == (tmp_path / "2" / n).read_bytes(), n
+
+
+@pytest.mark.slow
+def test_another_cpu_regenerates_within_the_contract(tmp_path):
+    """The committed run of the paper regenerated with numpy's AVX-512 kernels off and OpenBLAS on its Haswell
+    kernels (what a machine without AVX-512 runs): where that moves the last digits, within the contract."""
+    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL AVX512_SPR", OPENBLAS_CORETYPE="Haswell")
+    out = tmp_path / "paper"
+    r = subprocess.run([sys.executable, "-m", "softstart.cli", "run", "problems/paper.yaml", "--out", str(out)],
+                       cwd=ROOT, env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert_reproduces(out, PAPER, skip=("pareto",))
