@@ -9,7 +9,7 @@ the problem (rockit's transcription) plus the solve. softstart is timed cold
 (its transcription cache cleared, so the build is included) twice: the solve
 alone, and ``problem.optimise()`` as the API gives it (solve plus verification
 by re-simulation), with the compiled blocks from the disk cache (as after a first
-run on the machine, whose background builder fills it) and in CasADi's virtual
+run on the machine, whose misses ``build_queue`` compiles) and in CasADi's virtual
 machine (``SOFTSTART_JIT=0``). rockit (rockit-meco) is a benchmark-only dependency:
 pip install rockit-meco.
 Usage: python benchmarks/bench_optimisation.py [N]
@@ -27,7 +27,7 @@ import casadi as ca
 from rockit import MultipleShooting, Ocp
 
 from softstart import model, ocp
-from softstart.ocp.compiled import wait_for_builder
+from softstart.ocp.compiled import build_queue
 from softstart.ocp.transcription import IPOPT_OPTIONS as IPOPT
 from softstart.ocp.transcription import REG, clear_cache, scales
 from softstart.problem import load
@@ -105,8 +105,8 @@ def main() -> int:
         from dataclasses import replace
         st = replace(st, N=int(sys.argv[1]))
     p = prob.params
-    ocp.solve(p, st)  # a first run fills the compile cache on disk, if empty (in the background)
-    wait_for_builder()
+    ocp.solve(p, st)  # a first run fills the compile cache on disk, if empty (queued, then built here)
+    build_queue()
     ss = best_of(lambda: solve_softstart(p, st), 5)
     api = best_of(lambda: optimise_softstart(prob), 5)
     os.environ["SOFTSTART_JIT"] = "0"

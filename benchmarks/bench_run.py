@@ -11,7 +11,8 @@ For each problem, in one process:
   the classic ones), the amplifier search, writing.
 
 Then ``softstart run`` as a user types it, in a fresh interpreter (import, building, solving, writing): the first run
-on a machine (an empty compile cache), again once the background builder has filled it, and with the compiled
+on a machine (an empty compile cache), the second run, again once ``softstart compile`` has filled it, and with
+the compiled
 blocks off (``SOFTSTART_JIT=0``). The in-process figures above use the compile cache as they find it.
 Usage: python benchmarks/bench_run.py
 """
@@ -32,7 +33,6 @@ import softstart
 from softstart import comparison
 from softstart.drives import LAWS, TorqueProfile
 from softstart.exports import TABLE_POINTS
-from softstart.ocp.compiled import wait_for_builder
 from softstart.parallel import workers
 from softstart.starts import breakpoint_table, optimise, simulate_law, valve_ramp
 from softstart.studies.run import (
@@ -112,18 +112,20 @@ def _command(name: str, env: dict) -> float:
 
 
 def fresh(name: str) -> None:
-    """``softstart run`` as a user types it: with an empty compile cache (the first run on a machine), after its
-    background builder has filled the cache (median of FRESH runs), and with the compiled blocks off."""
+    """``softstart run`` as a user types it: with an empty compile cache (the first run on a machine), a second time, after
+    ``softstart compile`` has filled the cache (median of FRESH runs), and with the compiled blocks off."""
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, SOFTSTART_CACHE=cache)
         first = _command(name, env)
+        second = _command(name, env)
         t0 = time.perf_counter()
-        wait_for_builder(Path(cache), timeout=600)
+        subprocess.run([sys.executable, "-m", "softstart.cli", "compile"], check=True, capture_output=True, env=env)
         filled = time.perf_counter() - t0
         again = float(np.median([_command(name, env) for _ in range(FRESH)]))
         off = float(np.median([_command(name, dict(env, SOFTSTART_JIT="0")) for _ in range(FRESH)]))
-    print(f"  softstart run in a fresh interpreter: {first:.2f} s with an empty compile cache (its builder filled it "
-          f"{filled:.1f} s later); {again:.2f} s with the cache filled, {off:.2f} s with SOFTSTART_JIT=0 (medians of "
+    print(f"  softstart run in a fresh interpreter: {first:.2f} s with an empty compile cache, {second:.2f} s the "
+          f"second time (still the virtual machine: nothing compiles behind a command); softstart compile took "
+          f"{filled:.1f} s; {again:.2f} s with the cache filled, {off:.2f} s with SOFTSTART_JIT=0 (medians of "
           f"{FRESH}): the cache saves {100 * (1 - again / off):.0f} %")
 
 

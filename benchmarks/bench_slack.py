@@ -3,7 +3,7 @@ acceleration phase's lower bound, at the problem's torque-rate limit and at the 
 the tight start's optimum of the paper's problem in the same process.
 
 At the problem's own rate limit, three times, with a compile cache of its own: empty (the first run on a machine:
-the blocks in CasADi's virtual machine, queued for the background builder), once the builder has filled it (the
+the blocks in CasADi's virtual machine, queued), once ``softstart compile`` has built the queue (the
 compiled blocks), and with ``SOFTSTART_JIT=0``. Usage: python benchmarks/bench_slack.py
 """
 
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import softstart
 from softstart.errors import Failure
-from softstart.ocp.compiled import wait_for_builder
+from softstart.ocp.compiled import build_queue
 from softstart.starts import optimise as optimise_phased
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,7 +40,7 @@ def main() -> int:
         os.environ["SOFTSTART_CACHE"] = cache
         try:
             empty = timed(slack)
-            wait_for_builder(Path(cache), timeout=600)
+            build_queue()
             filled = timed(slack)
             os.environ["SOFTSTART_JIT"] = "0"
             off = timed(slack)
@@ -48,7 +48,7 @@ def main() -> int:
             os.environ.pop("SOFTSTART_CACHE")
             os.environ.pop("SOFTSTART_JIT", None)
     print(f"slack start, rate limit {slack.start.torque_rate_max:g} N*m/s, end to end: {empty:.2f} s with an empty "
-          f"compile cache, {filled:.2f} s once its builder has filled it (target 1.5 s: "
+          f"compile cache, {filled:.2f} s once softstart compile has filled it (target 1.5 s: "
           f"{'met' if filled <= 1.5 else 'MISSED'}), {off:.2f} s with SOFTSTART_JIT=0")
     for rate in (slack.start.torque_rate_max, 2000.0):
         prob = replace(slack, start=replace(slack.start, torque_rate_max=rate))

@@ -24,6 +24,17 @@ def _descendants(proc):
         return []
 
 
+def _interpreters(proc) -> bool:
+    """multiprocessing's resource tracker and fork server: helpers of the interpreter, not of a command; they
+    exit with it (``test_cli.test_no_process_outlives_its_command`` checks the command's session)."""
+    import psutil
+    try:
+        cmd = " ".join(proc.cmdline())
+    except psutil.Error:
+        return False
+    return "multiprocessing.resource_tracker" in cmd or "multiprocessing.forkserver" in cmd
+
+
 def _alive(proc) -> bool:
     import psutil
     try:
@@ -42,7 +53,7 @@ def no_process_left_behind():
 
     def started_here():
         kept = {d.pid for c in before for d in _descendants(c)} | {c.pid for c in before}
-        return [c for c in me.children(recursive=True) if c.pid not in kept and _alive(c)]
+        return [c for c in me.children(recursive=True) if c.pid not in kept and _alive(c) and not _interpreters(c)]
 
     yield
     end = time.monotonic() + 5.0

@@ -22,7 +22,9 @@ def test_every_plotted_series_reaches_the_summarys_peak(crane, paper, tmp_path):
     for fig, name in zip(abrupt.plot(), TIME_HISTORIES):  # Figs. 5, 6, 7, 10, 11, 12 first, in this order
         _check_line(fig.axes[0].get_lines()[0], abrupt.trajectory, name, TIME_HISTORIES[name][3])
     # the comparison of laws and the before/after overlays: one line a start, labelled "<start>: overload ..."
-    cmp = compare(p) if crane is None else None
+    # three laws and no caps: no search for the time to cap, which the figures do not show
+    cmp = compare(p.with_overrides({"laws": {"abrupt": {}, "linear": {}, "ei": {}}, "start.caps": {}})) \
+        if crane is None else None
     groups = []
     if cmp is not None:
         figs = cmp.figures()

@@ -189,7 +189,7 @@ def cmd_fit(problem, out: Path) -> None:
 
 
 def cmd_compile(problem_path: str | None) -> None:
-    from .studies.warm import warm_cache
+    from .studies.run import warm_cache
     s = warm_cache(problem_path)
     print(f"compiled {s['built']} block(s) in {s['seconds']:.1f} s"
           + (f" ({s['failed']} did not compile and stay in the virtual machine)" if s["failed"] else "")

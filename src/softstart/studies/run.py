@@ -368,3 +368,27 @@ def run_slack(problem) -> SlackRunResult:
         rows.append(("this problem's abrupt start", base))
     rows.append((f"optimal start of {opt.T:.4g} s", opt))
     return SlackRunResult(problem, base, opt, tuple(rows), tables_of(problem, opt))
+
+
+def warm_cache(problem_path: str | None = None) -> dict:
+    """``softstart compile``: run ``problem_path`` (if given; its results discarded) so that its blocks are
+    queued, then compile the cache's whole queue in the foreground, with a progress bar on a terminal.
+    ``{"built", "failed", "seconds", "cache", "cache_MB"}``."""
+    import tempfile  # the rest of run needs none of these: softstart compile only
+
+    from ..console import progress, quiet_numerics  # noqa: I001 (the same)
+    from ..ocp import compiled  # the same
+    from ..problem import load  # the same
+    if problem_path is not None:
+        problem = load(problem_path)
+        with tempfile.TemporaryDirectory() as tmp, quiet_numerics():
+            (run_slack if problem.params.hybrid else run)(problem).write(Path(tmp) / "r")
+    jobs = compiled.queued()
+    bar = progress(None, desc="compile", unit="block", total=len(jobs))
+    try:
+        s = compiled.build_queue(lambda done, total: bar.update(1))
+    finally:
+        bar.close()
+    cache = compiled.cache_dir()
+    size = sum(p.stat().st_size for p in cache.glob("*") if p.is_file()) if cache.exists() else 0
+    return dict(s, cache=str(cache), cache_MB=size / 1e6)
