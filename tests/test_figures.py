@@ -34,7 +34,9 @@ def test_every_plotted_series_reaches_the_summarys_peak(crane, paper, tmp_path):
     groups.append((trs, overlay_figures(trs, opt.T, {}, {}), "compare_"))
     for trs, figs, prefix in groups:
         for name in OVERLAYS:
-            lines = [ln for ln in figs[f"{prefix}{name}.png"].axes[0].get_lines() if ": overload" in ln.get_label()]
+            ax = figs[f"{prefix}{name}.png"].axes[0]
+            assert ax.get_xlim()[0] < 0  # a peak in the first milliseconds is drawn clear of the axis line
+            lines = [ln for ln in ax.get_lines() if ": overload" in ln.get_label()]
             assert len(lines) == len(trs)
             for line, tr in zip(lines, trs.values()):
                 _check_line(line, tr, name, TIME_HISTORIES[name][3])

@@ -97,3 +97,33 @@ def test_another_cpu_regenerates_within_the_contract(tmp_path):
                        cwd=ROOT, env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert_reproduces(out, PAPER, skip=("pareto",))
+
+
+@pytest.mark.parametrize("column, old, new, ok", [
+    ("rope_overload", 1.2, 1.2 * (1 + 9e-7), True), ("rope_overload", 1.2, 1.2 * (1 + 2e-6), False),
+    ("peak_time_s", 0.608, 0.6097, True), ("peak_time_s", 0.608, 0.614, False),     # absolute 5 ms
+    ("rope_gap_percent", 1.1157, 1.1165, True), ("rope_gap_percent", 1.1157, 1.118, False),
+    ("iterations", 26, 40, True),                                                  # not compared
+])
+def test_each_kind_has_its_tolerance(column, old, new, ok):
+    text = f"{column},drum_speed_rad_s\n{old!r},1.0\n"
+    assert compare_bytes("x.csv", text.encode(), f"{column},drum_speed_rad_s\n{new!r},1.0\n".encode()).ok is ok
+
+
+def test_a_value_near_zero_is_held_to_its_columns_scale():
+    """A column's near-zero entry may move by 1e-5 of the column's largest magnitude, whatever its own size."""
+    old = b"boom_speed_m_s\n0.3\n1e-12\n"
+    assert compare_bytes("x.csv", old, b"boom_speed_m_s\n0.3\n2e-6\n").ok  # 2e-6 < 1e-5 * 0.3
+    assert not compare_bytes("x.csv", old, b"boom_speed_m_s\n0.3\n4e-6\n").ok
+    assert compare_bytes("m.json", b'{"shape": {"drum_m": 1.0, "boom_m": -2e-15}}',
+                         b'{"shape": {"drum_m": 1.0, "boom_m": 5e-16}}').ok
+
+
+def test_figures_and_pages_compare_by_structure():
+    png = (PAPER / "fig10_drive_torque_Nm.png").read_bytes()
+    other = (PAPER / "fig11_rope_tension_N.png").read_bytes()
+    assert compare_bytes("a.png", png, other).ok  # same size: their numbers are checked in the CSV files
+    assert not compare_bytes("a.png", png, (PAPER / "fig08_phase_boom_deflection_m.png").read_bytes()).ok
+    page = (PAPER / "report.html").read_text()
+    assert compare_bytes("report.html", page.encode(), page.replace("1.0989", "1.0990").encode()).ok
+    assert not compare_bytes("report.html", page.encode(), page.replace("rope overload", "rope load").encode()).ok

@@ -42,6 +42,7 @@ from .plots import (
     new_figure,
     outside_legend,
     save,
+    time_limits,
 )
 from .reports import csv_text
 from .results import Results, header
@@ -373,7 +374,7 @@ class Comparison(Results):
                 ax.plot(t, y * scale, lw=0.9, color=f"C{i % 10}", label=f"{law.name}: overload {tr.overload(name):.3f}")
             mark_limits(ax, name, p.steady[name], scale, phi, self.problem.start.caps, ylim.get(name))
             ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title}: start-up laws at T = {self.T:.3g} s",
-                   xlim=(0, t_max))
+                   xlim=time_limits(t_max))
             ax.grid(alpha=0.3)
             outside_legend(ax, fontsize=6)
             out[f"laws_{name}.png"] = fig

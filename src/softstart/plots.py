@@ -167,6 +167,12 @@ def mark_limits(ax, name: str, steady: float, scale: float, phi: dict | None = N
         ax.set_ylim(ylim[0], top)
 
 
+def time_limits(t_max: float) -> tuple:
+    """x-limits [s] of a time history: a margin before t = 0, so that a peak in the first milliseconds (the
+    abrupt start's torque) is drawn clear of the axis line instead of behind it."""
+    return (-0.015 * t_max, t_max)
+
+
 def outside_legend(ax, fontsize: int = 7) -> None:
     """The legend beside the axes: it never covers the data."""
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=fontsize, borderaxespad=0.0)
@@ -194,7 +200,7 @@ def overlay_figures(trajectories: dict, T: float, lower_bound: dict, gap: dict,
                        label=f"lower bound for T = {T:.3g} s: {lower_bound[name]:.4f} (gap {gap[name]:+.2f}%)")
         ax.axvline(T, color="0.5", lw=0.8, ls="-.", label=f"T = {T:.3g} s")
         mark_limits(ax, name, ss, scale, phi, caps, (ylim or {}).get(name))
-        ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title}: before and after", xlim=(0, t_max))
+        ax.set(xlabel="time [s]", ylabel=ylabel, title=f"{title}: before and after", xlim=time_limits(t_max))
         ax.grid(alpha=0.3)
         outside_legend(ax)
         names[f"compare_{name}.png"] = fig
@@ -230,7 +236,7 @@ def playback_figure(played, optimal, phi: dict, label: str) -> dict:
     for i, (hc, v) in enumerate(phi.items()):
         bottom.axhline(v, color="C3", lw=0.6, ls=":", alpha=0.4 + 0.15 * i)
         bottom.text(t[-1], v, f"{hc} phi_2 = {v:.3f} ", va="bottom", ha="right", fontsize=7, color="C3")
-    bottom.set(xlabel="time [s]", ylabel="rope tension / exact steady [-]", xlim=(0, t[-1]),
+    bottom.set(xlabel="time [s]", ylabel="rope tension / exact steady [-]", xlim=time_limits(t[-1]),
                ylim=(0.9, max(max(phi.values()) + 0.05, tr.overload("rope_tension_N") + 0.05)))
     for ax, where in ((top, "lower right"), (bottom, "upper left")):  # where the data leave room
         ax.grid(alpha=0.3)
