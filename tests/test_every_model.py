@@ -49,6 +49,17 @@ def phased(slack):
     return slack.optimise()
 
 
+def test_the_phased_start_writes_through_the_api_and_its_page_says_what_is_not_bounded(phased, tmp_path):
+    """``Problem.optimise().write()`` of a slack start (its report once failed: no boom lower bound)."""
+    from test_report import parsed
+    out = Path(phased.write(tmp_path / "o"))
+    page = parsed(out / "report.html")
+    assert not page.problems and not page.stack, page.problems
+    text = " ".join(page.text)
+    assert "not bounded" in text and "acceleration phase" in text
+    assert json.loads((out / "summary.json").read_text())["optimal"]["gap_percent"].keys() == {"rope_tension_N"}
+
+
 def test_problem_optimise_is_the_verified_phased_start(slack, phased):
     assert isinstance(phased, VerifiedPhasedStart) and phased.within_tolerance
     assert [q["phase"] for q in phased.summary()["phases"]] == ["take_up", "tensioning", "acceleration"]

@@ -1,7 +1,7 @@
 """Every result type writes through the API on every committed problem file where it applies, and each page
 it writes opens in Chromium without an error (the CLI's writes are the regeneration tests'). The default suite
-keeps the slack start's simulation and optimum (whose page once failed to render) and the sweep; the rest is
-slow (``-m slow``): every study runs through the API in the default suite elsewhere."""
+keeps the sweep; the rest is slow (``-m slow``): every study runs through the API in the default suite
+elsewhere, and ``test_every_model`` writes the slack start's optimum (whose page once failed to render)."""
 
 from pathlib import Path
 
@@ -16,7 +16,7 @@ from softstart.studies.maps import Axis, robustness_map
 from softstart.studies.sweep import load_sweep, run_sweep
 
 PROBLEMS = sorted((ROOT / "problems").glob("*.yaml"))
-DEFAULT = {"slack_start"}
+DEFAULT = set()
 
 
 def _opens(browser, folder: Path) -> None:  # noqa: F811

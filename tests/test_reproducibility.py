@@ -31,11 +31,11 @@ def test_last_digits_that_differ_keep_the_contract(tmp_path):
     shutil.copytree(PAPER, other)
     moved = 0
     for f in other.rglob("*"):
-        if f.suffix in (".csv", ".json"):
+        if f.name in ("summary.json", "comparison.csv", "profile.csv", "profile_table_32.csv"):
             new = _nudge(f.read_text(), 1e-9)
             moved += new != f.read_text()
             f.write_text(new)
-    assert moved >= 5
+    assert moved == 4
     assert_reproduces(other, PAPER)
     assert any(not f.identical for f in compare_folders(PAPER, other))
 

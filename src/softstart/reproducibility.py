@@ -218,15 +218,19 @@ class _Checker:
             self.error(f"{len(ra) - 1} rows against {len(rb) - 1}")
             return
         header = ra[0]
-        scales = [_scale(_float(r[j]) for r in ra[1:] if j < len(r)) for j in range(len(header))]
+        scales: dict = {}  # a column's largest magnitude, computed when one of its cells differs
         for i, (x, y) in enumerate(zip(ra[1:], rb[1:]), start=2):
             if len(x) != len(y):
                 self.error(f"row {i}: {len(x)} cells against {len(y)}")
                 continue
             for j, (u, v) in enumerate(zip(x, y)):
+                if u == v:
+                    continue
                 col = header[j] if j < len(header) else str(j)
                 fu, fv = _float(u), _float(v)
                 if fu is not None and fv is not None:
+                    if j not in scales:
+                        scales[j] = _scale(_float(r[j]) for r in ra[1:] if j < len(r))
                     self.number(f"row {i}, column {col}", fu, fv, kind_of(col), scales[j])
                 else:
                     self.text(f"row {i}, column {col}", u, v)
