@@ -49,6 +49,19 @@ def phased(slack):
     return slack.optimise()
 
 
+@pytest.mark.slow  # 200 iterations of the direct solve, then the continuation: 10 s
+def test_the_slack_start_at_the_papers_rate_limit_converges_and_replays(slack):
+    """At 2000 N*m/s (the paper's limit) the direct solve wanders; the continuation from twice the limit
+    converges, and the profile replayed through ``replay.py`` gives the overloads the result reports."""
+    q = replace(slack, start=replace(slack.start, torque_rate_max=2000.0))
+    start = q.optimise()
+    assert start.within_tolerance and start.solution.status == "Solve_Succeeded"
+    assert max(abs(start.solution.rate)) <= 2000.0 * (1 + 1e-6)
+    got = replayed(crane(SLACK), start.solution.profile(), float(start.trajectory.t[-1]), 2000.0)
+    for n in LOADS:
+        assert got[n] == pytest.approx(start.trajectory.overload(n), rel=REL), n
+
+
 def test_the_phased_start_writes_through_the_api_and_its_page_says_what_is_not_bounded(phased, tmp_path):
     """``Problem.optimise().write()`` of a slack start (its report once failed: no boom lower bound)."""
     from test_report import parsed
@@ -144,6 +157,7 @@ def test_robust_slack_start_replays(tmp_path):
     ``replay.py``, gives the overloads the result reports, and beats the nominal optimal profile's worst case."""
     data = yaml.safe_load(SLACK.read_text(encoding="utf-8"))
     data["start"]["N"] = 30
+    data.pop("pareto", None)  # its T_max_s of 3 s would need more RK4 steps at N = 30
     data["scenarios"] = {"values": {"log.m_kg": [1280, 600]}}
     path = tmp_path / "p.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")

@@ -325,8 +325,35 @@ def _phased(problem, T):
     def solve(st, previous):
         tx = ocp.PhasedTranscription(p, st, T, phases)
         ends = [e * T for e in GUESS_ENDS[len(phases)]] if previous is None else list(previous.sol.phase_ends[:-1])
-        return _One(tx.solve(tx.guess(guess_tr, ends)), verify_settings(st, T))
+        try:
+            sol = tx.solve(tx.guess(guess_tr, ends))
+        except ocp.SolverFailed as failed:  # not StartInfeasible: a start may exist, from another first guess
+            sol = _by_rate_continuation(p, st, T, phases, tx, guess_tr, ends, failed)
+        return _One(sol, verify_settings(st, T))
     return solve
+
+
+#: rate limits, as multiples of the problem's, whose optimum starts the problem's own solve when the abrupt
+#: start's guess does not converge
+RATE_CONTINUATION = (2.0, 4.0)
+
+
+def _by_rate_continuation(p, st, T, phases, tx, guess_tr, ends, failed):
+    """The multi-phase start of ``st`` solved from the optimum of the same start with a looser rate limit.
+
+    Where the rate limit binds over much of the start (the paper's 2000 N*m/s on problems/slack_start.yaml),
+    Ipopt wanders from the abrupt start's first guess, whose torque rates the limit clips; with twice the limit
+    the same guess converges, and from that optimum the problem's own solve converges in tens of iterations.
+    ``failed``: the direct solve's error, raised if no continuation converges either."""
+    for factor in RATE_CONTINUATION:
+        relaxed = replace(st, torque_rate_max=factor * st.torque_rate_max)
+        rtx = ocp.PhasedTranscription(p, relaxed, T, phases)
+        try:
+            start = rtx.solve(rtx.guess(guess_tr, ends))
+            return tx.solve(tx.warm_from(start))
+        except ocp.SolverFailed:
+            continue
+    raise failed
 
 
 def _too_short(p, st) -> str:

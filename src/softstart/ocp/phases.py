@@ -45,7 +45,9 @@ MIN_SHARE = 1e-3  # shortest phase, as a share of T
 # tol 1e-7 (1e-8 before issue 16): the slack start of problems/slack_start.yaml converges in 61 iterations instead
 # of 135 with the same objective to 1e-7 (relative), the unilateral start of problems/paper_unilateral.yaml in 36
 # instead of 38 with its objective 5e-6 higher; the verification loop still checks every start
-PHASED_OPTIONS = {"ipopt.tol": 1e-7}
+# max_iter 200: a solve that has not converged by then wanders (the paper's rate limit on the slack start took
+# its 500 iterations, 34 s), and ``starts._by_rate_continuation`` solves it from a looser rate limit instead
+PHASED_OPTIONS = {"ipopt.tol": 1e-7, "ipopt.max_iter": 200}
 
 
 def phases_of(p: Parameters) -> tuple:
@@ -288,6 +290,11 @@ class PhasedTranscription:
         z = max(1.0, max(tr.overload(n) for n in LOADS if self.st.weights.get(n, 0) > 0))
         r = self.st.torque_rate_max
         return np.concatenate([(X / self.D).ravel(), np.clip(U, -r, r) / self.rate_scale, durations / T, [z]])
+
+    def warm_from(self, sol: PhasedStart) -> np.ndarray:
+        """The NLP vector of ``sol``, a solution of the same phases and intervals (another rate limit, say)."""
+        return np.concatenate([(sol.X / self.D).ravel(), sol.rate / self.rate_scale,
+                               np.array(sol.durations) / self.T, [sol.objective]])
 
     def solve(self, x0) -> PhasedStart:
         lbx, ubx = self.bounds()
