@@ -41,3 +41,21 @@ def test_the_readmes_problem_file_is_a_valid_problem():
     block = re.search(r"```yaml\n(.*?)```", text, re.S).group(1)
     p = Problem.from_dict(yaml.safe_load(block), "README.md")
     assert p.name == "paper" and p.start.caps["rope_tension_N"] == 1.15
+
+
+def test_the_version_is_one_everywhere():
+    """``softstart --version``, the changelog's newest entry and every committed result's version line agree."""
+    import json
+    import re
+
+    from softstart import __version__
+    out = subprocess.run([sys.executable, "-m", "softstart.cli", "--version"], capture_output=True, text=True).stdout
+    assert out.strip() == f"softstart {__version__}"
+    newest = re.search(r"^## \[(\d+\.\d+\.\d+)\]", (ROOT / "CHANGELOG.md").read_text(encoding="utf-8"), re.M)
+    assert newest and newest.group(1) == __version__
+    summaries = [p for p in (ROOT / "results").rglob("*.json")]
+    assert summaries
+    for p in summaries:
+        assert json.loads(p.read_text(encoding="utf-8"))["softstart_version"] == __version__, p
+    for p in (ROOT / "results").rglob("report.html"):
+        assert f"softstart {__version__}" in p.read_text(encoding="utf-8"), p
