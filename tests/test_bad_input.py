@@ -28,7 +28,7 @@ def expected_key(path: Path) -> str:
 
 def assert_rejected(capsys, tmp_path, path, code, command="run"):
     out = tmp_path / "results" / "x"
-    assert main([command, str(path), "--out", str(out)]) == code
+    assert main([command, str(path)] + ([] if command == "compile" else ["--out", str(out)])) == code
     err = capsys.readouterr().err
     lines = err.splitlines()
     assert len(lines) == 1, err
@@ -45,8 +45,9 @@ def test_corpus_is_large_and_distinct():
 @pytest.mark.parametrize("path", CORPUS, ids=[p.stem for p in CORPUS])
 def test_corpus_file_rejected_with_one_line(path, tmp_path, capsys):
     # sweep_*.yaml are sweep files (softstart sweep), robust_*.yaml fail in softstart robust, fit_*.yaml in softstart
-    # fit (a fault in a record names the record, in bad_problems/records/); the rest problem files (softstart run)
-    command = next((c for c in ("sweep", "robust", "fit") if path.stem.startswith(c + "_")), "run")
+    # fit (a fault in a record names the record, in bad_problems/records/), compile_*.yaml in softstart compile;
+    # the rest problem files (softstart run)
+    command = next((c for c in ("sweep", "robust", "fit", "compile") if path.stem.startswith(c + "_")), "run")
     line = assert_rejected(capsys, tmp_path, path, 2, command=command)
     assert line.startswith(f"softstart: error: {path}: ") or (
         command == "fit" and line.startswith(f"softstart: error: {path.parent / 'records'}/"))
@@ -178,3 +179,9 @@ def test_a_drum_driven_backwards_is_reported_not_a_failure(paper_copy, tmp_path,
     b = json.loads((out / "summary.json").read_text())["baseline"]
     assert b["min_drum_speed_rad_s"] < 0 and b["drum_backwards_s"] > 0
     assert abs(b["final"]["drum_speed_rad_s"] / b["steady"]["drum_speed_rad_s"] - 1) < 0.02  # it starts all the same
+
+
+def test_compile_of_a_bad_file_queues_and_builds_nothing(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("SOFTSTART_CACHE", str(tmp_path / "cache"))
+    line = assert_rejected(capsys, tmp_path, HERE / "bad_problems" / "compile_zero_mass.yaml", 2, command="compile")
+    assert "log.m_kg" in line and not (tmp_path / "cache").exists()

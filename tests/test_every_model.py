@@ -258,6 +258,24 @@ def check_slack_crane(i: int, folder: Path) -> dict:
             "ramp_worst": max(ramp.overload("rope_tension_N"), ramp.overload("boom_force_N"))}
 
 
+@pytest.mark.parametrize("i", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+def test_the_rate_continuation_on_drawn_slack_cranes(i, tmp_path):
+    """The continuation that rescues a failed multi-phase solve (``starts._by_rate_continuation``), run as if the
+    direct solve had failed: a start within the crane's own rate limit, its min-max overload within 0.5 % of the
+    direct solve's (another local optimum may differ by that much: 0.12 % on crane 1)."""
+    from softstart import ocp, starts
+    problem = softstart.Problem.from_yaml(problem_file(i, tmp_path, slack=True))
+    p, st, T = problem.params, problem.start, problem.start.T
+    phases = ocp.phases_of(p)
+    guess = starts.play(problem, starts.make_law(problem, "abrupt", T), T)
+    ends = [e * T for e in starts.GUESS_ENDS[len(phases)]]
+    tx = ocp.PhasedTranscription(p, st, T, phases)
+    direct = tx.solve(tx.guess(guess, ends))
+    cont = starts._by_rate_continuation(p, st, T, phases, tx, guess, ends, RuntimeError("not raised"))
+    assert cont.status == "Solve_Succeeded" and max(abs(cont.rate)) <= st.torque_rate_max * (1 + 1e-6)
+    assert cont.objective == pytest.approx(direct.objective, rel=5e-3)
+
+
 @pytest.mark.parametrize("i", [0])
 def test_slack_cranes(i, tmp_path):
     """Random cranes from a slack rope (tests/cranes.py, ``draw_slack``): one in the default suite."""

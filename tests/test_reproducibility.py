@@ -127,3 +127,25 @@ def test_figures_and_pages_compare_by_structure():
     page = (PAPER / "report.html").read_text()
     assert compare_bytes("report.html", page.encode(), page.replace("1.0989", "1.0990").encode()).ok
     assert not compare_bytes("report.html", page.encode(), page.replace("rope overload", "rope load").encode()).ok
+
+
+def test_the_comparison_command_refuses_what_is_not_a_folder(tmp_path, capsys):
+    from softstart.reproducibility import main as compare_main
+    assert compare_main([str(PAPER), str(tmp_path / "missing")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "missing: expected a results folder" in err[0]
+    assert compare_main([str(PAPER), str(PAPER)]) == 0
+
+
+def test_the_readme_states_the_contracts_own_tolerances():
+    """The README's and the documentation's figures of the contract are the module's constants."""
+    from softstart import reproducibility as R
+
+    def g(v):  # as the pages write it: 1e-6, 5e-3
+        mantissa, exponent = f"{v:.0e}".split("e")
+        return f"{mantissa}e{int(exponent)}"
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    page = (ROOT / "docs" / "reproducibility.md").read_text(encoding="utf-8")
+    for v in (R.REL_OVERLOAD, R.REL_OVERLOAD_OF["map"], R.REL_OVERLOAD_OF["pareto"], R.REL_PEAK, R.ABS_PERCENT):
+        assert g(v) in text and g(v) in page, v
+    assert f"{R.ABS_TIME_S * 1e3:g} ms" in text and g(R.ABS_PERCENT_OF["pareto"]) in page

@@ -188,9 +188,9 @@ def cmd_fit(problem, out: Path) -> None:
     print(f"timings: {result.timings()['build_s']:.3f} s build + {result.timings()['solve_s']:.3f} s Ipopt")
 
 
-def cmd_compile(problem_path: str | None) -> None:
+def cmd_compile(problem) -> None:
     from .studies.run import warm_cache
-    s = warm_cache(problem_path)
+    s = warm_cache(problem)
     print(f"compiled {s['built']} block(s) in {s['seconds']:.1f} s"
           + (f" ({s['failed']} did not compile and stay in the virtual machine)" if s["failed"] else "")
           + f"; the cache {s['cache']} holds {s['cache_MB']:.1f} MB")
@@ -294,7 +294,7 @@ def _dispatch(args, began: float) -> int:
             cmd_report(args.folder)
             return 0
         if args.command == "compile":
-            cmd_compile(args.problem)
+            cmd_compile(None if args.problem is None else load(args.problem))
             return 0
         if args.command == "sweep":
             if args.workers < 1:

@@ -76,7 +76,7 @@ def kind_of(name: str) -> str:
     n = name.lower()
     if "iterations" in n:
         return "iterations"
-    if "percent" in n or "gap" in n and "%" in n:
+    if "percent" in n or ("gap" in n and "%" in n):
         return "percent"
     if any(w in n for w in _TIME_WORDS):
         return "time"
@@ -348,6 +348,10 @@ def main(argv=None) -> int:
     if len(args) != 2:
         print("usage: python -m softstart.reproducibility OLD_FOLDER NEW_FOLDER", file=sys.stderr)
         return 2
+    for arg in args:
+        if not Path(arg).is_dir():
+            print(f"softstart.reproducibility: error: {arg}: expected a results folder", file=sys.stderr)
+            return 2
     findings = compare_folders(Path(args[0]), Path(args[1]))
     for f in findings:
         if not f.identical:

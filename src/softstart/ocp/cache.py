@@ -45,12 +45,22 @@ def _entries(paths) -> list:
     return out
 
 
+def _held(cache: Path) -> list:
+    """(modification time, path, size) of what counts toward the cache's size: its libraries and queued jobs."""
+    return _entries(list(cache.glob("*.so")) + list((cache / "queue").glob("*.json")))
+
+
+def size_bytes(cache: Path) -> int:
+    """What the cache holds toward ``cap_bytes()``: its libraries and queue [bytes]."""
+    return sum(size for _, _, size in _held(cache))
+
+
 def prune(cache: Path, cap: int) -> list:
     """Remove the least recently used libraries of ``cache`` and the oldest jobs of its queue (oldest
     modification time first: ``compiled.py`` touches a library each time it loads one, a job is as old as its
     queuing) until together they take at most ``cap`` bytes; the paths removed, relative to ``cache``. A process
     that loaded a removed library keeps it; the next one compiles it again."""
-    entries = _entries(list(cache.glob("*.so")) + list((cache / "queue").glob("*.json")))
+    entries = _held(cache)
     total = sum(size for _, _, size in entries)
     removed = []
     for _, path, size in sorted(entries):

@@ -28,6 +28,7 @@ import hashlib
 import os
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -126,7 +127,6 @@ def queued(cache: Path | None = None) -> list:
 def build_queue(progress=None) -> dict:
     """Build every queued function into its library, newest first, in this process (gcc as a child that an
     interrupt kills); ``progress(done, total)`` after each. ``{"built", "failed", "seconds"}``."""
-    import time
     jobs = queued()
     t0, built, failed = time.perf_counter(), 0, 0
     for k, path in enumerate(jobs):

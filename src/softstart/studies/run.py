@@ -10,16 +10,20 @@ abrupt start and its optimum (``SlackRunResult``).
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from ..comparison import amplifier_settings, caps_of, compare, searches
+from ..console import progress, quiet_numerics
 from ..drives import TorqueProfile
 from ..errors import Failure
 from ..exports import TABLE_POINTS, structured_text
 from ..model import LOADS
+from ..ocp import cache as compile_cache
+from ..ocp import compiled
 from ..parallel import Jobs
 from ..plots import data_limits, overlay_figures, playback_figure, preload, save
 from ..reports import SHORT, breakpoints_csv, comparison, csv_text, timeseries_csv
@@ -370,17 +374,11 @@ def run_slack(problem) -> SlackRunResult:
     return SlackRunResult(problem, base, opt, tuple(rows), tables_of(problem, opt))
 
 
-def warm_cache(problem_path: str | None = None) -> dict:
-    """``softstart compile``: run ``problem_path`` (if given; its results discarded) so that its blocks are
-    queued, then compile the cache's whole queue in the foreground, with a progress bar on a terminal.
+def warm_cache(problem=None) -> dict:
+    """``softstart compile``: run ``problem`` (if given; its results discarded) so that its blocks are queued,
+    then compile the cache's whole queue in the foreground, with a progress bar on a terminal.
     ``{"built", "failed", "seconds", "cache", "cache_MB"}``."""
-    import tempfile  # the rest of run needs none of these: softstart compile only
-
-    from ..console import progress, quiet_numerics  # noqa: I001 (the same)
-    from ..ocp import compiled  # the same
-    from ..problem import load  # the same
-    if problem_path is not None:
-        problem = load(problem_path)
+    if problem is not None:
         with tempfile.TemporaryDirectory() as tmp, quiet_numerics():
             (run_slack if problem.params.hybrid else run)(problem).write(Path(tmp) / "r")
     jobs = compiled.queued()
@@ -390,5 +388,4 @@ def warm_cache(problem_path: str | None = None) -> dict:
     finally:
         bar.close()
     cache = compiled.cache_dir()
-    size = sum(p.stat().st_size for p in cache.glob("*") if p.is_file()) if cache.exists() else 0
-    return dict(s, cache=str(cache), cache_MB=size / 1e6)
+    return dict(s, cache=str(cache), cache_MB=compile_cache.size_bytes(cache) / 1e6)
