@@ -258,13 +258,17 @@ def check_slack_crane(i: int, folder: Path) -> dict:
             "ramp_worst": max(ramp.overload("rope_tension_N"), ramp.overload("boom_force_N"))}
 
 
-@pytest.mark.parametrize("i", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
-def test_the_rate_continuation_on_drawn_slack_cranes(i, tmp_path):
+@pytest.mark.parametrize("i, N", [(0, 40), pytest.param(1, None, marks=pytest.mark.slow),
+                                  pytest.param(2, None, marks=pytest.mark.slow)])
+def test_the_rate_continuation_on_drawn_slack_cranes(i, N, tmp_path):
     """The continuation that rescues a failed multi-phase solve (``starts._by_rate_continuation``), run as if the
     direct solve had failed: a start within the crane's own rate limit, its min-max overload within 0.5 % of the
-    direct solve's (another local optimum may differ by that much: 0.12 % on crane 1)."""
+    direct solve's (another local optimum may differ by that much: 0.12 % on crane 1). ``N``: fewer intervals in
+    the default suite (the claim is the continuation's, not the resolution's)."""
     from softstart import ocp, starts
     problem = softstart.Problem.from_yaml(problem_file(i, tmp_path, slack=True))
+    if N is not None:
+        problem = problem.with_overrides({"start.N": N})
     p, st, T = problem.params, problem.start, problem.start.T
     phases = ocp.phases_of(p)
     guess = starts.play(problem, starts.make_law(problem, "abrupt", T), T)

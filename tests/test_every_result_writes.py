@@ -1,7 +1,7 @@
 """Every result type writes through the API on every committed problem file where it applies, and each page
-it writes opens in Chromium without an error (the CLI's writes are the regeneration tests'). The default suite
-keeps the sweep; the rest is slow (``-m slow``): every study runs through the API in the default suite
-elsewhere, and ``test_every_model`` writes the slack start's optimum (whose page once failed to render)."""
+it writes opens in Chromium without an error (the CLI's writes are the regeneration tests'). All of it is slow
+(``-m slow``): every study runs through the API in the default suite elsewhere, and ``test_every_model`` writes
+the slack start's optimum (whose page once failed to render)."""
 
 from pathlib import Path
 
@@ -16,7 +16,6 @@ from softstart.studies.maps import Axis, robustness_map
 from softstart.studies.sweep import load_sweep, run_sweep
 
 PROBLEMS = sorted((ROOT / "problems").glob("*.yaml"))
-DEFAULT = set()
 
 
 def _opens(browser, folder: Path) -> None:  # noqa: F811
@@ -30,8 +29,8 @@ def _opens(browser, folder: Path) -> None:  # noqa: F811
     assert "undefined" not in text.lower()
 
 
-@pytest.mark.parametrize("path", [p if p.stem in DEFAULT else pytest.param(p, marks=pytest.mark.slow)
-                                  for p in PROBLEMS], ids=[p.stem for p in PROBLEMS])
+@pytest.mark.slow
+@pytest.mark.parametrize("path", PROBLEMS, ids=[p.stem for p in PROBLEMS])
 def test_simulate_and_optimise_write_on_every_problem(path, tmp_path, browser):  # noqa: F811
     p = softstart.Problem.from_yaml(path)
     for name, result in (("simulate", p.simulate()), ("optimise", p.optimise())):
@@ -62,6 +61,7 @@ def test_fit_writes(tmp_path, browser):  # noqa: F811
     _opens(browser, Path(p.fit().write(tmp_path / "fit")))
 
 
+@pytest.mark.slow
 def test_a_sweep_on_the_slack_model_writes(tmp_path, browser):  # noqa: F811
     f = tmp_path / "s.yaml"
     f.write_text(f"problem: {ROOT / 'problems' / 'slack_start.yaml'}\nlaw: linear\ngrid:\n  log.m_kg: [900, 1500]\n",

@@ -75,6 +75,7 @@ def test_kinds_of_numbers():
     assert kind_of("drum_speed_rad_s") == "other"
 
 
+@pytest.mark.slow  # the suite's budget; the regeneration tests give the same bytes on the machine that made them
 def test_a_command_run_twice_writes_the_same_bytes(tmp_path, monkeypatch):
     """On one machine, the same input gives the same bytes: the optimal start as a law (an Ipopt solve, its
     verification, figures and report) run twice."""
