@@ -78,13 +78,28 @@ def draw_slack(i: int) -> dict:
     return d
 
 
-def problem_file(i: int, folder: Path, slack: bool = False, laws=None) -> Path:
-    """Crane ``i`` (``slack``: from a slack rope, ``draw_slack``) written as a problem file (PyYAML's dump: its
+def draw_slack_start(i: int) -> dict:
+    """Crane ``i`` of the slack-start campaign (issue 30): drawn as ``draw`` does, from a slack unilateral rope
+    (slack 0.01 to 0.15 m) with its log held by static friction (f_static f0 + 0.05 to f0 + 0.3), T 1.2 to
+    2.5 s, and the rate limit at the paper's ratio, M(0) per 1.5 s (``draw``'s own)."""
+    d = draw(i)
+    rng = np.random.default_rng(3000 + i)
+    d["name"] = f"slack_start_{i:02d}"
+    d["description"] = f"crane {i} drawn at random around the paper's, from a slack rope at the paper's rate ratio"
+    d["rope"]["model"] = "unilateral"
+    d["log"]["f_static"] = float(d["log"]["f0"] + rng.uniform(0.05, 0.3))
+    d["initial"] = {"slack_m": float(rng.uniform(0.01, 0.15))}
+    d["start"]["T_s"] = float(rng.uniform(1.2, 2.5))
+    return d
+
+
+def problem_file(i: int, folder: Path, slack: bool | str = False, laws=None) -> Path:
+    """Crane ``i`` (``slack``: from a slack rope, ``draw_slack``; ``"start"``: ``draw_slack_start``) written as a problem file (PyYAML's dump: its
     numbers are numbers to every YAML reader), with start.M raised where the fastest mode needs it; ``laws``: the
     laws of its comparison (default: every law)."""
     from softstart import Problem
     from softstart.errors import ProblemError
-    d = draw_slack(i) if slack else draw(i)
+    d = {False: draw, True: draw_slack, "start": draw_slack_start}[slack](i)
     if laws is not None:
         d["laws"] = list(laws)
     path = Path(folder) / f"{d['name']}.yaml"

@@ -7,6 +7,7 @@ a comparison's rows. A study that has no meaning on the model says why, in one l
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -49,10 +50,10 @@ def phased(slack):
     return slack.optimise()
 
 
-@pytest.mark.slow  # 200 iterations of the direct solve, then the continuation: 10 s
+@pytest.mark.slow  # 3 s, and the README's run of a slack start at the paper's rate is the campaign's
 def test_the_slack_start_at_the_papers_rate_limit_converges_and_replays(slack):
-    """At 2000 N*m/s (the paper's limit) the direct solve wanders; the continuation from twice the limit
-    converges, and the profile replayed through ``replay.py`` gives the overloads the result reports."""
+    """At 2000 N*m/s (the paper's limit) the direct solve converges (the elastic end), and the profile replayed
+    through ``replay.py`` gives the overloads the result reports."""
     q = replace(slack, start=replace(slack.start, torque_rate_max=2000.0))
     start = q.optimise()
     assert start.within_tolerance and start.solution.status == "Solve_Succeeded"
@@ -60,6 +61,21 @@ def test_the_slack_start_at_the_papers_rate_limit_converges_and_replays(slack):
     got = replayed(crane(SLACK), start.solution.profile(), float(start.trajectory.t[-1]), 2000.0)
     for n in LOADS:
         assert got[n] == pytest.approx(start.trajectory.overload(n), rel=REL), n
+
+
+@pytest.mark.slow  # three multi-phase searches: 40 s
+def test_a_slack_start_below_its_shortest_gives_that_shortest_and_it_solves(slack):
+    """At the paper's 2000 N*m/s, T = 1.2 s is too short: the error names the shortest feasible start, a start
+    of that T solves within the rate limit, and one 2 % shorter is refused with the same shortest T."""
+    q = replace(slack, start=replace(slack.start, torque_rate_max=2000.0))
+    with pytest.raises(Infeasible, match="the shortest feasible start is") as e:
+        q.optimise(T=1.2)
+    T = float(re.search(r"shortest feasible start is ([0-9.]+) s", str(e.value)).group(1))
+    assert 1.2 < T < 1.5
+    start = q.optimise(T=T)
+    assert start.within_tolerance and max(abs(start.solution.rate)) <= 2000.0 * (1 + 1e-6)
+    with pytest.raises(Infeasible, match=f"shortest feasible start is {T:.4g} s"):
+        q.optimise(T=0.98 * T)
 
 
 def test_the_phased_start_writes_through_the_api_and_its_page_says_what_is_not_bounded(phased, tmp_path):
@@ -280,9 +296,10 @@ def test_the_rate_continuation_on_drawn_slack_cranes(i, N, tmp_path):
     assert cont.objective == pytest.approx(direct.objective, rel=5e-3)
 
 
+@pytest.mark.slow  # the default suite runs two cranes of the campaign at the paper's rate (test_slack_campaign)
 @pytest.mark.parametrize("i", [0])
 def test_slack_cranes(i, tmp_path):
-    """Random cranes from a slack rope (tests/cranes.py, ``draw_slack``): one in the default suite."""
+    """Random cranes from a slack rope at twice the paper's rate ratio (tests/cranes.py, ``draw_slack``)."""
     check_slack_crane(i, tmp_path)
 
 

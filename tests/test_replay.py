@@ -28,10 +28,11 @@ def _check(claims: dict, got: dict, what: str) -> None:
         assert got[n] == pytest.approx(v, rel=TOL), f"{what}: {n} replays to {got[n]:.5f}, the result claims {v:.5f}"
 
 
-def _exports(folder: Path):
-    """(label, times, torques, rate after, claims) of every table file of a run result."""
+def _exports(folder: Path, k: dict | None = None):
+    """(label, times, torques, rate after, claims) of every table file of a run result (``k``: its crane, else
+    read from the problem file the result names, relative to the repository)."""
     s = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
-    k = crane(ROOT / s["problem"]["source"])
+    k = k or crane(ROOT / s["problem"]["source"])
     rate = k["start"]["torque_rate_max_Nm_s"]
     prof = read_csv(folder / "profile.csv")
     yield "profile.csv", prof["t_s"], prof["drum_torque_Nm"], rate, s["optimal"]["overload"]

@@ -5,7 +5,7 @@
    Generated; do not edit by hand. *)
 VAR_GLOBAL CONSTANT
     (* drum torque setpoint [N*m] *)
-    SOFTSTART_TORQUE : ARRAY[0..10] OF POINT := [(X := 0, Y := 0), (X := 41, Y := 42), (X := 137, Y := 2), (X := 343, Y := 15), (X := 401, Y := 239), (X := 460, Y := 342), (X := 678, Y := 999), (X := 707, Y := 1056), (X := 1326, Y := 1011), (X := 1397, Y := 990), (X := 1500, Y := 909)];
+    SOFTSTART_TORQUE : ARRAY[0..10] OF POINT := [(X := 0, Y := 0), (X := 41, Y := 43), (X := 136, Y := 2), (X := 340, Y := 15), (X := 398, Y := 237), (X := 456, Y := 340), (X := 673, Y := 994), (X := 701, Y := 1055), (X := 1324, Y := 1011), (X := 1396, Y := 991), (X := 1500, Y := 909)];
     (* rise of the setpoint after the last point [N*m/s] *)
     SOFTSTART_RATE_AFTER : INT := 4000;
 END_VAR

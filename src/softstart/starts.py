@@ -367,6 +367,53 @@ def _too_short(p, st) -> str:
             f"{' and caps' if st.caps else ''}; the shortest feasible start is {shortest:.4g} s")
 
 
+#: the shortest multi-phase start is searched from a min-max start at T times SHORTEST_GROWTH**k, k = 1 to
+#: SHORTEST_TRIES: the first that converges is the first guess of the shortest start (from the abrupt start's
+#: guess, Ipopt's shortest start failed on 8 of 10 drawn slack cranes; from a converged min-max start it
+#: converged on 5 of the 6 that had one, in 23 to 133 iterations)
+SHORTEST_GROWTH, SHORTEST_TRIES = 1.4, 4
+
+
+def shortest_phased(problem, st) -> float:
+    """The shortest feasible multi-phase start [s] of ``problem`` within ``st``'s envelope, rate limit and caps,
+    searched above ``st.T``; ``ocp.StartInfeasible`` or ``ocp.SolverFailed`` if none was found."""
+    p, T, failure = problem.params, st.T, None
+    for _ in range(SHORTEST_TRIES):
+        T *= SHORTEST_GROWTH
+        try:
+            sol = _phased(problem, T)(replace(st, T=T, objective="minmax"), None).sol
+            short = replace(st, T=sol.T, objective="shortest")
+            tx = ocp.PhasedTranscription(p, short, sol.T, sol.phases)
+            return tx.solve(tx.warm_from(sol)).T
+        except (ocp.StartInfeasible, ocp.SolverFailed) as e:
+            failure = e
+    raise failure
+
+
+def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailure:
+    """The user's error where the multi-phase start of ``st`` has no solution (``failed``: Ipopt failed, rather
+    than finding the start infeasible): exit 3 with the shortest feasible start where it is longer than T_s."""
+    caps = " and caps" if st.caps else ""
+    where = (f"T_s = {st.T:g} s is too short to take up the slack, break the log away and reach the steady state "
+             f"within the motor envelope{caps} and start.torque_rate_max_Nm_s")
+    try:
+        shortest = shortest_phased(problem, st)
+    except (ocp.StartInfeasible, ocp.SolverFailed):
+        searched = st.T * SHORTEST_GROWTH ** SHORTEST_TRIES
+        if failed:
+            return NumericalFailure(f"{problem.source}: start: Ipopt failed on the multi-phase start, and found no "
+                                    f"start up to T_s = {searched:.3g} s either; try more intervals (start.N), a "
+                                    "longer start (start.T_s) or a higher start.torque_rate_max_Nm_s")
+        return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}, and no start was found up to "
+                          f"{searched:.3g} s; try a higher start.torque_rate_max_Nm_s or a stronger motor")
+    if shortest > st.T:
+        return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}; the shortest feasible start is "
+                          f"{shortest:.4g} s")
+    return NumericalFailure(f"{problem.source}: start: Ipopt failed on the multi-phase start at T_s = {st.T:g} s, "
+                            f"though a start exists from {shortest:.4g} s; try more intervals (start.N) or another "
+                            "T_s")
+
+
 def verified_start(problem, T: float | None = None, warm=None, compiled: bool = False) -> VerifiedStart:
     """``optimise`` without the user's wording: ``ocp.StartInfeasible``, ``ocp.SolverFailed`` and
     ``IntegrationFailed`` propagate as they are (a search that only asks whether a start exists)."""
@@ -388,17 +435,18 @@ def optimise(problem, T: float | None = None, warm=None, compiled: bool = False)
     through the phases the initial state needs (a ``VerifiedPhasedStart``).
     """
     st = problem.start if T is None else replace(problem.start, T=T)
-    caps = " and caps" if st.caps else ""
     if problem.params.hybrid:
-        infeasible = (f"start.T_s: infeasible: no torque profile within the motor envelope{caps} takes up the "
-                      f"slack, breaks the log away and reaches the steady state in T_s = {st.T:g} s; try a longer "
-                      "start or a higher start.torque_rate_max_Nm_s")
-        failed = ("start: Ipopt failed ({status}) on the multi-phase start; try more intervals (start.N) or a "
-                  "longer start (start.T_s)")
-    else:
-        infeasible = lambda: _too_short(problem.params, st)  # noqa: E731 -- a solve: only where needed
-        failed = ("start: Ipopt failed ({status}); try more intervals (start.N), a longer start (start.T_s) or a "
-                  "looser torque_rate_max_Nm_s")
+        try:
+            return verified_start(problem, T, warm, compiled)
+        except ocp.StartInfeasible:
+            raise _too_short_phased(problem, st, failed=False) from None
+        except ocp.SolverFailed:
+            raise _too_short_phased(problem, st, failed=True) from None
+        except IntegrationFailed as e:
+            raise NumericalFailure(f"{problem.source}: the optimal start's verification failed: {e}") from None
+    infeasible = lambda: _too_short(problem.params, st)  # noqa: E731 -- a solve: only where needed
+    failed = ("start: Ipopt failed ({status}); try more intervals (start.N), a longer start (start.T_s) or a "
+              "looser torque_rate_max_Nm_s")
     try:
         return solved(problem, lambda: verified_start(problem, T, warm, compiled), infeasible, failed)
     except IntegrationFailed as e:

@@ -36,7 +36,7 @@ from ..parameters import Parameters
 from ..settings import MAX_START_S, StartSettings
 from .blocks import Block, structured_nlp
 from .solution import Solution
-from .solver import ipopt
+from .solver import StartInfeasible, ipopt
 from .transcription import CAP_MARGIN, IPOPT_OPTIONS, NX, REG, rk4_steps, scales
 
 MODE = {"take_up": ("slack", "stuck"), "tensioning": ("taut", "stuck"), "acceleration": ("taut", "forward")}
@@ -47,7 +47,20 @@ MIN_SHARE = 1e-3  # shortest phase, as a share of T
 # instead of 38 with its objective 5e-6 higher; the verification loop still checks every start
 # max_iter 200: a solve that has not converged by then wanders (the paper's rate limit on the slack start took
 # its 500 iterations, 34 s), and ``starts._by_rate_continuation`` solves it from a looser rate limit instead
-PHASED_OPTIONS = {"ipopt.tol": 1e-7, "ipopt.max_iter": 200}
+# max_hessian_perturbation 1e6 (Ipopt's default 1e20): where the iterate wanders, Ipopt raised the Hessian's
+# perturbation to 1e15 and MUMPS's pivoting grew with it, to seconds a factorisation: the shortest start of
+# problems/slack_start.yaml from T = 0.8 s took over 150 s for 60 iterations; capped, it converges in 142
+# iterations and 4.2 s, and no solve that converged before changes its iterates
+#: states held to the steady state at the end (boom deflection, drum speed, boom speed, log speed, torque):
+#: elastically, each through the difference of two non-negative gaps whose sum is weighted by ELASTIC_WEIGHT in
+#: the objective (an exact L1 penalty), so that every iterate has a feasible neighbour. A hard end condition
+#: left Ipopt's first phase infeasible from most first guesses at a binding rate limit (issue 30); a gap above
+#: GAP_TOL at the solution means the start cannot reach the steady state in its T
+TERMINAL = (1, 3, 4, 5, 6)
+STATE_NAMES = {1: "boom deflection", 3: "drum speed", 4: "boom speed", 5: "log speed", 6: "torque"}
+ELASTIC_WEIGHT = 100.0
+GAP_TOL = 1e-6
+PHASED_OPTIONS = {"ipopt.tol": 1e-7, "ipopt.max_iter": 200, "ipopt.max_hessian_perturbation": 1e6}
 
 
 def phases_of(p: Parameters) -> tuple:
@@ -118,6 +131,7 @@ class PhasedStart(Solution):
     iterations: int
     solve_seconds: float
     M: int
+    terminal_gap: tuple = ()  # the end's distance from the steady state in TERMINAL's states, scaled
     _planned: dict = field(default_factory=dict, repr=False, compare=False)  # planned_overload, once
 
     @property
@@ -181,7 +195,8 @@ class PhasedTranscription:
         self.n_nodes = n_int + 1
         self.nX = NX * self.n_nodes
         self.i_U, self.i_T = self.nX, self.nX + n_int
-        self.nw = self.i_T + len(phases) + 1
+        self.i_E = self.i_T + len(phases)  # the terminal gaps' positive and negative parts
+        self.nw = self.i_E + 2 * len(TERMINAL) + 1
         ss = p.steady
         self.D = scales(p, T)
         self.rate_scale = ss["drive_torque_Nm"] / T
@@ -201,18 +216,27 @@ class PhasedTranscription:
                 blocks.append(Block(ca.Function(f"end_{ph}", [v, ca.SX.sym("p", 1)], [surface(p, ph, self.D * v)]),
                                     np.array([[NX * k0 + j] for j in range(NX)])))
                 lbg.append([0.0]), ubg.append([0.0])
+        nE = len(TERMINAL)
+        v = ca.SX.sym("v", 3 * nE)  # the last node's terminal states, then the gaps' parts
+        target = np.array([self._steady()[i] for i in TERMINAL]) / self.D[list(TERMINAL)]
+        blocks.append(Block(ca.Function("terminal", [v, ca.SX.sym("p", 1)],
+                                        [v[:nE] - target - (v[nE:2 * nE] - v[2 * nE:])]),
+                            np.array([[NX * (self.n_nodes - 1) + i] for i in TERMINAL]
+                                     + [[self.i_E + k] for k in range(2 * nE)])))
+        lbg.append(np.zeros(nE)), ubg.append(np.zeros(nE))
         self.shortest = st.objective == "shortest"
         w, pp = ca.SX.sym("w", self.nw), ca.SX.sym("p", 1)
         U = w[self.i_U:self.i_T]
+        elastic = ELASTIC_WEIGHT * ca.sum1(w[self.i_E:self.i_E + 2 * nE])
         if self.shortest:  # the total duration (in units of T) is the objective
             f_fun = ca.Function("f", [w, pp], [ca.sum1(w[self.i_T:self.i_T + len(phases)])
-                                               + REG * ca.sumsqr(U) / n_int])
+                                               + REG * ca.sumsqr(U) / n_int + elastic])
         else:  # the durations sum to T; the min-max overload z is the objective
             v = ca.SX.sym("v", len(phases))
             blocks.append(Block(ca.Function("durations", [v, ca.SX.sym("p", 1)], [ca.sum1(v) - 1.0]),
                                 np.arange(self.i_T, self.i_T + len(phases))[:, None]))
             lbg.append([0.0]), ubg.append([0.0])
-            f_fun = ca.Function("f", [w, pp], [w[-1] + REG * ca.sumsqr(U) / n_int])
+            f_fun = ca.Function("f", [w, pp], [w[-1] + REG * ca.sumsqr(U) / n_int + elastic])
         nlp, derivs = structured_nlp(self.nw, ca.MX.sym("p", 1), blocks, f_fun, "softstart_phases",
                                      compile_blocks=compiled)
         self.lbg, self.ubg = np.concatenate([np.asarray(a, float) for a in lbg]), \
@@ -252,15 +276,21 @@ class PhasedTranscription:
         lbX[:, 6] = st.torque_min
         x0 = np.array(p.initial_state() + [p.r * p.S_initial])
         lbX[0] = ubX[0] = x0
-        for i, v in {3: ss["drum_speed_rad_s"], 1: ss["boom_deflection_m"], 4: 0.0, 5: ss["log_speed_m_s"],
-                     6: ss["drive_torque_Nm"]}.items():
-            lbX[-1, i] = ubX[-1, i] = v
         r = st.torque_rate_max / self.rate_scale
         n_int = self.n_nodes - 1
         top = MAX_START_S / self.T if self.shortest else 1.0
-        lbx = np.concatenate([(lbX / D).ravel(), np.full(n_int, -r), np.full(len(self.phases), MIN_SHARE), [0.0]])
-        ubx = np.concatenate([(ubX / D).ravel(), np.full(n_int, r), np.full(len(self.phases), top), [np.inf]])
+        nE2 = 2 * len(TERMINAL)
+        lbx = np.concatenate([(lbX / D).ravel(), np.full(n_int, -r), np.full(len(self.phases), MIN_SHARE),
+                              np.zeros(nE2), [0.0]])
+        ubx = np.concatenate([(ubX / D).ravel(), np.full(n_int, r), np.full(len(self.phases), top),
+                              np.full(nE2, np.inf), [np.inf]])
         return lbx, ubx
+
+    def _steady(self) -> dict:
+        """The exact steady state the start ends in, by state index (SI)."""
+        ss = self.ss
+        return {3: ss["drum_speed_rad_s"], 1: ss["boom_deflection_m"], 4: 0.0, 5: ss["log_speed_m_s"],
+                6: ss["drive_torque_Nm"]}
 
     def guess(self, tr, ends=None) -> np.ndarray:
         """Nodes from a simulated start ``tr`` (a HybridTrajectory); the phase ends [s] are ``ends``, or its
@@ -289,12 +319,15 @@ class PhasedTranscription:
         U = np.diff(X[:, 6]) / np.diff(t)
         z = max(1.0, max(tr.overload(n) for n in LOADS if self.st.weights.get(n, 0) > 0))
         r = self.st.torque_rate_max
-        return np.concatenate([(X / self.D).ravel(), np.clip(U, -r, r) / self.rate_scale, durations / T, [z]])
+        return np.concatenate([(X / self.D).ravel(), np.clip(U, -r, r) / self.rate_scale, durations / T,
+                               np.zeros(2 * len(TERMINAL)), [z]])
 
     def warm_from(self, sol: PhasedStart) -> np.ndarray:
         """The NLP vector of ``sol``, a solution of the same phases and intervals (another rate limit, say)."""
+        gap = np.array(sol.terminal_gap)
         return np.concatenate([(sol.X / self.D).ravel(), sol.rate / self.rate_scale,
-                               np.array(sol.durations) / self.T, [sol.objective]])
+                               np.array(sol.durations) / self.T, np.maximum(gap, 0), np.maximum(-gap, 0),
+                               [sol.objective]])
 
     def solve(self, x0) -> PhasedStart:
         lbx, ubx = self.bounds()
@@ -303,10 +336,17 @@ class PhasedTranscription:
         status = stats["return_status"]
         w = np.array(sol["x"]).ravel()
         X = w[:self.nX].reshape(self.n_nodes, NX) * self.D
+        nE = len(TERMINAL)
+        gap = w[self.i_E:self.i_E + nE] - w[self.i_E + nE:self.i_E + 2 * nE]
+        if np.max(np.abs(gap)) > GAP_TOL:
+            worst = TERMINAL[int(np.argmax(np.abs(gap)))]
+            raise StartInfeasible(f"the start ends {abs(gap).max():.3g} (scaled) off the steady state in its "
+                                  f"{STATE_NAMES[worst]}")
         return PhasedStart(p=self.p, settings=self.st, phases=self.phases, counts=self.counts,
                            durations=tuple(float(v) * self.T for v in w[self.i_T:self.i_T + len(self.phases)]),
                            X=X, rate=w[self.i_U:self.i_T] * self.rate_scale, objective=float(w[-1]),
-                           status=status, iterations=int(stats["iter_count"]), solve_seconds=seconds, M=self.st.M)
+                           status=status, iterations=int(stats["iter_count"]), solve_seconds=seconds, M=self.st.M,
+                           terminal_gap=tuple(float(g) for g in gap))
 
 
 def lower_bound_acceleration(p: Parameters, T3: float) -> dict:
