@@ -18,6 +18,7 @@ results regenerate byte for byte; ``timings()`` gives them separately.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -408,10 +409,16 @@ def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailur
                           f"{searched:.3g} s; try a higher start.torque_rate_max_Nm_s or a stronger motor")
     if shortest > st.T:
         return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}; the shortest feasible start is "
-                          f"{shortest:.4g} s")
+                          f"{_up(shortest):g} s")
     return NumericalFailure(f"{problem.source}: start: Ipopt failed on the multi-phase start at T_s = {st.T:g} s, "
-                            f"though a start exists from {shortest:.4g} s; try more intervals (start.N) or another "
-                            "T_s")
+                            f"though a start exists from {_up(shortest):g} s; try more intervals (start.N) or "
+                            "another T_s")
+
+
+def _up(T: float) -> float:
+    """``T`` [s] rounded up to 4 significant digits: a start of the printed T is feasible."""
+    scale = 10.0 ** (math.floor(math.log10(T)) - 3)
+    return math.ceil(T / scale) * scale
 
 
 def verified_start(problem, T: float | None = None, warm=None, compiled: bool = False) -> VerifiedStart:
