@@ -166,6 +166,7 @@ def _regenerate(tmp_path, args, sub):
     assert_reproduces(tmp_path / sub, committed)
 
 
+@pytest.mark.slow  # 16 s with the grid's rounds; the default suite runs the study through the API (``result``)
 def test_robust_regenerates_committed_results(tmp_path):
     _regenerate(tmp_path, ["robust", "problems/paper_robust.yaml"], "robust")
 
@@ -258,3 +259,25 @@ def test_sweep_bad_options_are_one_line_errors(tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and "--dask: expected the address of a running Dask scheduler" in err[0]
     assert not out.exists() and not journal_path(out).exists()
+
+
+def test_the_committed_robust_start_holds_between_its_scenarios():
+    """Issue 30: on the 7 x 7 grid over the scenarios' box (bench_robust.py's), the robust profile's worst rope
+    and boom lie below the nominal optimal profile's, and its worst weighted overload within 0.5 % of the
+    scenarios' (the grid points that were worse joined the scenarios)."""
+    s = json.loads((ROOT / "results" / "paper_robust" / "robust" / "summary.json").read_text())["robust"]
+    g = s["grid"]
+    assert g["points"] == 49 and g["shape"] == [7, 7]
+    for n in ("rope_tension_N", "boom_force_N"):
+        assert g["worst_overload"]["robust"][n] < g["worst_overload"]["optimal"][n], n
+    assert g["excess_percent"] <= 0.5
+    assert len(s["scenarios"]) == 9 + len(g["added_scenarios"])
+    assert [dict(sc["values"]) for sc in s["scenarios"][9:]] == g["added_scenarios"]
+
+
+def test_the_box_grid_spans_the_scenarios():
+    from softstart.studies.robust import GRID, box_grid
+    prob = softstart.Problem.from_yaml(ROOT / "problems" / "paper_robust.yaml")
+    shape, cases = box_grid(prob)
+    assert shape == (GRID, GRID) and len(cases) == GRID * GRID
+    assert {c["log.m_kg"] for c in cases} >= {600.0, 2000.0} and {c["log.f0"] for c in cases} >= {0.5, 0.9}

@@ -28,9 +28,9 @@ from test_replay import _check, _exports
 
 from softstart.cli import main
 
-#: cranes of the default suite: two whose start exists at their drawn T (0: 1.75 s, 6: 2.06 s), measured the
-#: fastest of the first ten; the slow test runs 30
-DEFAULT = (0, 6)
+#: the crane of the default suite: crane 0, whose start exists at its drawn T (1.75 s; crane 6, 2.06 s, is the
+#: other of the first ten that does; each takes 7 s of the 2-minute budget); the slow test runs 30
+DEFAULT = (0,)
 CAMPAIGN = 30
 SHORTEST = re.compile(r"the shortest feasible start is ([0-9.e+-]+) s")
 

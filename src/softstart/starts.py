@@ -316,15 +316,21 @@ class VerifiedPhasedStart(VerifiedStart):
         return sol.t[knots], sol.torque[knots]
 
 
-def _phased(problem, T):
+def _phased(problem, T, warm=None):
     """``solve(st, previous)`` of the multi-phase start, for ``verified``: each solve starts from the abrupt
-    start's trajectory with the phase ends of the previous solution (or shares of T)."""
+    start's trajectory with the phase ends of the previous solution (or shares of T); the first from ``warm``
+    (a ``PhasedStart`` of a neighbouring T, same phases and intervals) where given, and cold if that fails."""
     p = problem.params
     phases = ocp.phases_of(p)
     guess_tr = play(problem, make_law(problem, "abrupt", T), T)
 
     def solve(st, previous):
         tx = ocp.PhasedTranscription(p, st, T, phases)
+        if previous is None and warm is not None and warm.counts == tx.counts and warm.phases == phases:
+            try:
+                return _One(tx.solve(tx.warm_from(warm)), verify_settings(st, T))
+            except (ocp.StartInfeasible, ocp.SolverFailed):
+                pass  # cold, as without a neighbour
         ends = [e * T for e in GUESS_ENDS[len(phases)]] if previous is None else list(previous.sol.phase_ends[:-1])
         try:
             sol = tx.solve(tx.guess(guess_tr, ends))
@@ -428,7 +434,7 @@ def verified_start(problem, T: float | None = None, warm=None, compiled: bool = 
     if T is not None:
         st = replace(st, T=T)
     if p.hybrid:
-        one, trs, notes, within = verified(_phased(problem, st.T), st)
+        one, trs, notes, within = verified(_phased(problem, st.T, warm), st)
         return VerifiedPhasedStart(problem, one.sol, trs[0], tuple(notes), within)
     sol, tr, notes, within = solve_verified(p, st, warm=warm, compiled=compiled)
     return VerifiedStart(problem, sol, tr, tuple(notes), within)
@@ -543,22 +549,23 @@ def play_scenarios(problem, law, T: float) -> list[Trajectory]:
     return out
 
 
-def robust_start(problem, T: float | None = None, compiled: bool = True):
+def robust_start(problem, T: float | None = None, compiled: bool = True, nominal=None, rates=None):
     """The nominal optimal start, then the robust start of the problem's scenarios at T [s] (else ``start.T_s``),
     verified on every scenario: (nominal ``VerifiedStart``, ``ocp.RobustStart``, trajectories, refinement notes,
-    within tolerance); failures as one-line errors."""
+    within tolerance); failures as one-line errors. ``nominal``: the nominal start, if already solved;
+    ``rates``: the first guess of the shared torque rates on the paper's model [N*m/s] (default the nominal's)."""
     if not problem.scenarios:
         raise ProblemError(problem.source, "scenarios", "a scenarios section for the robust start (values per "
                            "key path, nominal first, or a list of cases)")
     T = problem.start.T if T is None else T
-    nominal = optimise(minmax(problem), T)
+    nominal = nominal or optimise(minmax(problem), T)
     st = replace(problem.start, objective="minmax", T=T)
     ps = [sc.params for sc in problem.scenarios]
     weights = [sc.weight for sc in problem.scenarios]
     if problem.params.hybrid:
         solve = _robust_phased(problem, nominal, ps, weights, T)
     else:
-        rates = nominal.solution.rate[:st.N]
+        rates = nominal.solution.rate[:st.N] if rates is None else rates
 
         def solve(st_, previous):
             if previous is None:

@@ -8,8 +8,9 @@ worker processes; along a stretch each point starts Ipopt from its neighbour's
 solution (one transcription serves every T, since T is an NLP parameter).
 Each point is verified by re-simulation.
 With the model options (a slack or unilateral rope, static friction) each
-point is the multi-phase start, solved cold (its transcription holds T), and
-the bound is the rope's over that start's acceleration phase.
+point is the multi-phase start, a transcription per T started from its
+neighbour's nodes, rates and phase shares (cold where that fails), and the
+bound is the rope's over that start's acceleration phase.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from ..starts import minmax, optimise, valve_ramp
 
 COLUMNS = ("start_time_s", "rope_overload", "boom_overload", "torque_overload", "rope_lower_bound",
            "rope_gap_percent", "iterations", "seconds")
-STRETCHES = 2  # of the front on the paper's model, each warm-started along itself from a cold first point
+STRETCHES = 2  # of the front, each warm-started along itself from a cold first point
 @dataclass(frozen=True)
 class ParetoPoint:
     T: float
@@ -130,8 +131,8 @@ class ParetoResult(Results):
 
 
 def _stretch(problem, Ts) -> list:
-    """The ``ParetoPoint`` of each T of ``Ts`` [s] (ascending): each start from its neighbour's solution on the
-    paper's model, the first cold; every point cold with the model options."""
+    """The ``ParetoPoint`` of each T of ``Ts`` [s] (ascending): each start from its neighbour's solution, the
+    first cold (and any whose neighbour was infeasible)."""
     mm, hybrid = minmax(problem), problem.params.hybrid
     points, warm = [], None
     for T in Ts:
@@ -153,16 +154,16 @@ def _stretch(problem, Ts) -> list:
         points.append(ParetoPoint(overload={n: v.trajectory.overload(n) for n in LOADS},
                                   iterations=v.solution.iterations, seconds=time.perf_counter() - t0,
                                   within_tolerance=v.within_tolerance, profile=v.solution.profile(), **common))
-        warm = None if hybrid else v.solution
+        warm = v.solution
     return points
 
 
 def pareto(problem, T_grid=None) -> ParetoResult:
     """The min-max start at each T of ``T_grid`` [s] (default: the problem's ``pareto:`` section).
 
-    The sorted grid is solved in ``STRETCHES`` contiguous stretches (one a point with the model options, whose
-    points are solved cold), in worker processes (``parallel.Jobs``): the same stretches whatever the number of
-    workers, so the same front."""
+    The sorted grid is solved in ``STRETCHES`` contiguous stretches (each warm along itself from a cold first
+    point), in worker processes (``parallel.Jobs``): the same stretches whatever the number of workers, so the
+    same front."""
     ps = problem.pareto
     if T_grid is None:
         T_grid = np.linspace(ps.T_min, ps.T_max, ps.points)
@@ -170,7 +171,7 @@ def pareto(problem, T_grid=None) -> ParetoResult:
         T_grid = np.asarray(T_grid, dtype=float)
         ps = ParetoSettings(T_min=float(T_grid.min()), T_max=float(T_grid.max()), points=int(T_grid.size))
     Ts = np.sort(T_grid)
-    parts = np.array_split(Ts, Ts.size if problem.params.hybrid else min(STRETCHES, Ts.size))
+    parts = np.array_split(Ts, min(STRETCHES, Ts.size))
     with Jobs() as jobs:
         handles = [jobs.submit(_stretch, problem, [float(T) for T in part]) for part in parts]
         points = [pt for h in progress(handles, "pareto", "stretch") for pt in h.get()]

@@ -4,11 +4,19 @@ Both profiles are played as an increment over each scenario's holding torque
 r*S_k0 (``TorqueProfile(increment=True)``) and verified by CVODES over
 [0, T + settle window] for every scenario. The report gives the worst case
 of each and the robust profile's penalty on the nominal problem.
+
+On the paper's model the profile is then checked between its scenarios: on a
+grid of ``GRID`` values per varied key over the scenarios' box, played by
+``simulation.Batch``. While the worst weighted overload on the grid exceeds
+the scenarios' by more than ``GRID_TOL``, the worst grid point joins the
+scenarios (weight 1) and the robust start is solved again, at most
+``GRID_ROUNDS`` times. ``robust.md`` reports the grid beside the scenarios.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import itertools
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +27,14 @@ from ..plots import mark_limits, new_figure, outside_legend, save
 from ..reports import SHORT, csv_text, profile_csv
 from ..results import Results, header
 from ..settings import phi_2
-from ..simulation import Trajectory
-from ..starts import VERIFY_TOL, VerifiedStart, play_scenarios, robust_start
+from ..scenarios import Scenario
+from ..simulation import Batch, Trajectory
+from ..starts import VERIFY_TOL, VerifiedStart, batch_settings, play_scenarios, robust_start
+
+#: the check between the scenarios: values per varied key (a 7 x 7 grid over two keys); the excess of a grid
+#: point's weighted overload over the scenarios' worst that makes it a scenario; the most points added a round
+#: (the worst first), and the most rounds
+GRID, GRID_TOL, GRID_ADD, GRID_ROUNDS = 7, 0.005, 4, 4
 
 PROFILES = ("robust", "optimal")
 
@@ -54,6 +68,7 @@ class RobustResult(Results):
     nominal_played: tuple   # the nominal optimal profile on each scenario (verified)
     refinements: tuple
     within_tolerance: bool
+    grid: dict = field(default_factory=dict)  # the check between the scenarios (``grid_check``); {} if none
 
     @property
     def T(self) -> float:
@@ -114,7 +129,7 @@ class RobustResult(Results):
             "solver": dict({"status": sol.status, "iterations": sol.iterations}, **_generation(sol)),
             "settings": {"N": sol.structure.N, "M": sol.structure.M, "weights": sol.starts[0].settings.weights,
                          "caps": sol.starts[0].settings.caps},
-        }
+        } | ({"grid": self.grid} if self.grid else {})
 
     def csv(self) -> str:
         return csv_text(self.table())
@@ -146,8 +161,21 @@ class RobustResult(Results):
         pen = s["nominal_penalty_percent"]
         lines += ["", f"Worst weighted overload ({', '.join(s['weighted_loads'])}): robust {wr:.4f}, nominal optimal "
                   f"{wo:.4f} ({100 * (wr / wo - 1):+.1f} %). The price on the nominal problem: rope "
-                  f"{pen['rope_tension_N']:+.1f} %, boom {pen['boom_force_N']:+.1f} % against its own optimum.", "",
-                  "## Every scenario", "",
+                  f"{pen['rope_tension_N']:+.1f} %, boom {pen['boom_force_N']:+.1f} % against its own optimum."]
+        g = s.get("grid")
+        if g:
+            three = ("rope_tension_N", "boom_force_N", "drive_torque_Nm")
+            added = len(g["added_scenarios"])
+            lines += ["", f"Between the scenarios: on a grid of {g['points']} logs over their box "
+                      f"({' x '.join(str(n) for n in g['shape'])}), the worst rope, boom and torque overloads are "
+                      + ", ".join(f"{g['worst_overload']['robust'][n]:.4f}" for n in three)
+                      + " for the robust profile, "
+                      + ", ".join(f"{g['worst_overload']['optimal'][n]:.4f}" for n in three)
+                      + f" for the nominal optimal one; the worst weighted on the grid is {g['worst_weighted']:.4f}, "
+                      f"{g['excess_percent']:+.2f} % against the scenarios' (tolerance {100 * GRID_TOL:g} %). "
+                      + (f"{added} grid point{'s' if added > 1 else ''} joined the scenarios (the last {added} "
+                         "below)." if added else "No grid point had to join the scenarios.")]
+        lines += ["", "## Every scenario", "",
                   "| scenario | " + " | ".join(keys) + " | weight | robust rope | robust boom | robust torque | "
                   "optimal rope | optimal boom | optimal torque |", "|---" * (len(keys) + 8) + "|"]
         over = s["overload"]
@@ -213,8 +241,61 @@ class RobustResult(Results):
         summary["robust"]["figures"] = save(self.figures(), tmp)
 
 
+def box_grid(problem) -> tuple[tuple, list]:
+    """(shape, [{key path: value}]) of the grid over the scenarios' box: ``GRID`` values per key that varies."""
+    scs = problem.scenarios
+    keys = [k for k, _ in scs[0].values]
+    axes = []
+    for j, key in enumerate(keys):
+        vals = [sc.values[j][1] for sc in scs]
+        lo, hi = min(vals), max(vals)
+        axes.append(list(np.linspace(lo, hi, GRID)) if hi > lo else [lo])
+    return tuple(len(a) for a in axes), [dict(zip(keys, map(float, combo))) for combo in itertools.product(*axes)]
+
+
+def grid_check(problem, sol, nominal, T: float) -> tuple[dict, list]:
+    """(the ``"grid"`` block, the values of the grid points above the tolerance, worst first, at most
+    ``GRID_ADD``) of the robust profile ``sol`` and the nominal optimal start played on the box grid."""
+    shape, cases = box_grid(problem)
+    base = problem.with_overrides({"scenarios": None})
+    ps = [base.with_overrides(case).params for case in cases]
+    st = batch_settings(problem, T)
+    rob, _ = Batch(sol.profile(), st).overloads(ps)
+    nom, _ = Batch(nominal.solution.profile().increment_of(problem.params), st).overloads(ps)
+    weights = problem.start.weights
+    weighted = np.max([weights.get(n, 0.0) * rob[n] for n in sol.structure.weighted], axis=0)
+    worst = int(np.nanargmax(weighted))
+    scenario_worst = max(sc.weight * max(tr.overload(n) for n in sol.structure.weighted)
+                         for sc, tr in zip(problem.scenarios, play_scenarios(problem, sol.profile(), T)))
+    return ({"points": len(cases), "shape": list(shape),
+             "worst_overload": {"robust": {n: float(np.nanmax(rob[n])) for n in LOADS},
+                                "optimal": {n: float(np.nanmax(nom[n])) for n in LOADS}},
+             "worst_weighted": float(weighted[worst]), "worst_point": cases[worst],
+             "excess_percent": 100.0 * (float(weighted[worst]) / scenario_worst - 1.0)},
+            [cases[i] for i in np.argsort(-weighted, kind="stable")[:GRID_ADD]
+             if weighted[i] > (1.0 + GRID_TOL) * scenario_worst])
+
+
 def robust(problem, T: float | None = None, compiled: bool = True) -> RobustResult:
-    """The verified robust start of the problem's scenarios (at ``T`` [s], else ``start.T_s``)."""
-    nominal, sol, trs, notes, within = robust_start(problem, T, compiled)
+    """The verified robust start of the problem's scenarios (at ``T`` [s], else ``start.T_s``), checked on the
+    box grid between them on the paper's model (the worst grid points join the scenarios)."""
+    added, nominal, rates = [], None, None
+    for round_ in range(GRID_ROUNDS + 1):  # each round from the last's nominal start and shared rates
+        nominal, sol, trs, notes, within = robust_start(problem, T, compiled, nominal, rates)
+        if problem.params.hybrid:
+            grid = {}
+            break
+        grid, worst = grid_check(problem, sol, nominal, sol.T)
+        if not worst or round_ == GRID_ROUNDS:
+            break
+        base = problem.with_overrides({"scenarios": None})
+        keys = [k for k, _ in problem.scenarios[0].values]
+        new = tuple(Scenario(values=tuple((k, case[k]) for k in keys), weight=1.0, problem=base.with_overrides(case))
+                    for case in worst)
+        problem = replace(problem, scenarios=problem.scenarios + new)
+        added += worst
+        rates = sol.starts[0].rate[:sol.structure.N]
+    if grid:
+        grid["added_scenarios"] = added
     played = play_scenarios(problem, nominal.solution.profile().increment_of(problem.params), sol.T)
-    return RobustResult(problem, sol, tuple(trs), nominal, tuple(played), tuple(notes), within)
+    return RobustResult(problem, sol, tuple(trs), nominal, tuple(played), tuple(notes), within, grid)
