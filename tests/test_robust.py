@@ -33,7 +33,9 @@ def problem():
 
 @pytest.fixture(scope="module")
 def result(problem):
-    return robust(problem)
+    """The robust start of the file's nine scenarios (without the grid's rounds: the committed result has them,
+    and the slow regeneration test runs them)."""
+    return robust(problem, check_grid=False)
 
 
 def test_scenarios_every_combination_nominal_first(problem):
@@ -281,3 +283,12 @@ def test_the_box_grid_spans_the_scenarios():
     shape, cases = box_grid(prob)
     assert shape == (GRID, GRID) and len(cases) == GRID * GRID
     assert {c["log.m_kg"] for c in cases} >= {600.0, 2000.0} and {c["log.f0"] for c in cases} >= {0.5, 0.9}
+
+
+def test_the_grid_finds_the_nine_scenarios_profile_wanting(problem, result):
+    """The check between the scenarios, on the profile of the nine alone: some grid logs lie more than 0.5 %
+    above its scenarios' worst (1.3006 on the rope in the issue), and they are the ones returned to join."""
+    from softstart.studies.robust import GRID_ADD, GRID_TOL, grid_check
+    g, worse = grid_check(problem, result.solution, result.nominal, result.T)
+    assert g["excess_percent"] > 100 * GRID_TOL and 0 < len(worse) <= GRID_ADD
+    assert worse[0] == g["worst_point"]

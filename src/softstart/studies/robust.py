@@ -34,7 +34,8 @@ from ..starts import VERIFY_TOL, VerifiedStart, batch_settings, play_scenarios, 
 #: the check between the scenarios: values per varied key (a 7 x 7 grid over two keys); the excess of a grid
 #: point's weighted overload over the scenarios' worst that makes it a scenario; the most points added a round
 #: (the worst first), and the most rounds
-GRID, GRID_TOL, GRID_ADD, GRID_ROUNDS = 7, 0.005, 4, 4
+#: (GRID_ADD 8 on paper_robust.yaml: one added round, 11.3 s; 4: two rounds, 16.1 s; the same grid worst)
+GRID, GRID_TOL, GRID_ADD, GRID_ROUNDS = 7, 0.005, 8, 4
 
 PROFILES = ("robust", "optimal")
 
@@ -276,13 +277,14 @@ def grid_check(problem, sol, nominal, T: float) -> tuple[dict, list]:
              if weighted[i] > (1.0 + GRID_TOL) * scenario_worst])
 
 
-def robust(problem, T: float | None = None, compiled: bool = True) -> RobustResult:
+def robust(problem, T: float | None = None, compiled: bool = True, check_grid: bool = True) -> RobustResult:
     """The verified robust start of the problem's scenarios (at ``T`` [s], else ``start.T_s``), checked on the
-    box grid between them on the paper's model (the worst grid points join the scenarios)."""
+    box grid between them on the paper's model (the worst grid points join the scenarios; ``check_grid=False``:
+    the scenarios' start alone)."""
     added, nominal, rates = [], None, None
     for round_ in range(GRID_ROUNDS + 1):  # each round from the last's nominal start and shared rates
         nominal, sol, trs, notes, within = robust_start(problem, T, compiled, nominal, rates)
-        if problem.params.hybrid:
+        if problem.params.hybrid or not check_grid:
             grid = {}
             break
         grid, worst = grid_check(problem, sol, nominal, sol.T)
