@@ -289,6 +289,6 @@ def test_the_grid_finds_the_nine_scenarios_profile_wanting(problem, result):
     """The check between the scenarios, on the profile of the nine alone: some grid logs lie more than 0.5 %
     above its scenarios' worst (1.3006 on the rope in the issue), and they are the ones returned to join."""
     from softstart.studies.robust import GRID_ADD, GRID_TOL, grid_check
-    g, worse = grid_check(problem, result.solution, result.nominal, result.T)
+    g, worse = grid_check(problem, result.solution, result.nominal, result.trajectories)
     assert g["excess_percent"] > 100 * GRID_TOL and 0 < len(worse) <= GRID_ADD
     assert worse[0] == g["worst_point"]

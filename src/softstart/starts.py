@@ -324,19 +324,20 @@ def _phased(problem, T, warm=None):
     phases = ocp.phases_of(p)
     guess_tr = play(problem, make_law(problem, "abrupt", T), T)
 
-    def solve(st, previous):
-        tx = ocp.PhasedTranscription(p, st, T, phases)
+    def solution(tx, st, previous):
         if previous is None and warm is not None and warm.counts == tx.counts and warm.phases == phases:
             try:
-                return _One(tx.solve(tx.warm_from(warm)), verify_settings(st, T))
+                return tx.solve(tx.warm_from(warm))
             except (ocp.StartInfeasible, ocp.SolverFailed):
                 pass  # cold, as without a neighbour
         ends = [e * T for e in GUESS_ENDS[len(phases)]] if previous is None else list(previous.sol.phase_ends[:-1])
         try:
-            sol = tx.solve(tx.guess(guess_tr, ends))
+            return tx.solve(tx.guess(guess_tr, ends))
         except ocp.SolverFailed as failed:  # not StartInfeasible: a start may exist, from another first guess
-            sol = _by_rate_continuation(p, st, T, phases, tx, guess_tr, ends, failed)
-        return _One(sol, verify_settings(st, T))
+            return _by_rate_continuation(p, st, T, phases, tx, guess_tr, ends, failed)
+
+    def solve(st, previous):
+        return _One(solution(ocp.PhasedTranscription(p, st, T, phases), st, previous), verify_settings(st, T))
     return solve
 
 
@@ -558,7 +559,8 @@ def robust_start(problem, T: float | None = None, compiled: bool = True, nominal
         raise ProblemError(problem.source, "scenarios", "a scenarios section for the robust start (values per "
                            "key path, nominal first, or a list of cases)")
     T = problem.start.T if T is None else T
-    nominal = nominal or optimise(minmax(problem), T)
+    if nominal is None:
+        nominal = optimise(minmax(problem), T)
     st = replace(problem.start, objective="minmax", T=T)
     ps = [sc.params for sc in problem.scenarios]
     weights = [sc.weight for sc in problem.scenarios]

@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from .. import interrupts
-from ..model import LOADS, rhs, rope_loads
+from ..model import LOADS, STATE_NAMES, rhs, rope_loads
 from ..parameters import Parameters
 from ..settings import MAX_START_S, StartSettings
 from .blocks import Block, structured_nlp
@@ -42,6 +42,14 @@ from .transcription import CAP_MARGIN, IPOPT_OPTIONS, NX, REG, rk4_steps, scales
 MODE = {"take_up": ("slack", "stuck"), "tensioning": ("taut", "stuck"), "acceleration": ("taut", "forward")}
 PHASE_SHARE = {"take_up": 0.25, "tensioning": 0.25, "acceleration": 1.0}  # intervals per phase, times N
 MIN_SHARE = 1e-3  # shortest phase, as a share of T
+#: states held to the steady state at the end (boom deflection, drum speed, boom speed, log speed, torque):
+#: elastically, each through the difference of two non-negative gaps whose sum is weighted by ELASTIC_WEIGHT in
+#: the objective (an exact L1 penalty), so that every iterate has a feasible neighbour. A hard end condition
+#: left Ipopt's first phase infeasible from most first guesses at a binding rate limit (issue 30); a gap above
+#: GAP_TOL at the solution means the start cannot reach the steady state in its T
+TERMINAL = (1, 3, 4, 5, 6)
+ELASTIC_WEIGHT = 100.0
+GAP_TOL = 1e-6
 # tol 1e-7 (1e-8 before issue 16): the slack start of problems/slack_start.yaml converges in 61 iterations instead
 # of 135 with the same objective to 1e-7 (relative), the unilateral start of problems/paper_unilateral.yaml in 36
 # instead of 38 with its objective 5e-6 higher; the verification loop still checks every start
@@ -50,16 +58,7 @@ MIN_SHARE = 1e-3  # shortest phase, as a share of T
 # max_hessian_perturbation 1e6 (Ipopt's default 1e20): where the iterate wanders, Ipopt raised the Hessian's
 # perturbation to 1e15 and MUMPS's pivoting grew with it, to seconds a factorisation: the shortest start of
 # problems/slack_start.yaml from T = 0.8 s took over 150 s for 60 iterations; capped, it converges in 142
-# iterations and 4.2 s, and no solve that converged before changes its iterates
-#: states held to the steady state at the end (boom deflection, drum speed, boom speed, log speed, torque):
-#: elastically, each through the difference of two non-negative gaps whose sum is weighted by ELASTIC_WEIGHT in
-#: the objective (an exact L1 penalty), so that every iterate has a feasible neighbour. A hard end condition
-#: left Ipopt's first phase infeasible from most first guesses at a binding rate limit (issue 30); a gap above
-#: GAP_TOL at the solution means the start cannot reach the steady state in its T
-TERMINAL = (1, 3, 4, 5, 6)
-STATE_NAMES = {1: "boom deflection", 3: "drum speed", 4: "boom speed", 5: "log speed", 6: "torque"}
-ELASTIC_WEIGHT = 100.0
-GAP_TOL = 1e-6
+# iterations and 4.2 s
 PHASED_OPTIONS = {"ipopt.tol": 1e-7, "ipopt.max_iter": 200, "ipopt.max_hessian_perturbation": 1e6}
 
 
@@ -218,7 +217,8 @@ class PhasedTranscription:
                 lbg.append([0.0]), ubg.append([0.0])
         nE = len(TERMINAL)
         v = ca.SX.sym("v", 3 * nE)  # the last node's terminal states, then the gaps' parts
-        target = np.array([self._steady()[i] for i in TERMINAL]) / self.D[list(TERMINAL)]
+        steady = self._steady()
+        target = np.array([steady[i] for i in TERMINAL]) / self.D[list(TERMINAL)]
         blocks.append(Block(ca.Function("terminal", [v, ca.SX.sym("p", 1)],
                                         [v[:nE] - target - (v[nE:2 * nE] - v[2 * nE:])]),
                             np.array([[NX * (self.n_nodes - 1) + i] for i in TERMINAL]
@@ -340,8 +340,8 @@ class PhasedTranscription:
         gap = w[self.i_E:self.i_E + nE] - w[self.i_E + nE:self.i_E + 2 * nE]
         if np.max(np.abs(gap)) > GAP_TOL:
             worst = TERMINAL[int(np.argmax(np.abs(gap)))]
-            raise StartInfeasible(f"the start ends {abs(gap).max():.3g} (scaled) off the steady state in its "
-                                  f"{STATE_NAMES[worst]}")
+            raise StartInfeasible(f"the start ends {abs(gap).max():.3g} (scaled) off the steady state in "
+                                  f"{(*STATE_NAMES, 'drive_torque_Nm')[worst]}")
         return PhasedStart(p=self.p, settings=self.st, phases=self.phases, counts=self.counts,
                            durations=tuple(float(v) * self.T for v in w[self.i_T:self.i_T + len(self.phases)]),
                            X=X, rate=w[self.i_U:self.i_T] * self.rate_scale, objective=float(w[-1]),

@@ -8,9 +8,9 @@ of each and the robust profile's penalty on the nominal problem.
 On the paper's model the profile is then checked between its scenarios: on a
 grid of ``GRID`` values per varied key over the scenarios' box, played by
 ``simulation.Batch``. While the worst weighted overload on the grid exceeds
-the scenarios' by more than ``GRID_TOL``, the worst grid point joins the
-scenarios (weight 1) and the robust start is solved again, at most
-``GRID_ROUNDS`` times. ``robust.md`` reports the grid beside the scenarios.
+the scenarios' by more than ``GRID_TOL``, the worst grid points (up to
+``GRID_ADD``) join the scenarios (weight 1) and the robust start is solved
+again, at most ``GRID_ROUNDS`` times. ``robust.md`` reports the grid beside the scenarios.
 """
 
 from __future__ import annotations
@@ -254,9 +254,11 @@ def box_grid(problem) -> tuple[tuple, list]:
     return tuple(len(a) for a in axes), [dict(zip(keys, map(float, combo))) for combo in itertools.product(*axes)]
 
 
-def grid_check(problem, sol, nominal, T: float) -> tuple[dict, list]:
+def grid_check(problem, sol, nominal, trajectories) -> tuple[dict, list]:
     """(the ``"grid"`` block, the values of the grid points above the tolerance, worst first, at most
-    ``GRID_ADD``) of the robust profile ``sol`` and the nominal optimal start played on the box grid."""
+    ``GRID_ADD``) of the robust profile ``sol`` and the nominal optimal start played on the box grid, against
+    the robust profile's verified ``trajectories`` on the scenarios."""
+    T = sol.T
     shape, cases = box_grid(problem)
     base = problem.with_overrides({"scenarios": None})
     ps = [base.with_overrides(case).params for case in cases]
@@ -267,7 +269,7 @@ def grid_check(problem, sol, nominal, T: float) -> tuple[dict, list]:
     weighted = np.max([weights.get(n, 0.0) * rob[n] for n in sol.structure.weighted], axis=0)
     worst = int(np.nanargmax(weighted))
     scenario_worst = max(sc.weight * max(tr.overload(n) for n in sol.structure.weighted)
-                         for sc, tr in zip(problem.scenarios, play_scenarios(problem, sol.profile(), T)))
+                         for sc, tr in zip(problem.scenarios, trajectories))
     return ({"points": len(cases), "shape": list(shape),
              "worst_overload": {"robust": {n: float(np.nanmax(rob[n])) for n in LOADS},
                                 "optimal": {n: float(np.nanmax(nom[n])) for n in LOADS}},
@@ -281,13 +283,13 @@ def robust(problem, T: float | None = None, compiled: bool = True, check_grid: b
     """The verified robust start of the problem's scenarios (at ``T`` [s], else ``start.T_s``), checked on the
     box grid between them on the paper's model (the worst grid points join the scenarios; ``check_grid=False``:
     the scenarios' start alone)."""
-    added, nominal, rates = [], None, None
+    added, nominal, rates, grid = [], None, None, {}
+    check_grid = check_grid and not problem.params.hybrid
     for round_ in range(GRID_ROUNDS + 1):  # each round from the last's nominal start and shared rates
         nominal, sol, trs, notes, within = robust_start(problem, T, compiled, nominal, rates)
-        if problem.params.hybrid or not check_grid:
-            grid = {}
+        if not check_grid:
             break
-        grid, worst = grid_check(problem, sol, nominal, sol.T)
+        grid, worst = grid_check(problem, sol, nominal, trs)
         if not worst or round_ == GRID_ROUNDS:
             break
         base = problem.with_overrides({"scenarios": None})
