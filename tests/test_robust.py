@@ -292,3 +292,24 @@ def test_the_grid_finds_the_nine_scenarios_profile_wanting(problem, result):
     g, worse = grid_check(problem, result.solution, result.nominal, result.trajectories)
     assert g["excess_percent"] > 100 * GRID_TOL and 0 < len(worse) <= GRID_ADD
     assert worse[0] == g["worst_point"]
+
+
+@pytest.mark.slow  # a robust start and its grid rounds on each drawn crane
+@pytest.mark.parametrize("i", [0, 1])
+def test_the_grid_check_on_drawn_cranes(i, tmp_path):
+    """The check between the scenarios on cranes drawn at random (tests/cranes.py), their log mass x0.5 to x1.5
+    and f0 -0.15 to +0.15 as scenarios: after the rounds, no grid log lies more than 0.5 % above the scenarios'
+    worst within GRID_ROUNDS rounds, and the grid's worst rope and boom are no worse than the nominal profile's."""
+    import yaml
+    from cranes import problem_file
+    from softstart.studies.robust import GRID_TOL
+    path = problem_file(i, tmp_path)
+    d = yaml.safe_load(path.read_text(encoding="utf-8"))
+    m, f0 = d["log"]["m_kg"], d["log"]["f0"]
+    d["scenarios"] = {"values": {"log.m_kg": [m, 0.5 * m, 1.5 * m], "log.f0": [f0, max(0.2, f0 - 0.15), f0 + 0.15]}}
+    path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
+    r = robust(softstart.Problem.from_yaml(path))
+    g = r.grid
+    assert g["excess_percent"] <= 100 * GRID_TOL, (i, g["excess_percent"], len(g["added_scenarios"]))
+    for n in ("rope_tension_N", "boom_force_N"):
+        assert g["worst_overload"]["robust"][n] <= g["worst_overload"]["optimal"][n] * (1 + 1e-6), (i, n)

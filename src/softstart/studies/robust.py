@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import ocp
+from ..errors import NumericalFailure
 from ..model import LOADS
 from ..plots import mark_limits, new_figure, outside_legend, save
 from ..reports import SHORT, csv_text, profile_csv
@@ -175,7 +176,8 @@ class RobustResult(Results):
                       + f" for the nominal optimal one; the worst weighted on the grid is {g['worst_weighted']:.4f}, "
                       f"{g['excess_percent']:+.2f} % against the scenarios' (tolerance {100 * GRID_TOL:g} %). "
                       + (f"{added} grid point{'s' if added > 1 else ''} joined the scenarios (the last {added} "
-                         "below)." if added else "No grid point had to join the scenarios.")]
+                         "below)." if added else "No grid point had to join the scenarios.")
+                      + (f" {g['note']}." if g.get("note") else "")]
         lines += ["", "## Every scenario", "",
                   "| scenario | " + " | ".join(keys) + " | weight | robust rope | robust boom | robust torque | "
                   "optimal rope | optimal boom | optimal torque |", "|---" * (len(keys) + 8) + "|"]
@@ -286,7 +288,19 @@ def robust(problem, T: float | None = None, compiled: bool = True, check_grid: b
     added, nominal, rates, grid = [], None, None, {}
     check_grid = check_grid and not problem.params.hybrid
     for round_ in range(GRID_ROUNDS + 1):  # each round from the last's nominal start and shared rates
-        nominal, sol, trs, notes, within = robust_start(problem, T, compiled, nominal, rates)
+        try:
+            nominal, sol, trs, notes, within = robust_start(problem, T, compiled, nominal, rates)
+        except NumericalFailure:
+            if round_ == 0:
+                raise
+            try:  # from the nominal start's rates, as the first round
+                nominal, sol, trs, notes, within = robust_start(problem, T, compiled, nominal)
+            except NumericalFailure:  # the last round that converged stands, and says why
+                problem, added = last
+                grid = dict(grid, added_scenarios=added,
+                            note=f"Ipopt failed on the robust start with {len(problem.scenarios) + len(worst)} "
+                                 "scenarios: the last start that converged stands")
+                break
         if not check_grid:
             break
         grid, worst = grid_check(problem, sol, nominal, trs)
@@ -296,10 +310,11 @@ def robust(problem, T: float | None = None, compiled: bool = True, check_grid: b
         keys = [k for k, _ in problem.scenarios[0].values]
         new = tuple(Scenario(values=tuple((k, case[k]) for k in keys), weight=1.0, problem=base.with_overrides(case))
                     for case in worst)
+        last = (problem, list(added))
         problem = replace(problem, scenarios=problem.scenarios + new)
         added += worst
         rates = sol.starts[0].rate[:sol.structure.N]
     if grid:
-        grid["added_scenarios"] = added
+        grid.setdefault("added_scenarios", added)
     played = play_scenarios(problem, nominal.solution.profile().increment_of(problem.params), sol.T)
     return RobustResult(problem, sol, tuple(trs), nominal, tuple(played), tuple(notes), within, grid)
