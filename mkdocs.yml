@@ -22,6 +22,7 @@ nav:
       - map: commands/map.md
       - sweep: commands/sweep.md
       - fit: commands/fit.md
+      - tune: commands/tune.md
       - modes: commands/modes.md
       - report: commands/report.md
       - compile: commands/compile.md

@@ -52,7 +52,8 @@ def crane(path: Path, overrides: dict | None = None) -> dict:
              theta=boom["theta_rad"], m_n=m_n, c_n=c_n, b_n=boom["b_n_N_s_per_m"], J=drive["J_kg_m2"],
              r=drive["r_m"], iw=drive["i_w"], eta=drive["eta"], w0=drive["omega_0_rad_s"], wn=drive["omega_n_rad_s"],
              Mn=drive["M_n_Nm"], Mp=drive["M_p_Nm"], slack=init.get("slack_m", 0.0) or 0.0,
-             S0=init.get("S_k0_N", "holding"), start=d["start"], t_end=d["simulation"]["t_end_s"])
+             S0=init.get("S_k0_N", "holding"), start=d["start"], t_end=d["simulation"]["t_end_s"],
+             controller=d.get("controller"))
 
     def resistance(f):
         return f * k["m"] * k["g"] * (math.cos(k["lam"]) - (f * math.cos(k["lam"]) + math.sin(k["lam"]))
@@ -223,3 +224,54 @@ def write_csv(path: Path, cols: dict) -> Path:
         for row in zip(*cols.values()):
             w.writerow([f"{v:.12g}" for v in row])
     return Path(path)
+
+
+def play_loop(k: dict, controller: dict, step, cycles: int) -> dict:
+    """Overload factors of a closed loop on the paper's model: ``step(x_c, y) -> (u, x_c_next)`` (the loaded
+    controller.casadi) once a cycle of ``controller.json``'s ``cycle_s``, held over the cycle, fed the measurement
+    of ``delay_cycles`` cycles ago (the first cycles: the one at t = 0). The measurement follows the README's rule,
+    typed anew: round((y + noise_std * e) / quantum) * quantum, e = numpy.random.default_rng(seed)
+    .standard_normal((cycles + 1, sensors)), with ``sensors`` and ``seed`` from the problem file's controller:
+    section. Returns {load: peak/steady} and the commands."""
+    ca, ct = math.cos(k["alpha"]), math.cos(k["theta"])
+    sec = k["controller"]
+    sensors = list(sec["sensors"].items())
+    assert [n for n, _ in sensors] == controller["y"], (sensors, controller["y"])
+    e = np.random.default_rng(sec.get("seed", 0)).standard_normal((cycles + 1, len(sensors)))
+    dt, delay = controller["cycle_s"], controller["delay_cycles"]
+
+    def tension(y):
+        return k["c"] * (y[0] * k["r"] - y[2] / ca) + k["b"] * (y[3] * k["r"] - y[5] / ca)
+
+    def f(t, y, u):
+        S = tension(y)
+        M = min(u, characteristic(k, y[3]))
+        return [y[3], y[4], y[5], (M - S * k["r"]) / k["J"], (S * ct - k["c_n"] * y[1] - k["b_n"] * y[4]) / k["m_n"],
+                (S / ca - k["grav"] - k["F0"]) / k["m"]]
+
+    y = np.array([k["S_k0"] / (k["c"] * k["r"]), k["S_k0"] * ct / k["c_n"], 0, 0, 0, 0], float)
+    x_c = np.array(controller["x_c0"], float)
+    peak = {"rope_tension_N": tension(y), "boom_force_N": k["c_n"] * y[1], "drive_torque_Nm": k["r"] * k["S_k0"]}
+    measured, commands = [], []
+    for i in range(cycles):
+        true = {"rope_tension_N": tension(y), "drum_speed_rad_s": y[3]}
+        row = []
+        for j, (name, s) in enumerate(sensors):
+            v = true[name] + (s or {}).get("noise_std", 0.0) * e[i, j]
+            q = (s or {}).get("quantum", 0.0)
+            row.append(round(v / q) * q if q > 0 else v)
+        measured.append(row)
+        u, x_next = step(x_c, measured[max(i - delay, 0)])
+        u, x_c = float(u), np.array(x_next, float).ravel()
+        commands.append(u)
+        sol = solve_ivp(lambda t, y: f(t, y, u), (0.0, dt), y, method="LSODA", rtol=1e-10, atol=1e-12,
+                        max_step=dt / 5, dense_output=True)
+        Y = sol.sol(np.linspace(0.0, dt, 26))
+        S = np.array([tension(Y[:, m]) for m in range(Y.shape[1])])
+        M = np.minimum(u, [characteristic(k, bd) for bd in Y[3]])
+        peak["rope_tension_N"] = max(peak["rope_tension_N"], float(S.max()))
+        peak["boom_force_N"] = max(peak["boom_force_N"], float((k["c_n"] * Y[1]).max()))
+        peak["drive_torque_Nm"] = max(peak["drive_torque_Nm"], float(M.max()))
+        y = sol.y[:, -1].copy()
+    ss = steady(k)
+    return {"overload": {n: peak[n] / ss[n] for n in peak}, "commands": np.array(commands)}

@@ -47,7 +47,7 @@ def test_corpus_file_rejected_with_one_line(path, tmp_path, capsys):
     # sweep_*.yaml are sweep files (softstart sweep), robust_*.yaml fail in softstart robust, fit_*.yaml in softstart
     # fit (a fault in a record names the record, in bad_problems/records/), compile_*.yaml in softstart compile;
     # the rest problem files (softstart run)
-    command = next((c for c in ("sweep", "robust", "fit", "compile") if path.stem.startswith(c + "_")), "run")
+    command = next((c for c in ("sweep", "robust", "fit", "compile", "tune") if path.stem.startswith(c + "_")), "run")
     line = assert_rejected(capsys, tmp_path, path, 2, command=command)
     assert line.startswith(f"softstart: error: {path}: ") or (
         command == "fit" and line.startswith(f"softstart: error: {path.parent / 'records'}/"))

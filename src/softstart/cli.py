@@ -188,6 +188,18 @@ def cmd_fit(problem, out: Path) -> None:
     print(f"timings: {result.timings()['build_s']:.3f} s build + {result.timings()['solve_s']:.3f} s Ipopt")
 
 
+def cmd_tune(problem, out: Path) -> None:
+    from .studies.tune import tune
+    with _quiet():
+        result = tune(problem)
+    result.write(out)
+    s = result.summary()
+    g = s["gains"]
+    print(f"feedback start {s['law']}: kp = {g['kp_Nm_per_N']:.4g} N*m/N, ki = {g['ki_Nm_per_N_s']:.4g} N*m/(N*s), "
+          f"tension cap phi = {s['phi']:.4f}; worst weighted overload in the loop {s['worst_weighted_overload']:.4f} "
+          f"over {len(s['closed_loop'])} scenario(s) ({len(s['candidates'])} gain pairs tried); results in {out}")
+
+
 def cmd_compile(problem) -> None:
     from .studies.run import warm_cache
     s = warm_cache(problem)
@@ -224,9 +236,11 @@ COMMANDS = {"simulate": (cmd_simulate, "abrupt-start baseline and Table 1, or an
             "modes": (cmd_modes, "natural frequencies, damping and mode shapes about the steady state"),
             "robust": (cmd_robust, "one profile for every scenario: min-max of the worst weighted overload"),
             "map": (cmd_map, "overloads of profiles over a 2-D grid of two key paths (--x, --y)"),
-            "fit": (cmd_fit, "calibrate the model's parameters on measured starts (the fit: section), with 95 % intervals")}
+            "fit": (cmd_fit, "calibrate the model's parameters on measured starts (the fit: section), with 95 % intervals"),
+            "tune": (cmd_tune, "a feedback start's gains by min-max over the scenarios in the closed loop (the controller: "
+                     "section), exported as CasADi, C and IEC 61131-3")}
 #: default results folder below results/<problem name>/ (run and simulate keep them when they rewrite)
-SUBFOLDER = {"pareto": "pareto", "compare": "compare", "robust": "robust", "map": "map", "fit": "fit"}
+SUBFOLDER = {"pareto": "pareto", "compare": "compare", "robust": "robust", "map": "map", "fit": "fit", "tune": "tune"}
 
 
 def _source(args) -> str:

@@ -65,8 +65,8 @@ def summary_of(folder: Path) -> tuple[str, dict]:
 
 
 def kind_of(summary: dict) -> str:
-    """Which study wrote the summary: run, simulate, optimal, pareto, compare, robust, map, sweep or fit."""
-    for key in ("fit", "pareto", "robust", "map", "sweep"):
+    """Which study wrote the summary: run, simulate, optimal, pareto, compare, robust, map, sweep, fit or tune."""
+    for key in ("fit", "pareto", "robust", "map", "sweep", "tune"):
         if key in summary:
             return key
     if "optimal" in summary and "baseline" in summary:

@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from .calibration import parse_fit
+from .control.sensors import parse_controller
 from .drives import LAWS, check_options
 from .errors import REQUIRED, ProblemError, read_text
 from .model import LOADS
@@ -93,6 +94,7 @@ SCHEMA: dict[str, dict[str, Field] | Field] = {
     "laws": Field("laws", default=None),
     "scenarios": Field("scenarios", default=None),
     "fit": Field("fit", default=None),
+    "controller": Field("controller", default=None),
     "description": Field("str", default=""),
     "log": {"m_kg": Field(check=POS), "f0": Field(check=NONNEG), "f_static": Field(check=NONNEG, default=None)},
     "site": {"g_m_s2": Field(check=POS, default=9.81), "lambda_rad": Field(check=TERRAIN)},
@@ -133,7 +135,7 @@ RK4_STEP_RESOLUTION = 1.0  # largest RK4 step times the fastest mode's |eigenval
 MAX_SAMPLES = 2_000_000   # output samples of one time series
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
 SECTIONS_OPTIONAL = {"name", "description", "site", "initial", "simulation", "start", "pareto", "laws", "scenarios",
-                     "fit"}
+                     "fit", "controller"}
 ROPE_GEOMETRY = ("E_k_Pa", "d_m", "L_k_m")
 BOOM_REDUCED = ("m_n_kg", "c_n_N_per_m")
 BOOM_GEOMETRY = ("L_m", "a_m", "m_c_kg", "EI_N_m2")
@@ -163,6 +165,7 @@ class Problem:
     laws: dict = field(default_factory=dict)  # law name -> options, the set that compare and run show
     scenarios: tuple = ()  # scenarios.Scenario, nominal first (the robust start, maps)
     calibration: object = None  # calibration.FitSettings of the fit: section (softstart fit)
+    controller: object = None  # control.ControllerSettings of the controller: section (softstart tune)
     data: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -457,6 +460,8 @@ def parse(data, file="<problem>") -> Problem:
                       data=data)
     if data.get("fit") is not None:
         problem = replace(problem, calibration=parse_fit(file, data["fit"], problem, SCHEMA))
+    if data.get("controller") is not None:
+        problem = replace(problem, controller=parse_controller(file, data["controller"], problem))
     if data.get("scenarios") is None:
         return problem
     return replace(problem, scenarios=parse_scenarios(file, data["scenarios"], problem, SCHEMA))

@@ -20,7 +20,7 @@ from .plots import deferred
 from .reports import problem_block, to_json
 
 #: subfolders of a results folder that other commands write, kept when run or simulate rewrite it
-KEEP = ("pareto", "compare", "robust", "map", "fit")
+KEEP = ("pareto", "compare", "robust", "map", "fit", "tune")
 
 
 def header(problem, with_modes: bool = True) -> dict:

@@ -1,0 +1,123 @@
+"""A feedback start in the loop: the controller's ``step`` once a cycle, the plant between samples.
+
+The plant is the paper's model integrated by CVODES over each cycle with the command held; the drum gets
+min(command, M(beta_dot)). The measurement of cycle k is the true signal at t_k with the sensors' noise and
+quantisation (``control.sensors``); the command it gives is held over cycle k + delay (the first cycles use
+the measurement at t = 0: the system is at rest before the start). The loop runs until the law has handed
+over to the characteristic and the settle window has passed, or to ``simulation.t_end_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..model import LOADS, ode, outputs
+from ..parameters import Parameters
+
+SETTLED = 0.02  # the log is at speed when its speed stays within 2 % of steady
+
+
+@dataclass(frozen=True)
+class ClosedLoopTrajectory:
+    """A closed-loop start: cycle times t [s], the command held over each cycle [N*m], the measurements (sensor
+    order) and the controller's state at each cycle; the plant sampled every ``dt_out`` (t_fine, states, applied
+    drum torque)."""
+
+    p: Parameters
+    t: np.ndarray
+    command: np.ndarray
+    measured: np.ndarray
+    controller_state: np.ndarray
+    t_fine: np.ndarray = field(repr=False)
+    Q: np.ndarray = field(repr=False)
+    torque: np.ndarray = field(repr=False)
+
+    def signal(self, name: str) -> np.ndarray:
+        """A named output (``model.outputs``) on the fine grid."""
+        if name == "drive_torque_Nm":
+            return self.torque
+        return np.array(outputs(self.p, self.Q.T, self.torque)[name], float).ravel()
+
+    def overload(self, name: str) -> float:
+        """Peak of a load over the start, over its steady value."""
+        return float(np.max(self.signal(name)) / self.p.steady[name])
+
+    @property
+    def time_to_speed(self) -> float:
+        """The first time [s] from which the log's speed stays within 2 % of steady (inf: never)."""
+        v = self.signal("log_speed_m_s") / self.p.steady["log_speed_m_s"]
+        out = np.abs(v - 1.0) > SETTLED
+        if out[-1]:
+            return math.inf
+        last = np.nonzero(out)[0]
+        return float(self.t_fine[last[-1] + 1]) if last.size else 0.0
+
+    @property
+    def max_rate(self) -> float:
+        """The fastest change of the command between cycles [N*m/s]."""
+        dt = self.t[1] - self.t[0]
+        return float(np.max(np.abs(np.diff(self.command))) / dt) if self.command.size > 1 else 0.0
+
+    def summary(self) -> dict:
+        return {"overload": {n: self.overload(n) for n in LOADS}, "time_to_speed_s": self.time_to_speed,
+                "cycles": int(self.command.size), "max_command_rate_Nm_s": self.max_rate}
+
+
+def plant(p: Parameters, cycle: float, samples: int, rtol: float, atol: float) -> ca.Function:
+    """One cycle of the plant: ``F(x0, command) -> states at samples`` equal steps over the cycle."""
+    q, u = ca.SX.sym("q", 6), ca.SX.sym("u")
+    M = ca.fmin(u, p.motor_drum_torque(q[3]))
+    grid = list(np.linspace(0.0, cycle, samples + 1)[1:])
+    return ca.integrator("plant", "cvodes", {"x": q, "p": u, "ode": ode(p, q, M)}, 0.0, grid,
+                         {"abstol": atol, "reltol": rtol})
+
+
+def true_signals(p: Parameters, q: np.ndarray, M: float, order: tuple) -> np.ndarray:
+    """The signals the sensors of ``order`` read at state q under the applied drum torque M [N*m]."""
+    out = []
+    for name in order:
+        if name == "rope_tension_N":
+            out.append(float(outputs(p, q, M)["rope_tension_N"]))
+        elif name == "drum_speed_rad_s":
+            out.append(float(q[3]))
+        else:  # the motor's pressure: its torque over its displacement per radian
+            out.append(2 * math.pi * M / (p.i_w * p.eta) / p.motor_displacement_m3_rev)
+    return np.array(out)
+
+
+def run(p: Parameters, step: ca.Function, x0: np.ndarray, settings, t_end: float, settle: float,
+        dt_out: float = 1e-3, rtol: float = 1e-9, atol: float = 1e-10) -> ClosedLoopTrajectory:
+    """The closed loop of ``step`` (``control`` settings ``settings``) on the system ``p``: until the law has
+    handed over (its state's last entry) and ``settle`` [s] have passed, or to ``t_end`` [s]."""
+    cycle = settings.cycle
+    samples = max(1, int(math.ceil(cycle / dt_out - 1e-9)))
+    F = plant(p, cycle, samples, rtol, atol)
+    K = int(math.floor(t_end / cycle + 1e-9))
+    e = settings.noise(K)
+    q = np.array(p.initial_state(), float)
+    M = p.r * p.S_initial
+    x_c = np.array(x0, float)
+    ys, us, xs, qs, Ms = [], [], [x_c.copy()], [q[None, :]], [np.array([M])]
+    end = K
+    for k in range(K):
+        ys.append(settings.measure(true_signals(p, q, M, settings.order), e[k]))
+        u, x_next = step(x_c, ys[max(k - settings.delay, 0)])
+        u, x_c = float(u), np.array(x_next, float).ravel()
+        Q = np.array(F(x0=q, p=u)["xf"], float).T
+        torque = np.minimum(u, p.motor_drum_torque(Q[:, 3]))
+        us.append(u), xs.append(x_c.copy()), qs.append(Q), Ms.append(torque)
+        q, M = Q[-1], float(torque[-1])
+        if x_c[-1] > 0.5 and end == K:
+            end = min(K, k + 1 + int(math.ceil(settle / cycle)))
+        if k + 1 >= end:
+            break
+    n = len(us)
+    ys.append(settings.measure(true_signals(p, q, M, settings.order), e[n]))
+    return ClosedLoopTrajectory(p=p, t=cycle * np.arange(n + 1), command=np.array(us), measured=np.array(ys),
+                                controller_state=np.array(xs), t_fine=np.concatenate(
+                                    [[0.0]] + [cycle * k + np.linspace(0, cycle, samples + 1)[1:] for k in range(n)]),
+                                Q=np.vstack(qs), torque=np.concatenate(Ms))

@@ -1,0 +1,214 @@
+"""``softstart tune``: the feedback law's gains by min-max over the file's scenarios, in the closed loop.
+
+Each candidate of a grid of gains (``KP_GRID`` times r, ``KI_GRID`` times r per second) runs the closed loop
+(``simulation.closed_loop``: the file's cycle, delay, noise and quantisation) on every scenario (the nominal
+problem alone without a ``scenarios:`` section). The gains with the lowest worst weighted overload among those
+that bring every log to speed win (ties: the shorter worst time to speed); ``controller.gains`` fixes them.
+The result compares, per scenario, each log's own optimal start (the oracle), the nominal optimal profile
+played open loop, and the feedback law; and writes the controller as files that run without softstart.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .._version import __version__
+from ..console import progress
+from ..errors import Failure, ProblemError
+from ..model import LOADS
+from ..plots import figure, mark_limits, outside_legend, save
+from ..reports import csv_text
+from ..settings import phi_2
+from ..results import Results, header
+from ..control import FEEDBACK
+from ..control.tension_limit import STATE
+from ..simulation import closed_loop
+from ..starts import optimise, play_scenarios
+
+KP_GRID = (0.0, 0.05, 0.2, 0.5)       # kp [N*m/N] as multiples of the drum radius r [m]
+KI_GRID = (0.0, 1.0, 5.0, 20.0)       # ki [N*m/(N*s)] as multiples of r [m] per second
+C_NAME = "softstart_controller"
+
+
+def _weighted(problem, tr) -> float:
+    w = problem.start.weights
+    return max(w[n] * tr.overload(n) for n in LOADS if w.get(n, 0) > 0)
+
+
+def scenarios(problem) -> list:
+    """(label, problem) of every scenario, nominal first; the nominal problem alone without scenarios."""
+    if not problem.scenarios:
+        return [("nominal", problem)]
+    return [(s.label, s.problem) for s in problem.scenarios]
+
+
+def loop(problem, law, system):
+    """The closed loop of ``law`` (made for ``problem``) on the scenario problem ``system``."""
+    c, sim = problem.controller, problem.simulation
+    return closed_loop.run(system.params, law.step(), law.x0, c, sim.t_end, problem.start.settle_window,
+                           dt_out=sim.dt_out, rtol=sim.rtol, atol=sim.atol)
+
+
+@dataclass
+class TuneResult(Results):
+    """The tuned law, its closed loops per scenario, the candidates tried and the comparison."""
+
+    problem: object
+    law: object
+    loops: list              # (label, ClosedLoopTrajectory), nominal first
+    candidates: list         # {"kp_Nm_per_N", "ki_Nm_per_N_s", "worst_weighted_overload", "worst_time_to_speed_s"}
+    comparison: list         # per scenario: oracle, open-loop nominal optimum, feedback
+    keep = ()
+
+    def summary(self) -> dict:
+        c = self.problem.controller
+        return {"law": self.law.name, "gains": self.law.gains, "phi": self.law.phi, "cycle_s": c.cycle,
+                "delay_cycles": c.delay, "seed": c.seed, "sensors": list(c.order),
+                "handover_drum_speed_rad_s": self.law.w_hand, "closed_loop": [dict(scenario=label, **tr.summary())
+                                                                              for label, tr in self.loops],
+                "worst_weighted_overload": max(_weighted(self.problem, tr) for _, tr in self.loops),
+                "candidates": self.candidates, "comparison": self.comparison}
+
+    def file_summary(self) -> dict:
+        return dict(header(self.problem), tune=self.summary())
+
+    def markdown(self) -> str:
+        s = self.summary()
+        lines = [f"# Feedback start: {self.law.name}", "",
+                 f"Gains kp = {self.law.kp:.6g} N*m/N, ki = {self.law.ki:.6g} N*m/(N*s); tension cap phi = "
+                 f"{self.law.phi:.4f} of the holding tension; cycle {s['cycle_s'] * 1e3:g} ms, measurement delay "
+                 f"{s['delay_cycles']} cycle(s), sensors {', '.join(s['sensors'])}.", "",
+                 "Per scenario: each log's own optimal start (the oracle), the nominal optimal profile played "
+                 "open loop, and the feedback law in the loop (peaks over steady; time until the log's speed "
+                 "stays within 2 % of steady).", "",
+                 "| scenario | start | rope | boom | torque | time to speed [s] |", "|---|---|---|---|---|---|"]
+        for row in self.comparison:
+            for kind in ("oracle", "open_loop_optimal", "feedback"):
+                r = row[kind]
+                lines.append(f"| {row['scenario']} | {kind.replace('_', ' ')} | {r['rope_tension_N']:.4f} | "
+                             f"{r['boom_force_N']:.4f} | {r['drive_torque_Nm']:.4f} | {r['time_to_speed_s']:.3f} |")
+        lines += ["", f"Worst weighted overload of the feedback law: {s['worst_weighted_overload']:.4f}. "
+                  f"{len(self.candidates)} gain pairs were tried (summary.json, `candidates`).", ""]
+        return "\n".join(lines)
+
+    def csv(self) -> str:
+        """The nominal closed loop, a row a cycle: time, command, the measurements and the controller's state."""
+        tr = self.loops[0][1]
+        n = tr.command.size
+        cols = {"t_s": tr.t[:n], "command_Nm": tr.command}
+        for j, name in enumerate(self.problem.controller.order):
+            cols[f"measured_{name}"] = tr.measured[:n, j]
+        for j, name in enumerate(STATE):
+            cols[f"state_{name}"] = tr.controller_state[:n, j]
+        return csv_text(cols)
+
+    def controller_json(self) -> dict:
+        c = self.problem.controller
+        return {"softstart_version": __version__, "law": self.law.name, "function": "step(x_c, y) -> (u, x_c_next)", "u": "drum torque command [N*m]",
+                "x_c0": [float(v) for v in self.law.x0], "x_c": list(STATE), "y": list(c.order),
+                "cycle_s": c.cycle, "delay_cycles": c.delay, "gains": self.law.gains, "phi": self.law.phi,
+                "torque_rate_max_Nm_s": self.law.rate, "c_function": C_NAME,
+                "rule": "call step once a cycle with the measurement of delay_cycles cycles ago; hold u over the cycle"}
+
+    def figures(self) -> dict:
+        """closed_loop.png: the command and the loads over steady in every scenario's loop."""
+        _, (ax0, ax1) = _two_axes()
+        for k, (label, tr) in enumerate(self.loops):
+            lw = 1.2 if k == 0 else 0.6
+            ax0.step(tr.t[:-1], tr.command * 1e-3, where="post", lw=lw, label=label if k < 10 else None)
+            for name, ls in (("rope_tension_N", "-"), ("boom_force_N", ":")):
+                ax1.plot(tr.t_fine, tr.signal(name) / tr.p.steady[name], ls, lw=lw)
+        ax0.set_ylabel("command [kN*m]"), ax0.grid(alpha=0.3), outside_legend(ax0, fontsize=6)
+        ax0.set_title(f"Feedback start ({self.law.name}) in every scenario's loop")
+        mark_limits(ax1, "rope_tension_N", 1.0, 1.0, phi_2(self.problem.params.steady["log_speed_m_s"]), None, None)
+        ax1.set_xlabel("time [s]"), ax1.set_ylabel("rope (solid), boom (dotted) / steady [-]"), ax1.grid(alpha=0.3)
+        return {"closed_loop.png": ax0.figure}
+
+    def plot(self, ax=None) -> list:
+        return list(self.figures().values())
+
+    def write_files(self, tmp: Path, summary: dict) -> None:
+        """tune.md, closed_loop.csv, controller.casadi, controller.json, controller.c/.h, controller.st and the
+        figure."""
+        (tmp / "tune.md").write_text(self.markdown(), encoding="utf-8")
+        summary["tune"]["figures"] = save(self.figures(), tmp)
+        (tmp / "closed_loop.csv").write_text(self.csv(), encoding="utf-8")
+        write_controller(self.law, tmp)
+        (tmp / "controller.json").write_text(json.dumps(self.controller_json(), indent=2) + "\n", encoding="utf-8")
+
+
+def _two_axes():
+    fig = figure(figsize=(10, 6.5), layout="tight")
+    return fig, fig.subplots(2, 1, sharex=True)
+
+
+def write_controller(law, folder: Path) -> None:
+    """``controller.casadi`` (``casadi.Function.load``), ``controller.c`` and ``.h`` (CasADi's C of the same
+    step, named ``softstart_controller``) and ``controller.st`` (IEC 61131-3) in ``folder``."""
+    step = law.step()
+    step.save(str(folder / "controller.casadi"))
+    named = ca.Function(C_NAME, [step.sx_in(0), step.sx_in(1)], step.call([step.sx_in(0), step.sx_in(1)]),
+                        ["x_c", "y"], ["u", "x_c_next"])
+    gen = ca.CodeGenerator("controller.c", {"with_header": True})
+    gen.add(named)
+    gen.generate(str(folder) + "/")
+    (folder / "controller.st").write_text(law.structured_text(), encoding="utf-8")
+
+
+def _figures(tr) -> dict:
+    return {**tr.summary()["overload"], "time_to_speed_s": tr.time_to_speed}
+
+
+def tune(problem) -> TuneResult:
+    """The tuned feedback law of ``problem``'s ``controller:`` section, checked on its scenarios."""
+    c = problem.controller
+    if c is None:
+        raise ProblemError(problem.source, "controller", "a controller: section (cycle_s, sensors, law) to tune")
+    make = FEEDBACK[c.law]
+    systems = scenarios(problem)
+    r = problem.params.r
+    grid = ([(c.gains["kp_Nm_per_N"], c.gains["ki_Nm_per_N_s"])] if c.gains is not None
+            else [(a * r, b * r) for a in KP_GRID for b in KI_GRID])
+    candidates, best = [], None
+    for kp, ki in progress(grid, "tune", "gains"):
+        law = make.of(problem, c, kp, ki)
+        trs = [loop(problem, law, system) for _, system in systems]
+        worst = max(_weighted(problem, tr) for tr in trs)
+        slowest = max(tr.time_to_speed for tr in trs)
+        candidates.append({"kp_Nm_per_N": kp, "ki_Nm_per_N_s": ki, "worst_weighted_overload": worst,
+                           "worst_time_to_speed_s": slowest if math.isfinite(slowest) else None})
+        key = (worst, slowest)
+        if math.isfinite(slowest) and (best is None or key < best[0]):
+            best = (key, law, trs)
+    if best is None:
+        raise Failure(f"{problem.source}: controller: no gains tried bring every log to speed within "
+                      f"simulation.t_end_s = {problem.simulation.t_end:g} s; lengthen it or set controller.gains")
+    _, law, trs = best
+    nominal = optimise(problem)
+    law_nominal = nominal.solution.profile().increment_of(problem.params)
+    open_loop = play_scenarios(problem, law_nominal, nominal.T) if problem.scenarios else [nominal.trajectory]
+    comparison = []
+    for (label, system), tr, ol in zip(systems, trs, open_loop):
+        own = optimise(system) if system is not problem else nominal
+        comparison.append({"scenario": label,
+                           "oracle": {**{n: own.trajectory.overload(n) for n in LOADS},
+                                      "time_to_speed_s": _time_to_speed(own.trajectory, system)},
+                           "open_loop_optimal": {**{n: ol.overload(n) for n in LOADS},
+                                                 "time_to_speed_s": _time_to_speed(ol, system)},
+                           "feedback": _figures(tr)})
+    return TuneResult(problem=problem, law=law, loops=[(label, tr) for (label, _), tr in zip(systems, trs)],
+                      candidates=candidates, comparison=comparison)
+
+
+def _time_to_speed(tr, system) -> float:
+    """When an open-loop trajectory's log speed stays within 2 % of steady [s]."""
+    v = tr["log_speed_m_s"] / system.params.steady["log_speed_m_s"]
+    out = np.abs(v - 1.0) > closed_loop.SETTLED
+    last = np.nonzero(out)[0]
+    return float(tr.t[last[-1] + 1]) if last.size and last[-1] + 1 < tr.t.size else (0.0 if not last.size else math.inf)

@@ -1,0 +1,155 @@
+"""Feedback starts (issue 31): the closed loop, ``softstart tune``, and the controller's files replayed outside
+softstart: controller.casadi in a fresh interpreter and through ``replay.py``'s own plant, controller.c compiled
+by gcc and run in the loop (software in the loop), controller.st parsed by blark."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from cranes import problem_file
+from replay import crane, play_loop
+
+import softstart
+from softstart.cli import main
+from softstart.control import TensionLimit
+from softstart.simulation import closed_loop
+from softstart.studies.tune import loop
+
+ROOT = Path(__file__).resolve().parents[1]
+FEEDBACK = ROOT / "problems" / "paper_feedback.yaml"
+SENSORS = {"rope_tension_N": {"noise_std": 50.0, "quantum": 10.0}, "drum_speed_rad_s": {"noise_std": 0.01,
+                                                                                        "quantum": 1.0e-3}}
+
+
+def nominal_file(tmp_path: Path, gains=None) -> Path:
+    """problems/paper_feedback.yaml without its scenarios (the nominal log only), with fixed ``gains``."""
+    d = yaml.safe_load(FEEDBACK.read_text(encoding="utf-8"))
+    d.pop("scenarios")
+    d["name"] = "feedback_nominal"
+    if gains is not None:
+        d["controller"]["gains"] = gains
+    path = tmp_path / "feedback_nominal.yaml"
+    path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory):
+    """``softstart tune`` on the nominal log with fixed gains that make the PI act: (problem file, results)."""
+    tmp = tmp_path_factory.mktemp("tune")
+    path = nominal_file(tmp, {"kp_Nm_per_N": 0.005, "ki_Nm_per_N_s": 0.1})
+    out = tmp / "out"
+    assert main(["tune", str(path), "--out", str(out)]) == 0
+    return path, out
+
+
+def test_the_loop_keeps_the_rate_limit_and_brings_the_log_to_speed(tuned):
+    path, out = tuned
+    s = json.loads((out / "summary.json").read_text(encoding="utf-8"))["tune"]
+    rate = yaml.safe_load(path.read_text(encoding="utf-8"))["start"]["torque_rate_max_Nm_s"]
+    for row in s["closed_loop"]:
+        assert row["max_command_rate_Nm_s"] <= rate * (1 + 1e-9)
+        assert 0 < row["time_to_speed_s"] < 5.0
+        # a start, not an abrupt one: far below the paper's abrupt overloads (2.4 to 4.6)
+        assert max(row["overload"]["rope_tension_N"], row["overload"]["boom_force_N"]) < 1.6
+    assert {"controller.casadi", "controller.json", "controller.c", "controller.h", "controller.st", "tune.md",
+            "closed_loop.csv", "report.html"} <= {p.name for p in out.iterdir()}
+
+
+def test_controller_casadi_loads_without_softstart_and_replays_its_claims(tuned):
+    """controller.casadi in a fresh interpreter gives the commands of closed_loop.csv; driven through
+    replay.py's own plant (no softstart code) it gives the summary's overloads within 0.5 %."""
+    path, out = tuned
+    code = ("import sys, json, csv, casadi\n"
+            f"f = casadi.Function.load({str(out / 'controller.casadi')!r})\n"
+            f"c = json.load(open({str(out / 'controller.json')!r}))\n"
+            f"rows = list(csv.DictReader(open({str(out / 'closed_loop.csv')!r})))\n"
+            "x = casadi.DM(c['x_c0']); worst = 0.0\n"
+            "ys = [[float(r['measured_' + n]) for n in c['y']] for r in rows]\n"
+            "for k, r in enumerate(rows):\n"
+            "    u, x = f(x, ys[max(k - c['delay_cycles'], 0)])\n"
+            "    worst = max(worst, abs(float(u) - float(r['command_Nm'])) / abs(float(r['command_Nm'])))\n"
+            "assert 'softstart' not in sys.modules\n"
+            "print(worst)\n")
+    worst = float(subprocess.run([sys.executable, "-I", "-c", code], check=True, capture_output=True,
+                                 text=True).stdout)
+    assert worst < 1e-8  # the CSV holds 10 significant digits
+    s = json.loads((out / "summary.json").read_text(encoding="utf-8"))["tune"]
+    claims = s["closed_loop"][0]
+    import casadi
+    step = casadi.Function.load(str(out / "controller.casadi"))
+    controller = json.loads((out / "controller.json").read_text(encoding="utf-8"))
+    replayed = play_loop(crane(path), controller, step, claims["cycles"])
+    for n, v in replayed["overload"].items():
+        assert v == pytest.approx(claims["overload"][n], rel=5e-3), n
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc (Debian's gcc package) is not installed")
+def test_controller_c_in_the_loop_gives_the_python_loops_commands(tuned, tmp_path):
+    """Software in the loop: controller.c built by gcc, called through ctypes once a cycle against the plant,
+    gives the Python loop's command sequence within a relative 1e-9."""
+    path, out = tuned
+    lib = tmp_path / "controller.so"
+    subprocess.run(["gcc", "-O2", "-shared", "-fPIC", "-o", str(lib), str(out / "controller.c")], check=True)
+    so = ctypes.CDLL(str(lib))
+    controller = json.loads((out / "controller.json").read_text(encoding="utf-8"))
+    name = controller["c_function"]
+    fn = getattr(so, name)
+    real = ctypes.c_double
+    n_x, n_y = len(controller["x_c0"]), len(controller["y"])
+
+    def step(x_c, y):
+        x_in, y_in = (real * n_x)(*np.ravel(x_c)), (real * n_y)(*np.ravel(y))
+        u_out, x_out = (real * 1)(), (real * n_x)()
+        arg = (ctypes.POINTER(real) * 2)(ctypes.cast(x_in, ctypes.POINTER(real)), ctypes.cast(y_in, ctypes.POINTER(real)))
+        res = (ctypes.POINTER(real) * 2)(ctypes.cast(u_out, ctypes.POINTER(real)), ctypes.cast(x_out, ctypes.POINTER(real)))
+        w = (real * 64)()
+        iw = (ctypes.c_longlong * 64)()
+        assert fn(arg, res, iw, w, 0) == 0
+        return u_out[0], np.array(x_out[:])
+
+    problem = softstart.Problem.from_yaml(path)
+    c, sim = problem.controller, problem.simulation
+    law = TensionLimit.of(problem, c, **{"kp": 0.005, "ki": 0.1})
+    python = loop(problem, law, problem)
+    in_c = closed_loop.run(problem.params, step, law.x0, c, sim.t_end, problem.start.settle_window,
+                           dt_out=sim.dt_out, rtol=sim.rtol, atol=sim.atol)
+    assert in_c.command.shape == python.command.shape
+    assert np.allclose(in_c.command, python.command, rtol=1e-9, atol=0)
+
+
+def test_controller_st_parses_with_blark(tuned):
+    pytest.importorskip("blark")
+    from blark.parse import parse_source_code
+    _, out = tuned
+    text = (out / "controller.st").read_text(encoding="utf-8")
+    parsed = parse_source_code(text)
+    assert parsed.exception is None, parsed.exception
+    blocks = parsed.transform().items
+    assert [type(b).__name__ for b in blocks] == ["FunctionBlock"] and str(blocks[0].name) == "SOFTSTART_TENSION_LIMIT"
+    assert parse_source_code(text.replace("IF started THEN", "IF started THEN THEN")).exception is not None
+    for key in ("KP", "KI", "PHI", "CYCLE_S", "RATE"):
+        assert f"    {key} : LREAL := " in text
+
+
+def test_tune_picks_the_best_gains_of_its_grid_on_a_drawn_crane(tmp_path):
+    """A crane drawn at random (tests/cranes.py) with the file's sensors: tune tries its grid and keeps the
+    candidate of the lowest worst weighted overload among those that reach speed; the loop keeps the rate."""
+    from softstart.studies.tune import tune
+    path = problem_file(3, tmp_path, laws=["abrupt"])
+    d = yaml.safe_load(path.read_text(encoding="utf-8"))
+    d["controller"] = {"cycle_s": 5.0e-3, "delay_cycles": 1, "seed": 2, "sensors": SENSORS}
+    path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
+    result = tune(softstart.Problem.from_yaml(path))
+    s = result.summary()
+    ok = [c for c in s["candidates"] if c["worst_time_to_speed_s"] is not None]
+    assert s["worst_weighted_overload"] == pytest.approx(min(c["worst_weighted_overload"] for c in ok), rel=1e-12)
+    assert s["closed_loop"][0]["max_command_rate_Nm_s"] <= d["start"]["torque_rate_max_Nm_s"] * (1 + 1e-9)
