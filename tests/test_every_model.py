@@ -274,6 +274,7 @@ def check_slack_crane(i: int, folder: Path) -> dict:
             "ramp_worst": max(ramp.overload("rope_tension_N"), ramp.overload("boom_force_N"))}
 
 
+@pytest.mark.slow  # the continuation rarely fires since the elastic end (issue 30); crane 0 took 1.8 s of the budget
 @pytest.mark.parametrize("i, N", [(0, 40), pytest.param(1, None, marks=pytest.mark.slow),
                                   pytest.param(2, None, marks=pytest.mark.slow)])
 def test_the_rate_continuation_on_drawn_slack_cranes(i, N, tmp_path):

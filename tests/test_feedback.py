@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -92,7 +93,8 @@ def test_controller_casadi_loads_without_softstart_and_replays_its_claims(tuned)
         assert v == pytest.approx(claims["overload"][n], rel=5e-3), n
 
 
-@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc (Debian's gcc package) is not installed")
+@pytest.mark.skipif(shutil.which("gcc") is None and not os.environ.get("CI"),
+                    reason="gcc (Debian's gcc package) is not installed; CI installs it")
 def test_controller_c_in_the_loop_gives_the_python_loops_commands(tuned, tmp_path):
     """Software in the loop: controller.c built by gcc, called through ctypes once a cycle against the plant,
     gives the Python loop's command sequence within a relative 1e-9."""
@@ -127,7 +129,7 @@ def test_controller_c_in_the_loop_gives_the_python_loops_commands(tuned, tmp_pat
 
 
 def test_controller_st_parses_with_blark(tuned):
-    pytest.importorskip("blark")
+    import blark  # noqa: F401 -- a test dependency (pyproject: test extras)
     from blark.parse import parse_source_code
     _, out = tuned
     text = (out / "controller.st").read_text(encoding="utf-8")
