@@ -155,3 +155,62 @@ def test_tune_picks_the_best_gains_of_its_grid_on_a_drawn_crane(tmp_path):
     ok = [c for c in s["candidates"] if c["worst_time_to_speed_s"] is not None]
     assert s["worst_weighted_overload"] == pytest.approx(min(c["worst_weighted_overload"] for c in ok), rel=1e-12)
     assert s["closed_loop"][0]["max_command_rate_Nm_s"] <= d["start"]["torque_rate_max_Nm_s"] * (1 + 1e-9)
+
+
+def test_a_feedback_law_is_a_law_in_compare_and_map(tmp_path):
+    """``tension-limit`` in the registry: ``compare`` gives its closed loop's figures (no start time to the
+    caps), and each point of ``map`` is the closed loop on that point's log."""
+    import csv
+    d = yaml.safe_load(nominal_file(tmp_path, {"kp_Nm_per_N": 0.005, "ki_Nm_per_N_s": 0.1}).read_text("utf-8"))
+    d["laws"] = ["tension-limit"]
+    path = tmp_path / "compare.yaml"
+    path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
+    assert main(["compare", str(path), "--out", str(tmp_path / "c")]) == 0
+    row = json.loads((tmp_path / "c" / "summary.json").read_text("utf-8"))["comparison"]["laws"]["tension-limit"]
+    problem = softstart.Problem.from_yaml(path)
+    law = TensionLimit.of(problem, problem.controller, 0.005, 0.1)
+    ref = loop(problem, law, problem)
+    for n in ("rope_tension_N", "boom_force_N", "drive_torque_Nm"):
+        # the comparison's trajectory is refined between the loop's samples: its peaks can only be higher
+        assert ref.overload(n) * (1 - 1e-9) <= row["overload"][n] <= ref.overload(n) * 1.002, n
+    assert "tension-limit feedback" in row["drive"]
+    assert main(["map", str(path), "--x", "log.m_kg:600:2000:2", "--y", "log.f0:0.5:0.9:2", "--laws",
+                 "tension-limit", "--out", str(tmp_path / "m")]) == 0
+    with open(tmp_path / "m" / "map.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 4
+    for r in rows:
+        point = problem.with_overrides({"log.m_kg": float(r["log_m_kg"]), "log.f0": float(r["log_f0"])})
+        rope = loop(problem, law, point).overload("rope_tension_N")
+        assert float(r["tension-limit_rope_overload"]) == pytest.approx(rope, rel=2e-3), r
+
+
+def test_tune_checks_its_law_on_the_box_grid_and_compares_the_robust_profile(tmp_path):
+    """With scenarios, tune plays the tuned law on the dense grid over their box (the scenarios' own logs are
+    grid points, so the grid's worst is at least theirs) and compares the open-loop robust profile."""
+    from softstart.scenarios import GRID
+    from softstart.studies.tune import tune
+    d = yaml.safe_load(nominal_file(tmp_path, {"kp_Nm_per_N": 0.005, "ki_Nm_per_N_s": 0.1}).read_text("utf-8"))
+    d["scenarios"] = {"values": {"log.m_kg": [1280, 900, 1600]}}
+    path = tmp_path / "two.yaml"
+    path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
+    s = tune(softstart.Problem.from_yaml(path)).summary()
+    g = s["grid"]
+    assert g["points"] == GRID and g["failed_points"] == 0
+    assert g["worst_weighted"] >= s["worst_weighted_overload"] * (1 - 1e-3)
+    assert g["worst_point"]["log.m_kg"] in np.linspace(900, 1600, GRID)
+    assert all({"oracle", "open_loop_optimal", "open_loop_robust", "feedback"} <= set(r) for r in s["comparison"])
+    # each log's own optimum is the best a start can do on it: no start beats its oracle by more than the
+    # verification's tolerance
+    for r in s["comparison"]:
+        best = max(r["oracle"]["rope_tension_N"], r["oracle"]["boom_force_N"])
+        for kind in ("open_loop_optimal", "open_loop_robust", "feedback"):
+            assert max(r[kind]["rope_tension_N"], r[kind]["boom_force_N"]) >= best * (1 - 5e-3), (r["scenario"], kind)
+
+
+@pytest.mark.slow
+def test_tune_command_regenerates_the_committed_result(tmp_path, monkeypatch):
+    from reproduce import assert_reproduces
+    monkeypatch.chdir(ROOT)  # the problem's source is recorded as given, as scripts/regenerate-results gives it
+    assert main(["tune", "problems/paper_feedback.yaml", "--out", str(tmp_path / "tune")]) == 0
+    assert_reproduces(tmp_path / "tune", ROOT / "results" / "paper_feedback" / "tune")

@@ -278,7 +278,7 @@ def test_the_committed_robust_start_holds_between_its_scenarios():
 
 
 def test_the_box_grid_spans_the_scenarios():
-    from softstart.studies.robust import GRID, box_grid
+    from softstart.scenarios import GRID, box_grid
     prob = softstart.Problem.from_yaml(ROOT / "problems" / "paper_robust.yaml")
     shape, cases = box_grid(prob)
     assert shape == (GRID, GRID) and len(cases) == GRID * GRID

@@ -123,7 +123,7 @@ def time_to_cap(problem, name: str, options: dict, caps: dict, notes: list, shor
     laws, the shortest start under the caps if already solved (``shortest_under``); ``first``: the breakpoint
     table of that start if already solved (``starts.shortest_table``'s first guess).
     """
-    if name == "abrupt":  # no start time: the same start for every T
+    if name == "abrupt" or LAWS[name].feedback:  # no start time: the same start for every T
         return T_SCAN_MIN if _within(play(problem, make_law(problem, name, 1.0, options), 1.0), caps) else None
     if LAWS[name].optimised:
         shortest = shortest_under(problem, caps) if shortest is None else shortest

@@ -24,11 +24,14 @@ import itertools
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .errors import ProblemError
 from .parameters import SYMBOLS
 
 PHYSICAL = ("log", "site", "rope", "boom", "drive", "initial")  # sections a scenario may vary
 MAX_SCENARIOS = 100
+GRID = 7  # values per varied key of the dense grid over the scenarios' box (robust, tune)
 
 
 @dataclass(frozen=True)
@@ -144,3 +147,15 @@ def nominal_value(problem, key):
             return problem.params.S_initial if attr == "S_k0" else v
     section, name = key.split(".")
     return problem.data.get(section, {}).get(name)
+
+
+def box_grid(problem) -> tuple[tuple, list]:
+    """(shape, [{key path: value}]) of the grid over the scenarios' box: ``GRID`` values per key that varies."""
+    scs = problem.scenarios
+    keys = [k for k, _ in scs[0].values]
+    axes = []
+    for j, key in enumerate(keys):
+        vals = [sc.values[j][1] for sc in scs]
+        lo, hi = min(vals), max(vals)
+        axes.append(list(np.linspace(lo, hi, GRID)) if hi > lo else [lo])
+    return tuple(len(a) for a in axes), [dict(zip(keys, map(float, combo))) for combo in itertools.product(*axes)]

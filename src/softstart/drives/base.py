@@ -63,6 +63,9 @@ class DriveLaw:
     def describe(self) -> str:
         return self.name
 
+    #: a sampled feedback law (``drives.feedback``): the simulator runs its closed loop instead
+    sampled = False
+
     def increment_of(self, p: Parameters) -> "DriveLaw":
         """The law as played on another system: torques set in N*m become increments over its holding
         torque r*S_k0 (set as on ``p``). A law given as a share of the characteristic plays as it is."""
@@ -88,13 +91,15 @@ class Law:
     options: dict           # option name -> Option
     description: str
     optimised: bool = False  # made by the optimiser (its T is the start's)
+    feedback: bool = False   # a sampled feedback law: no start time of its own
 
 
 LAWS: dict[str, Law] = {}
 
 
-def register(name: str, make, options: dict | None = None, description: str = "", optimised: bool = False):
-    LAWS[name] = Law(name, make, dict(options or {}), description, optimised)
+def register(name: str, make, options: dict | None = None, description: str = "", optimised: bool = False,
+             feedback: bool = False):
+    LAWS[name] = Law(name, make, dict(options or {}), description, optimised, feedback)
 
 
 def check_options(name: str, given, source, where: str = "laws") -> dict:

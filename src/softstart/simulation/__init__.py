@@ -29,8 +29,12 @@ __all__ = ["Batch", "HybridSimulator", "HybridTrajectory", "IntegrationFailed", 
 
 def simulator(p: Parameters, drive: DriveLaw, settings: SimulationSettings | None = None) -> Simulator:
     """The simulator the model needs: exact switching for a slack rope, a unilateral rope or a sticking log."""
+    settings = settings or SimulationSettings()
+    if drive.sampled:  # a feedback law: its closed loop on this system
+        from .closed_loop import ClosedLoopSimulator
+        return ClosedLoopSimulator(p, drive, settings)
     cls = HybridSimulator if p.hybrid else Simulator
-    return cls(p, drive, settings or SimulationSettings())
+    return cls(p, drive, settings)
 
 
 def simulate(p: Parameters, drive: DriveLaw | str = "abrupt", settings: SimulationSettings | None = None,
@@ -59,15 +63,16 @@ def overloads(law: DriveLaw, settings: SimulationSettings, ps: list, threads: in
     """({load: overload of each point}, [error or None of each point]) of ``law`` on the systems ``ps``.
 
     Points of the paper's model go in mapped batches (``Batch``: one CVODES call per chunk and segment); points
-    with model options one at a time through the switching simulator, since each switches at its own instants
+    with model options one at a time through the switching simulator, since each switches at its own instants;
+    a sampled feedback law's points one at a time too, since each gets its own closed loop's command
     (a failed point's overloads are NaN, its error a line). The points are split among worker processes
     (``parallel.Jobs``); each point's figures do not depend on the split.
     """
     n = len(ps)
     out = {name: np.full(n, np.nan) for name in LOADS}
     errors: list = [None] * n
-    tight = [i for i, p in enumerate(ps) if not p.hybrid]
-    hybrid = [i for i, p in enumerate(ps) if p.hybrid]
+    tight = [i for i, p in enumerate(ps) if not p.hybrid and not law.sampled]
+    hybrid = [i for i, p in enumerate(ps) if p.hybrid or law.sampled]
     w = workers()
     parts = [(fn, part) for fn, idx in ((_tight, tight), (_hybrid, hybrid))
              for part in np.array_split(np.array(idx, dtype=int), w) if part.size]
@@ -87,10 +92,11 @@ def _tight(law: DriveLaw, settings: SimulationSettings, ps: list, threads: int) 
 
 
 def _hybrid(law: DriveLaw, settings: SimulationSettings, ps: list, threads: int) -> tuple[dict, list]:
+    """Each point alone: a model option's switches, or a feedback law's own closed loop."""
     out, errors = {name: np.full(len(ps), np.nan) for name in LOADS}, [None] * len(ps)
     for k, p in enumerate(ps):
         try:
-            tr = HybridSimulator(p, law, settings).run()
+            tr = simulator(p, law, settings).run()
         except IntegrationFailed as e:
             errors[k] = str(e)
             continue

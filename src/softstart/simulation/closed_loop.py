@@ -15,8 +15,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..drives.held import HeldCommand
 from ..model import LOADS, ode, outputs
 from ..parameters import Parameters
+from .tight import IntegrationFailed, Simulator, Trajectory
 
 SETTLED = 0.02  # the log is at speed when its speed stays within 2 % of steady
 
@@ -92,7 +94,7 @@ def true_signals(p: Parameters, q: np.ndarray, M: float, order: tuple) -> np.nda
 def run(p: Parameters, step: ca.Function, x0: np.ndarray, settings, t_end: float, settle: float,
         dt_out: float = 1e-3, rtol: float = 1e-9, atol: float = 1e-10) -> ClosedLoopTrajectory:
     """The closed loop of ``step`` (``control`` settings ``settings``) on the system ``p``: until the law has
-    handed over (its state's last entry) and ``settle`` [s] have passed, or to ``t_end`` [s]."""
+    handed over (its state's last entry) and ``settle`` [s] have passed (inf: never), or to ``t_end`` [s]."""
     cycle = settings.cycle
     samples = max(1, int(math.ceil(cycle / dt_out - 1e-9)))
     F = plant(p, cycle, samples, rtol, atol)
@@ -111,7 +113,7 @@ def run(p: Parameters, step: ca.Function, x0: np.ndarray, settings, t_end: float
         torque = np.minimum(u, p.motor_drum_torque(Q[:, 3]))
         us.append(u), xs.append(x_c.copy()), qs.append(Q), Ms.append(torque)
         q, M = Q[-1], float(torque[-1])
-        if x_c[-1] > 0.5 and end == K:
+        if x_c[-1] > 0.5 and end == K and math.isfinite(settle):
             end = min(K, k + 1 + int(math.ceil(settle / cycle)))
         if k + 1 >= end:
             break
@@ -121,3 +123,27 @@ def run(p: Parameters, step: ca.Function, x0: np.ndarray, settings, t_end: float
                                 controller_state=np.array(xs), t_fine=np.concatenate(
                                     [[0.0]] + [cycle * k + np.linspace(0, cycle, samples + 1)[1:] for k in range(n)]),
                                 Q=np.vstack(qs), torque=np.concatenate(Ms))
+
+
+class ClosedLoopSimulator(Simulator):
+    """A sampled feedback law (``drives.feedback.FeedbackLaw``) on the system ``p``: ``run`` runs its closed loop
+    over ``settings.t_end``, and returns the ``Trajectory`` of the command it held (its samples the loop's own,
+    refined between them by re-integration under the held command, as any trajectory is)."""
+
+    def __init__(self, p: Parameters, feedback, settings):
+        if p.hybrid:
+            raise IntegrationFailed("a feedback law's closed loop runs on the paper's model only (no slack rope, "
+                                    "unilateral rope or static friction)")
+        super().__init__(p, HeldCommand([0.0, 1.0], [0.0, 0.0]), settings)
+        self.feedback = feedback
+
+    def run(self, energy: bool = False) -> Trajectory:
+        if energy:
+            raise ValueError("a feedback law's closed loop gives no energy balance")
+        s, law = self.settings, self.feedback.law
+        loop = run(self.p, law.step(), law.x0, self.feedback.settings, s.t_end, math.inf, dt_out=s.dt_out,
+                   rtol=s.rtol, atol=s.atol)
+        self.drive = HeldCommand(loop.t[:-1], loop.command, self.feedback.describe())
+        per = (loop.t_fine.size - 1) // loop.command.size
+        U = np.concatenate([np.repeat(loop.command, per), loop.command[-1:]])[None, :]
+        return Trajectory(self, loop.t_fine, loop.Q, U, None)

@@ -15,7 +15,6 @@ again, at most ``GRID_ROUNDS`` times. ``robust.md`` reports the grid beside the 
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -28,7 +27,7 @@ from ..plots import mark_limits, new_figure, outside_legend, save
 from ..reports import SHORT, csv_text, profile_csv
 from ..results import Results, header
 from ..settings import phi_2
-from ..scenarios import Scenario
+from ..scenarios import Scenario, box_grid
 from ..simulation import Batch, Trajectory
 from ..starts import VERIFY_TOL, VerifiedStart, batch_settings, play_scenarios, robust_start
 
@@ -36,7 +35,7 @@ from ..starts import VERIFY_TOL, VerifiedStart, batch_settings, play_scenarios, 
 #: point's weighted overload over the scenarios' worst that makes it a scenario; the most points added a round
 #: (the worst first), and the most rounds
 #: (GRID_ADD 8 on paper_robust.yaml: one added round, 11.3 s; 4: two rounds, 16.1 s; the same grid worst)
-GRID, GRID_TOL, GRID_ADD, GRID_ROUNDS = 7, 0.005, 8, 4
+GRID_TOL, GRID_ADD, GRID_ROUNDS = 0.005, 8, 4
 
 PROFILES = ("robust", "optimal")
 
@@ -242,18 +241,6 @@ class RobustResult(Results):
         (tmp / "robust.csv").write_text(self.csv(), encoding="utf-8")
         (tmp / "robust.md").write_text(self.markdown(), encoding="utf-8")
         summary["robust"]["figures"] = save(self.figures(), tmp)
-
-
-def box_grid(problem) -> tuple[tuple, list]:
-    """(shape, [{key path: value}]) of the grid over the scenarios' box: ``GRID`` values per key that varies."""
-    scs = problem.scenarios
-    keys = [k for k, _ in scs[0].values]
-    axes = []
-    for j, key in enumerate(keys):
-        vals = [sc.values[j][1] for sc in scs]
-        lo, hi = min(vals), max(vals)
-        axes.append(list(np.linspace(lo, hi, GRID)) if hi > lo else [lo])
-    return tuple(len(a) for a in axes), [dict(zip(keys, map(float, combo))) for combo in itertools.product(*axes)]
 
 
 def grid_check(problem, sol, nominal, trajectories) -> tuple[dict, list]:

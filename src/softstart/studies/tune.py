@@ -28,12 +28,16 @@ from ..settings import phi_2
 from ..results import Results, header
 from ..control import FEEDBACK
 from ..control.tension_limit import STATE
-from ..simulation import closed_loop
-from ..starts import optimise, play_scenarios
+from ..drives.feedback import FeedbackLaw
+from ..scenarios import box_grid
+from ..simulation import SimulationSettings, closed_loop, overloads
+from ..starts import optimise, play_scenarios, robust_start
 
 KP_GRID = (0.0, 0.05, 0.2, 0.5)       # kp [N*m/N] as multiples of the drum radius r [m]
 KI_GRID = (0.0, 1.0, 5.0, 20.0)       # ki [N*m/(N*s)] as multiples of r [m] per second
 C_NAME = "softstart_controller"
+#: the starts compared per scenario
+STARTS = ("oracle", "open_loop_optimal", "open_loop_robust", "feedback")
 
 
 def _weighted(problem, tr) -> float:
@@ -63,7 +67,8 @@ class TuneResult(Results):
     law: object
     loops: list              # (label, ClosedLoopTrajectory), nominal first
     candidates: list         # {"kp_Nm_per_N", "ki_Nm_per_N_s", "worst_weighted_overload", "worst_time_to_speed_s"}
-    comparison: list         # per scenario: oracle, open-loop nominal optimum, feedback
+    comparison: list         # per scenario: oracle, open-loop nominal optimum (and robust profile), feedback
+    grid: dict | None = None  # the tuned law on the dense grid over the scenarios' box
     keep = ()
 
     def summary(self) -> dict:
@@ -73,7 +78,8 @@ class TuneResult(Results):
                 "handover_drum_speed_rad_s": self.law.w_hand, "closed_loop": [dict(scenario=label, **tr.summary())
                                                                               for label, tr in self.loops],
                 "worst_weighted_overload": max(_weighted(self.problem, tr) for _, tr in self.loops),
-                "candidates": self.candidates, "comparison": self.comparison}
+                "candidates": self.candidates, "comparison": self.comparison,
+                **({"grid": self.grid} if self.grid is not None else {})}
 
     def file_summary(self) -> dict:
         return dict(header(self.problem), tune=self.summary())
@@ -89,12 +95,19 @@ class TuneResult(Results):
                  "stays within 2 % of steady).", "",
                  "| scenario | start | rope | boom | torque | time to speed [s] |", "|---|---|---|---|---|---|"]
         for row in self.comparison:
-            for kind in ("oracle", "open_loop_optimal", "feedback"):
+            for kind in [k for k in STARTS if k in row]:
                 r = row[kind]
                 lines.append(f"| {row['scenario']} | {kind.replace('_', ' ')} | {r['rope_tension_N']:.4f} | "
                              f"{r['boom_force_N']:.4f} | {r['drive_torque_Nm']:.4f} | {r['time_to_speed_s']:.3f} |")
         lines += ["", f"Worst weighted overload of the feedback law: {s['worst_weighted_overload']:.4f}. "
                   f"{len(self.candidates)} gain pairs were tried (summary.json, `candidates`).", ""]
+        if self.grid is not None:
+            g = self.grid
+            lines += [f"On the {' x '.join(map(str, g['shape']))} grid over the scenarios' box: worst rope "
+                      f"{g['worst_overload']['rope_tension_N']:.4f}, boom {g['worst_overload']['boom_force_N']:.4f}; "
+                      f"worst weighted {g['worst_weighted']:.4f} at "
+                      + ", ".join(f"{k} = {v:.4g}" for k, v in g["worst_point"].items())
+                      + f" ({g['excess_percent']:+.2f} % against the scenarios' worst).", ""]
         return "\n".join(lines)
 
     def csv(self) -> str:
@@ -162,6 +175,7 @@ def write_controller(law, folder: Path) -> None:
 
 
 def _figures(tr) -> dict:
+    """A closed loop's peaks over steady and time to speed."""
     return {**tr.summary()["overload"], "time_to_speed_s": tr.time_to_speed}
 
 
@@ -192,18 +206,46 @@ def tune(problem) -> TuneResult:
     _, law, trs = best
     nominal = optimise(problem)
     law_nominal = nominal.solution.profile().increment_of(problem.params)
-    open_loop = play_scenarios(problem, law_nominal, nominal.T) if problem.scenarios else [nominal.trajectory]
+    open_loop = {"open_loop_optimal": play_scenarios(problem, law_nominal, nominal.T) if problem.scenarios
+                 else [nominal.trajectory]}
+    if problem.scenarios:
+        rob = robust_start(problem)[1]
+        open_loop["open_loop_robust"] = play_scenarios(problem, rob.profile(), rob.T)
     comparison = []
-    for (label, system), tr, ol in zip(systems, trs, open_loop):
+    for k, ((label, system), tr) in enumerate(zip(systems, trs)):
         own = optimise(system) if system is not problem else nominal
-        comparison.append({"scenario": label,
-                           "oracle": {**{n: own.trajectory.overload(n) for n in LOADS},
-                                      "time_to_speed_s": _time_to_speed(own.trajectory, system)},
-                           "open_loop_optimal": {**{n: ol.overload(n) for n in LOADS},
-                                                 "time_to_speed_s": _time_to_speed(ol, system)},
-                           "feedback": _figures(tr)})
+        row = {"scenario": label, "oracle": _open_loop(own.trajectory, system)}
+        row.update({kind: _open_loop(played[k], system) for kind, played in open_loop.items()})
+        row["feedback"] = _figures(tr)
+        comparison.append(row)
     return TuneResult(problem=problem, law=law, loops=[(label, tr) for (label, _), tr in zip(systems, trs)],
-                      candidates=candidates, comparison=comparison)
+                      candidates=candidates, comparison=comparison,
+                      grid=grid_check(problem, law, trs) if problem.scenarios else None)
+
+
+def _open_loop(tr, system) -> dict:
+    return {**{n: tr.overload(n) for n in LOADS}, "time_to_speed_s": _time_to_speed(tr, system)}
+
+
+def grid_check(problem, law, trs) -> dict:
+    """The tuned ``law`` in the closed loop on the dense grid over the scenarios' box (``scenarios.box_grid``),
+    against its worst weighted overload over the scenarios' loops ``trs``. Each grid loop runs 1.5 times as long
+    as the longest scenario loop (to the hand-over and the settle window), at most ``simulation.t_end_s``."""
+    shape, cases = box_grid(problem)
+    base = problem.with_overrides({"scenarios": None})
+    ps = [base.with_overrides(case).params for case in cases]
+    sim = problem.simulation
+    t_end = min(sim.t_end, 1.5 * max(tr.t[-1] for tr in trs))
+    over, errors = overloads(FeedbackLaw(law, problem.controller),
+                             SimulationSettings(t_end=t_end, dt_out=sim.dt_out, rtol=sim.rtol, atol=sim.atol), ps)
+    w = problem.start.weights
+    weighted = np.max([w[n] * over[n] for n in LOADS if w.get(n, 0) > 0], axis=0)
+    worst = int(np.nanargmax(weighted))
+    scenario_worst = max(_weighted(problem, tr) for tr in trs)
+    return {"points": len(cases), "shape": list(shape), "failed_points": sum(e is not None for e in errors),
+            "worst_overload": {n: float(np.nanmax(over[n])) for n in LOADS},
+            "worst_weighted": float(weighted[worst]), "worst_point": cases[worst],
+            "excess_percent": 100.0 * (float(weighted[worst]) / scenario_worst - 1.0)}
 
 
 def _time_to_speed(tr, system) -> float:

@@ -1,0 +1,50 @@
+"""Feedback laws as laws of the registry: ``tension-limit`` (``control.tension_limit``), sampled.
+
+A feedback law has no torque expression of its own: on each system it drives, the simulator runs its closed
+loop (``simulation.closed_loop``: the ``controller:`` section's cycle, delay, sensors and noise; the default
+section, noise-free, 5 ms, one cycle of delay, where the file has none), and the trajectory is that of the
+command it held over each cycle (a ``HeldCommand``). So ``compare``, ``map``, ``sweep`` and ``simulate --law``
+take it as any other law; it has no start time (T is ignored).
+"""
+
+from __future__ import annotations
+
+from ..control import ControllerSettings, TensionLimit
+from .base import DriveLaw, Option, register
+
+
+class FeedbackLaw(DriveLaw):
+    """A sampled controller ``law`` (a ``TensionLimit``) with its sensors, cycle and delay ``settings``."""
+
+    name = "feedback"
+    sampled = True
+
+    def __init__(self, law, settings: ControllerSettings):
+        self.law, self.settings = law, settings
+
+    def torque(self, p, t, q, u, ops=None):
+        raise NotImplementedError("a feedback law is simulated in its closed loop (simulation.closed_loop)")
+
+    def describe(self) -> str:
+        c = self.settings
+        return (f"{self.law.name} feedback (kp = {self.law.kp:.4g} N*m/N, ki = {self.law.ki:.4g} N*m/(N*s), "
+                f"phi = {self.law.phi:.4g}; cycle {c.cycle * 1e3:g} ms, delay {c.delay})")
+
+
+def _gain(key: str):
+    def default(problem, T):
+        c = getattr(problem, "controller", None)
+        return c.gains[key] if c is not None and c.gains is not None else 0.0
+    return default
+
+
+def _tension_limit(problem, T, kp_Nm_per_N, ki_Nm_per_N_s):
+    settings = getattr(problem, "controller", None) or ControllerSettings()
+    return FeedbackLaw(TensionLimit.of(problem, settings, kp_Nm_per_N, ki_Nm_per_N_s), settings)
+
+
+register("tension-limit", _tension_limit,
+         {"kp_Nm_per_N": Option(lambda v: v >= 0, "a gain >= 0 [N*m/N]", _gain("kp_Nm_per_N")),
+          "ki_Nm_per_N_s": Option(lambda v: v >= 0, "a gain >= 0 [N*m/(N*s)]", _gain("ki_Nm_per_N_s"))},
+         "a PI cap on the load cell's tension over a rate-limited ramp, in the closed loop (controller: section; "
+         "gains default to controller.gains, else 0)", feedback=True)
