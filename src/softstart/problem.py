@@ -280,10 +280,11 @@ def _number(file, key, check: Check, v, expected=None):
     return v
 
 
-def _laws(file, data) -> dict:
-    """The ``laws:`` section: law names, each with its options (or nothing); every law if absent."""
+def _laws(file, data, feedback: bool) -> dict:
+    """The ``laws:`` section: law names, each with its options (or nothing); if absent, every law, the feedback
+    laws only with a ``controller:`` section (``feedback``: they read its sensors)."""
     if data is None:
-        return {name: {} for name in LAWS}
+        return {name: {} for name, law in LAWS.items() if feedback or not law.feedback}
     if not isinstance(data, (dict, list)) or not data:
         raise ProblemError(file, "laws", "a mapping of law names to their options, or a list of law names", data)
     items = data.items() if isinstance(data, dict) else ((name, None) for name in data)
@@ -346,7 +347,7 @@ def parse(data, file="<problem>") -> Problem:
             raise ProblemError(file, k, f"this section, with keys {', '.join(SCHEMA[k])}")
     top = {k: _value(file, k, SCHEMA[k], data[k]) if data.get(k) is not None else SCHEMA[k].default
            for k in ("name", "description")}
-    laws = _laws(file, data.get("laws"))
+    laws = _laws(file, data.get("laws"), data.get("controller") is not None)
     sec = {k: _section(file, k, SCHEMA[k], data.get(k)) for k in SCHEMA if isinstance(SCHEMA[k], dict)}
 
     rope, boom, drive = sec["rope"], sec["boom"], sec["drive"]

@@ -13,6 +13,7 @@ from ..model import LOADS, REPORTED
 from ..parallel import Jobs, workers
 from ..parameters import Parameters
 from .batch import Batch
+from .closed_loop import ClosedLoopSimulator
 from .switching import HybridSimulator, HybridTrajectory
 from .tight import (
     SETTLE_BAND,
@@ -31,7 +32,6 @@ def simulator(p: Parameters, drive: DriveLaw, settings: SimulationSettings | Non
     """The simulator the model needs: exact switching for a slack rope, a unilateral rope or a sticking log."""
     settings = settings or SimulationSettings()
     if drive.sampled:  # a feedback law: its closed loop on this system
-        from .closed_loop import ClosedLoopSimulator
         return ClosedLoopSimulator(p, drive, settings)
     cls = HybridSimulator if p.hybrid else Simulator
     return cls(p, drive, settings)
