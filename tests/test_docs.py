@@ -59,3 +59,10 @@ def test_the_version_is_one_everywhere():
         assert json.loads(p.read_text(encoding="utf-8"))["softstart_version"] == __version__, p
     for p in (ROOT / "results").rglob("report.html"):
         assert f"softstart {__version__}" in p.read_text(encoding="utf-8"), p
+
+
+def test_the_readmes_feedback_table_is_the_committed_result():
+    from readme_tables import feedback_table
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    for line in feedback_table():
+        assert line in text, line

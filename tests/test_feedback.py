@@ -138,23 +138,32 @@ def test_controller_st_parses_with_blark(tuned):
     blocks = parsed.transform().items
     assert [type(b).__name__ for b in blocks] == ["FunctionBlock"] and str(blocks[0].name) == "SOFTSTART_TENSION_LIMIT"
     assert parse_source_code(text.replace("IF started THEN", "IF started THEN THEN")).exception is not None
-    for key in ("KP", "KI", "PHI", "CYCLE_S", "RATE"):
+    for key in ("KP", "KI", "PHI_SET", "RISE", "CYCLE_S", "RATE"):
         assert f"    {key} : LREAL := " in text
 
 
-def test_tune_picks_the_best_gains_of_its_grid_on_a_drawn_crane(tmp_path):
-    """A crane drawn at random (tests/cranes.py) with the file's sensors: tune tries its grid and keeps the
-    candidate of the lowest worst weighted overload among those that reach speed; the loop keeps the rate."""
+@pytest.mark.parametrize("i", [3] + [pytest.param(i, marks=pytest.mark.slow) for i in (0, 1, 2, 4, 5, 6, 7, 8, 9)])
+def test_tune_picks_the_best_of_its_candidates_on_a_drawn_crane(i, tmp_path):
+    """A crane drawn at random (tests/cranes.py) with the file's sensors: tune keeps the candidate that reaches
+    speed soonest among those within the cap phi (else the lowest worst weighted overload); its loop keeps the
+    rate limit, and a candidate within the cap is within it on the crane."""
     from softstart.studies.tune import tune
-    path = problem_file(3, tmp_path, laws=["abrupt"])
+    path = problem_file(i, tmp_path, laws=["abrupt"])
     d = yaml.safe_load(path.read_text(encoding="utf-8"))
     d["controller"] = {"cycle_s": 5.0e-3, "delay_cycles": 1, "seed": 2, "sensors": SENSORS}
     path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
     result = tune(softstart.Problem.from_yaml(path))
     s = result.summary()
-    ok = [c for c in s["candidates"] if c["worst_time_to_speed_s"] is not None]
-    assert s["worst_weighted_overload"] == pytest.approx(min(c["worst_weighted_overload"] for c in ok), rel=1e-12)
+    reach = [c for c in s["candidates"] if c["worst_time_to_speed_s"] is not None]
+    within = [c for c in reach if c["worst_weighted_overload"] <= s["phi"]]
+    chosen = next(c for c in s["candidates"] if all(c[k] == v for k, v in s["gains"].items()))
+    if within:
+        assert chosen["worst_time_to_speed_s"] == min(c["worst_time_to_speed_s"] for c in within)
+        assert s["worst_weighted_overload"] <= s["phi"]
+    else:
+        assert chosen["worst_weighted_overload"] == min(c["worst_weighted_overload"] for c in reach)
     assert s["closed_loop"][0]["max_command_rate_Nm_s"] <= d["start"]["torque_rate_max_Nm_s"] * (1 + 1e-9)
+    assert s["gains"]["rise_Nm_s"] <= d["start"]["torque_rate_max_Nm_s"] and 1 < s["gains"]["phi_set"] <= s["phi"]
 
 
 def test_a_feedback_law_is_a_law_in_compare_and_map(tmp_path):

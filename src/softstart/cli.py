@@ -192,12 +192,16 @@ def cmd_tune(problem, out: Path) -> None:
     from .studies.tune import tune
     with _quiet():
         result = tune(problem)
+    for note in result.notes:
+        print(f"softstart: WARNING: {note}", file=sys.stderr)
     result.write(out)
     s = result.summary()
     g = s["gains"]
     print(f"feedback start {s['law']}: kp = {g['kp_Nm_per_N']:.4g} N*m/N, ki = {g['ki_Nm_per_N_s']:.4g} N*m/(N*s), "
-          f"tension cap phi = {s['phi']:.4f}; worst weighted overload in the loop {s['worst_weighted_overload']:.4f} "
-          f"over {len(s['closed_loop'])} scenario(s) ({len(s['candidates'])} gain pairs tried); results in {out}")
+          f"ramp {g['rise_Nm_s']:.4g} N*m/s, setpoint {g['phi_set']:.4f} under the cap phi = {s['phi']:.4f}; worst "
+          f"weighted overload in the loop {s['worst_weighted_overload']:.4f}, worst time to speed "
+          f"{max(r['time_to_speed_s'] for r in s['closed_loop']):.3f} s over {len(s['closed_loop'])} scenario(s) "
+          f"({len(s['candidates'])} candidates tried); results in {out}")
 
 
 def cmd_compile(problem) -> None:

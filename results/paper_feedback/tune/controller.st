@@ -1,6 +1,7 @@
-(* softstart tension-limit start: the command [N*m] rises at RATE from the holding torque; a PI loop
-   on the load cell caps the rope tension at PHI times the holding tension read at the first cycle;
-   at HANDOVER drum speed the command rises on and the motor's characteristic takes over.
+(* softstart tension-limit start: the command [N*m] rises at RISE from the holding torque; a PI loop
+   on the load cell caps the rope tension at PHI_SET times the holding tension read at the first cycle;
+   at HANDOVER drum speed the cap lets go, the command rises on and the motor's characteristic takes over;
+   the command never moves faster than RATE.
    Call once per cycle of CYCLE_S seconds. *)
 FUNCTION_BLOCK SOFTSTART_TENSION_LIMIT
 VAR_INPUT
@@ -26,9 +27,10 @@ VAR
 END_VAR
 VAR CONSTANT
     CYCLE_S : LREAL := 0.0050000000000000001;
-    RATE : LREAL := 2000.0;       (* [N*m/s] *)
+    RATE : LREAL := 2000.0;       (* the valve's rate limit [N*m/s] *)
+    RISE : LREAL := 176.77669529663694;       (* the ramp's rate [N*m/s] *)
     R_M : LREAL := 0.10000000000000001;           (* drum radius [m] *)
-    PHI : LREAL := 1.1553050561817186;
+    PHI_SET : LREAL := 1.0931830337090311;  (* the PI's setpoint over the holding tension *)
     KP : LREAL := 0.0;           (* [N*m/N] *)
     KI : LREAL := 0.0;           (* [N*m/(N*s)] *)
     HANDOVER : LREAL := 6.1067681208595159; (* [rad/s] *)
@@ -50,12 +52,12 @@ ELSE
     hold_N := tension_N;
     u_prev := R_M * tension_N;
 END_IF;
-cap_N := PHI * hold_N;
+cap_N := PHI_SET * hold_N;
 e_N := cap_N - tension_N;
 IF drum_speed_rad_s >= HANDOVER THEN
     handed := TRUE;
 END_IF;
-ramp := u_prev + RATE * CYCLE_S;
+ramp := u_prev + RISE * CYCLE_S;
 pi_Nm := R_M * cap_N + KP * e_N + integral;
 IF handed THEN
     u := ramp;

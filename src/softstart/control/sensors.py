@@ -12,7 +12,8 @@
         motor_pressure_Pa: {noise_std: 1.0e+5, quantum: 1.0e+4}   # needs drive.motor_displacement_m3_rev
       law: tension-limit       # the feedback law tuned and exported
       phi: 1.15                # its tension cap over the holding tension (or hoisting_class: HC1 to HC4)
-      gains: {kp_Nm_per_N: 0.02, ki_Nm_per_N_s: 1.0}   # optional: fixed gains (softstart tune picks them)
+      gains: {kp_Nm_per_N: 0.02, ki_Nm_per_N_s: 1.0, rise_Nm_s: 500.0, phi_set: 1.1}  # optional: fixed
+                               # gains, ramp rate and setpoint (softstart tune picks them)
 
 The measurement of sensor j at cycle k is round((y_j + noise_std_j * e_kj) / quantum_j) * quantum_j, where
 e = numpy.random.default_rng(seed).standard_normal((cycles + 1, sensors)) (a quantum of 0: no rounding). The
@@ -33,7 +34,8 @@ from ..settings import HOISTING_CLASSES as HOISTING, phi_2
 SENSORS = ("rope_tension_N", "drum_speed_rad_s", "motor_pressure_Pa")
 KEYS = ("cycle_s", "delay_cycles", "seed", "sensors", "law", "phi", "hoisting_class", "gains")
 LAWS = ("tension-limit",)
-GAIN_KEYS = ("kp_Nm_per_N", "ki_Nm_per_N_s")
+GAIN_KEYS = ("kp_Nm_per_N", "ki_Nm_per_N_s")       # required in controller.gains
+GAIN_OPTIONAL = ("rise_Nm_s", "phi_set")          # default: the rate limit, the cap phi
 MAX_CYCLE_S, MAX_DELAY = 0.1, 20
 
 
@@ -149,10 +151,16 @@ def parse_controller(file, raw, problem) -> ControllerSettings | None:
         raise ProblemError(file, "controller.phi", "either phi or hoisting_class, not both", phi)
     gains = raw.get("gains")
     if gains is not None:
-        if not isinstance(gains, dict) or set(gains) != set(GAIN_KEYS):
-            raise ProblemError(file, "controller.gains", f"a mapping with {' and '.join(GAIN_KEYS)}", gains)
-        gains = {k: _number(file, f"controller.gains.{k}", gains[k], lambda v: v >= 0, "a gain >= 0")
-                 for k in GAIN_KEYS}
+        if (not isinstance(gains, dict) or not set(GAIN_KEYS) <= set(gains)
+                or not set(gains) <= set(GAIN_KEYS + GAIN_OPTIONAL)):
+            raise ProblemError(file, "controller.gains", f"a mapping with {' and '.join(GAIN_KEYS)} (and optionally "
+                               f"{' and '.join(GAIN_OPTIONAL)})", gains)
+        rate = problem.start.torque_rate_max
+        cap = (phi if phi is not None else phi_2(problem.params.steady["log_speed_m_s"])[hc])
+        rules = {"rise_Nm_s": (lambda v: 0 < v <= rate, f"a ramp rate in (0, {rate:g}] N*m/s (the rate limit)"),
+                 "phi_set": (lambda v: 1 < v <= cap, f"a setpoint in (1, {cap:.4g}] (the cap phi)")}
+        gains = {k: _number(file, f"controller.gains.{k}", v, *rules.get(k, (lambda v: v >= 0, "a gain >= 0")))
+                 for k, v in gains.items()}
     if problem.params.hybrid:
         raise ProblemError(file, "controller", "the paper's model (a linear rope, no slack, no f_static): the closed "
                            "loop does not run on the model options yet")

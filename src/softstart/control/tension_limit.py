@@ -1,12 +1,14 @@
 """The ``tension-limit`` feedback law: the start a PLC programmer would write.
 
 The command starts at the holding torque r*S_hold, S_hold the load cell's reading at the first cycle, and
-rises at the rate limit R. A PI loop on the load cell caps the rope tension at phi*S_hold: the command is
-min(ramp, r*phi*S_hold + kp*e + I), e = phi*S_hold - S, and the integral I stands still while the ramp
-rather than the PI sets the command and the tension is below its cap (anti-windup by conditional
-integration). Once the drum encoder reads 98 % of the steady drum speed, the law hands over: the command
-rises on at R, so the drum gets the motor's characteristic. The command never moves faster than R, never
-leaves [start.torque_min_Nm, the characteristic's maximum].
+rises at the ramp's rate ``rise`` (at most the valve's rate limit R). A PI loop on the load cell caps the rope
+tension at its setpoint phi_set*S_hold (phi_set at most the cap phi): the command is
+min(ramp, r*phi_set*S_hold + kp*e + I), e = phi_set*S_hold - S, and the integral I stands still while the
+ramp rather than the PI sets the command and the tension is below its setpoint (anti-windup by conditional
+integration). Once the drum encoder reads 98 % of the steady drum speed, the law hands over: the cap lets
+go and the command rises on at its ramp rate, so the drum gets the motor's characteristic without a surge. The command never moves faster than R, never
+leaves [start.torque_min_Nm, the characteristic's maximum]. A setpoint below the cap and a ramp slower than
+the valve leave room for the overshoot of the rope and the boom that the PI, one cycle late, cannot stop.
 
 State x_c = [command u (N*m), integral I (N*m), S_hold (N), started (0/1), handed over (0/1)].
 """
@@ -24,13 +26,16 @@ STATE = ("command_Nm", "integral_Nm", "holding_tension_N", "started", "handed_ov
 
 @dataclass(frozen=True)
 class TensionLimit:
-    """The law's constants: cycle [s], rate limit [N*m/s], drum radius [m], cap phi, gains kp [N*m/N] and
-    ki [N*m/(N*s)], hand-over drum speed [rad/s], command limits [N*m], and the sensors' indices in y."""
+    """The law's constants: cycle [s], rate limit [N*m/s], drum radius [m], the cap phi, the tuned setpoint
+    phi_set, ramp rate rise [N*m/s] and gains kp [N*m/N] and ki [N*m/(N*s)], hand-over drum speed [rad/s],
+    command limits [N*m], and the sensors' indices in y."""
 
     cycle: float
     rate: float
     r: float
     phi: float
+    phi_set: float
+    rise: float
     kp: float
     ki: float
     w_hand: float
@@ -43,14 +48,17 @@ class TensionLimit:
     name = "tension-limit"
 
     @classmethod
-    def of(cls, problem, settings, kp: float, ki: float) -> "TensionLimit":
+    def of(cls, problem, settings, kp: float, ki: float, rise: float | None = None,
+           phi_set: float | None = None) -> "TensionLimit":
         """The law for ``problem`` (its nominal steady state, rate limit and motor) with ``settings``'s cycle,
-        sensors and cap."""
+        sensors and cap; ``rise`` [N*m/s] defaults to the rate limit, ``phi_set`` to the cap."""
         p, st = problem.params, problem.start
         ss = p.steady
         w = np.linspace(0.0, p.omega_0 / p.i_w, 2001)
-        return cls(cycle=settings.cycle, rate=st.torque_rate_max, r=p.r, phi=settings.cap(ss["log_speed_m_s"]),
-                   kp=float(kp), ki=float(ki), w_hand=HANDOVER * ss["drum_speed_rad_s"], u_min=st.torque_min,
+        phi = settings.cap(ss["log_speed_m_s"])
+        return cls(cycle=settings.cycle, rate=st.torque_rate_max, r=p.r, phi=phi,
+                   phi_set=phi if phi_set is None else float(phi_set),
+                   rise=st.torque_rate_max if rise is None else float(rise), kp=float(kp), ki=float(ki), w_hand=HANDOVER * ss["drum_speed_rad_s"], u_min=st.torque_min,
                    u_max=float(np.max(p.motor_drum_torque(w))), i_tension=settings.order.index("rope_tension_N"),
                    i_speed=settings.order.index("drum_speed_rad_s"), n_y=len(settings.sensors))
 
@@ -60,7 +68,7 @@ class TensionLimit:
 
     @property
     def gains(self) -> dict:
-        return {"kp_Nm_per_N": self.kp, "ki_Nm_per_N_s": self.ki}
+        return {"kp_Nm_per_N": self.kp, "ki_Nm_per_N_s": self.ki, "rise_Nm_s": self.rise, "phi_set": self.phi_set}
 
     def step(self) -> ca.Function:
         """``step(x_c, y) -> (u, x_c_next)``: one cycle; u the drum torque command [N*m]."""
@@ -70,10 +78,10 @@ class TensionLimit:
         S_hold = ca.if_else(started, x[2], S)
         u_prev = ca.if_else(started, x[0], self.r * S)
         du = self.rate * self.cycle
-        cap = self.phi * S_hold
+        cap = self.phi_set * S_hold
         e = cap - S
         handed = ca.fmax(x[4], w >= self.w_hand)
-        ramp = u_prev + du
+        ramp = u_prev + self.rise * self.cycle
         pi = self.r * cap + self.kp * e + x[1]
         u = ca.if_else(handed > 0.5, ramp, ca.fmin(ramp, pi))
         u = ca.fmin(ca.fmax(u, u_prev - du), ramp)
@@ -88,9 +96,10 @@ class TensionLimit:
         """The law as an IEC 61131-3 function block (the same step, the constants as VAR CONSTANT)."""
         def num(v: float) -> str:
             return f"{v:.17g}" if "e" in f"{v:.17g}" or "." in f"{v:.17g}" else f"{v:.17g}.0"
-        return f"""(* softstart tension-limit start: the command [N*m] rises at RATE from the holding torque; a PI loop
-   on the load cell caps the rope tension at PHI times the holding tension read at the first cycle;
-   at HANDOVER drum speed the command rises on and the motor's characteristic takes over.
+        return f"""(* softstart tension-limit start: the command [N*m] rises at RISE from the holding torque; a PI loop
+   on the load cell caps the rope tension at PHI_SET times the holding tension read at the first cycle;
+   at HANDOVER drum speed the cap lets go, the command rises on and the motor's characteristic takes over;
+   the command never moves faster than RATE.
    Call once per cycle of CYCLE_S seconds. *)
 FUNCTION_BLOCK SOFTSTART_TENSION_LIMIT
 VAR_INPUT
@@ -116,9 +125,10 @@ VAR
 END_VAR
 VAR CONSTANT
     CYCLE_S : LREAL := {num(self.cycle)};
-    RATE : LREAL := {num(self.rate)};       (* [N*m/s] *)
+    RATE : LREAL := {num(self.rate)};       (* the valve's rate limit [N*m/s] *)
+    RISE : LREAL := {num(self.rise)};       (* the ramp's rate [N*m/s] *)
     R_M : LREAL := {num(self.r)};           (* drum radius [m] *)
-    PHI : LREAL := {num(self.phi)};
+    PHI_SET : LREAL := {num(self.phi_set)};  (* the PI's setpoint over the holding tension *)
     KP : LREAL := {num(self.kp)};           (* [N*m/N] *)
     KI : LREAL := {num(self.ki)};           (* [N*m/(N*s)] *)
     HANDOVER : LREAL := {num(self.w_hand)}; (* [rad/s] *)
@@ -140,12 +150,12 @@ ELSE
     hold_N := tension_N;
     u_prev := R_M * tension_N;
 END_IF;
-cap_N := PHI * hold_N;
+cap_N := PHI_SET * hold_N;
 e_N := cap_N - tension_N;
 IF drum_speed_rad_s >= HANDOVER THEN
     handed := TRUE;
 END_IF;
-ramp := u_prev + RATE * CYCLE_S;
+ramp := u_prev + RISE * CYCLE_S;
 pi_Nm := R_M * cap_N + KP * e_N + integral;
 IF handed THEN
     u := ramp;

@@ -31,20 +31,27 @@ class FeedbackLaw(DriveLaw):
                 f"phi = {self.law.phi:.4g}; cycle {c.cycle * 1e3:g} ms, delay {c.delay})")
 
 
-def _gain(key: str):
+def _gain(key: str, otherwise):
     def default(problem, T):
         c = getattr(problem, "controller", None)
-        return c.gains[key] if c is not None and c.gains is not None else 0.0
+        given = c.gains if c is not None and c.gains is not None else {}
+        return given.get(key, otherwise(problem))
     return default
 
 
-def _tension_limit(problem, T, kp_Nm_per_N, ki_Nm_per_N_s):
+def _tension_limit(problem, T, kp_Nm_per_N, ki_Nm_per_N_s, rise_Nm_s, phi_set):
     settings = getattr(problem, "controller", None) or ControllerSettings()
-    return FeedbackLaw(TensionLimit.of(problem, settings, kp_Nm_per_N, ki_Nm_per_N_s), settings)
+    law = TensionLimit.of(problem, settings, kp_Nm_per_N, ki_Nm_per_N_s, min(rise_Nm_s, problem.start.torque_rate_max),
+                          None if phi_set == 0 else phi_set)
+    return FeedbackLaw(law, settings)
 
 
 register("tension-limit", _tension_limit,
-         {"kp_Nm_per_N": Option(lambda v: v >= 0, "a gain >= 0 [N*m/N]", _gain("kp_Nm_per_N")),
-          "ki_Nm_per_N_s": Option(lambda v: v >= 0, "a gain >= 0 [N*m/(N*s)]", _gain("ki_Nm_per_N_s"))},
-         "a PI cap on the load cell's tension over a rate-limited ramp, in the closed loop (controller: section; "
-         "gains default to controller.gains, else 0)", feedback=True)
+         {"kp_Nm_per_N": Option(lambda v: v >= 0, "a gain >= 0 [N*m/N]", _gain("kp_Nm_per_N", lambda p: 0.0)),
+          "ki_Nm_per_N_s": Option(lambda v: v >= 0, "a gain >= 0 [N*m/(N*s)]", _gain("ki_Nm_per_N_s", lambda p: 0.0)),
+          "rise_Nm_s": Option(lambda v: v > 0, "a ramp rate > 0 [N*m/s] (capped at the rate limit)",
+                              _gain("rise_Nm_s", lambda p: p.start.torque_rate_max)),
+          "phi_set": Option(lambda v: v == 0 or v > 1, "a tension setpoint > 1 over holding (0: the cap phi)",
+                            _gain("phi_set", lambda p: 0.0))},
+         "a PI cap on the load cell's tension over a ramp, in the closed loop (controller: section; gains, ramp "
+         "rate and setpoint default to controller.gains, else 0, the rate limit and the cap)", feedback=True)

@@ -1,9 +1,12 @@
 """``softstart tune``: the feedback law's gains by min-max over the file's scenarios, in the closed loop.
 
-Each candidate of a grid of gains (``KP_GRID`` times r, ``KI_GRID`` times r per second) runs the closed loop
-(``simulation.closed_loop``: the file's cycle, delay, noise and quantisation) on every scenario (the nominal
-problem alone without a ``scenarios:`` section). The gains with the lowest worst weighted overload among those
-that bring every log to speed win (ties: the shorter worst time to speed); ``controller.gains`` fixes them.
+Every candidate runs the closed loop (``simulation.closed_loop``: the file's cycle, delay, noise and
+quantisation) on every scenario (the nominal problem alone without a ``scenarios:`` section). The candidates:
+the PI gains of ``GAINS`` (kp as a multiple of the drum radius r, ki of r per second) times the setpoints of
+``SETPOINTS`` (phi_set - 1 as a share of phi - 1), each with the fastest ramp rate, searched by bisection of its
+logarithm between ``RISE_MIN`` times the rate limit and the rate limit (``RISE_STEPS`` halvings), whose worst
+weighted overload stays within the cap phi. The winner brings every log to speed soonest among the candidates
+within the cap; if none is, the one of the lowest worst weighted overload. ``controller.gains`` fixes them.
 The result compares, per scenario, each log's own optimal start (the oracle), the nominal optimal profile
 played open loop, and the feedback law; and writes the controller as files that run without softstart.
 """
@@ -12,7 +15,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
@@ -33,8 +36,9 @@ from ..scenarios import box_grid
 from ..simulation import SimulationSettings, closed_loop, overloads
 from ..starts import optimise, play_scenarios, robust_start
 
-KP_GRID = (0.0, 0.05, 0.2, 0.5)       # kp [N*m/N] as multiples of the drum radius r [m]
-KI_GRID = (0.0, 1.0, 5.0, 20.0)       # ki [N*m/(N*s)] as multiples of r [m] per second
+GAINS = ((0.0, 0.0), (0.05, 1.0))     # (kp [N*m/N], ki [N*m/(N*s)]) as multiples of r [m] and r per second
+SETPOINTS = (1.0, 0.6)                # phi_set - 1 as shares of phi - 1
+RISE_MIN, RISE_STEPS = 1.0 / 16, 4    # the ramp rate's search: from RISE_MIN times the rate limit, halvings
 C_NAME = "softstart_controller"
 #: the starts compared per scenario
 STARTS = ("oracle", "open_loop_optimal", "open_loop_robust", "feedback")
@@ -69,6 +73,7 @@ class TuneResult(Results):
     candidates: list         # {"kp_Nm_per_N", "ki_Nm_per_N_s", "worst_weighted_overload", "worst_time_to_speed_s"}
     comparison: list         # per scenario: oracle, open-loop nominal optimum (and robust profile), feedback
     grid: dict | None = None  # the tuned law on the dense grid over the scenarios' box
+    notes: list = field(default_factory=list)  # starts left out of the comparison, and why
     keep = ()
 
     def summary(self) -> dict:
@@ -79,7 +84,7 @@ class TuneResult(Results):
                                                                               for label, tr in self.loops],
                 "worst_weighted_overload": max(_weighted(self.problem, tr) for _, tr in self.loops),
                 "candidates": self.candidates, "comparison": self.comparison,
-                **({"grid": self.grid} if self.grid is not None else {})}
+                **({"grid": self.grid} if self.grid is not None else {}), "notes": self.notes}
 
     def file_summary(self) -> dict:
         return dict(header(self.problem), tune=self.summary())
@@ -87,8 +92,9 @@ class TuneResult(Results):
     def markdown(self) -> str:
         s = self.summary()
         lines = [f"# Feedback start: {self.law.name}", "",
-                 f"Gains kp = {self.law.kp:.6g} N*m/N, ki = {self.law.ki:.6g} N*m/(N*s); tension cap phi = "
-                 f"{self.law.phi:.4f} of the holding tension; cycle {s['cycle_s'] * 1e3:g} ms, measurement delay "
+                 f"Gains kp = {self.law.kp:.6g} N*m/N, ki = {self.law.ki:.6g} N*m/(N*s); ramp {self.law.rise:.6g} "
+                 f"N*m/s (the rate limit: {self.law.rate:.6g}); tension setpoint {self.law.phi_set:.4f} and cap phi "
+                 f"= {self.law.phi:.4f} of the holding tension; cycle {s['cycle_s'] * 1e3:g} ms, measurement delay "
                  f"{s['delay_cycles']} cycle(s), sensors {', '.join(s['sensors'])}.", "",
                  "Per scenario: each log's own optimal start (the oracle), the nominal optimal profile played "
                  "open loop, and the feedback law in the loop (peaks over steady; time until the log's speed "
@@ -99,8 +105,10 @@ class TuneResult(Results):
                 r = row[kind]
                 lines.append(f"| {row['scenario']} | {kind.replace('_', ' ')} | {r['rope_tension_N']:.4f} | "
                              f"{r['boom_force_N']:.4f} | {r['drive_torque_Nm']:.4f} | {r['time_to_speed_s']:.3f} |")
-        lines += ["", f"Worst weighted overload of the feedback law: {s['worst_weighted_overload']:.4f}. "
-                  f"{len(self.candidates)} gain pairs were tried (summary.json, `candidates`).", ""]
+        lines += ["", f"Worst weighted overload of the feedback law: {s['worst_weighted_overload']:.4f} (the cap: "
+                  f"{self.law.phi:.4f}); worst time to speed {max(tr.time_to_speed for _, tr in self.loops):.3f} s. "
+                  f"{len(self.candidates)} candidates were tried (summary.json, `candidates`).", ""]
+        lines += [f"- {n}" for n in self.notes] + ([""] if self.notes else [])
         if self.grid is not None:
             g = self.grid
             lines += [f"On the {' x '.join(map(str, g['shape']))} grid over the scenarios' box: worst rope "
@@ -186,41 +194,82 @@ def tune(problem) -> TuneResult:
         raise ProblemError(problem.source, "controller", "a controller: section (cycle_s, sensors, law) to tune")
     make = FEEDBACK[c.law]
     systems = scenarios(problem)
-    r = problem.params.r
-    grid = ([(c.gains["kp_Nm_per_N"], c.gains["ki_Nm_per_N_s"])] if c.gains is not None
-            else [(a * r, b * r) for a in KP_GRID for b in KI_GRID])
-    candidates, best = [], None
-    for kp, ki in progress(grid, "tune", "gains"):
-        law = make.of(problem, c, kp, ki)
-        trs = [loop(problem, law, system) for _, system in systems]
-        worst = max(_weighted(problem, tr) for tr in trs)
-        slowest = max(tr.time_to_speed for tr in trs)
-        candidates.append({"kp_Nm_per_N": kp, "ki_Nm_per_N_s": ki, "worst_weighted_overload": worst,
-                           "worst_time_to_speed_s": slowest if math.isfinite(slowest) else None})
-        key = (worst, slowest)
-        if math.isfinite(slowest) and (best is None or key < best[0]):
-            best = (key, law, trs)
-    if best is None:
-        raise Failure(f"{problem.source}: controller: no gains tried bring every log to speed within "
+    r, R = problem.params.r, problem.start.torque_rate_max
+    cap = make.of(problem, c, 0.0, 0.0).phi
+    candidates, tried = [], {}
+
+    def evaluate(kp, ki, rise, phi_set):
+        """(within the cap and at speed, worst weighted overload, worst time to speed, law, loops)."""
+        key = (kp, ki, rise, phi_set)
+        if key not in tried:
+            law = make.of(problem, c, kp, ki, rise, phi_set)
+            trs = [loop(problem, law, system) for _, system in systems]
+            worst = max(_weighted(problem, tr) for tr in trs)
+            slowest = max(tr.time_to_speed for tr in trs)
+            candidates.append({**law.gains, "worst_weighted_overload": worst,
+                               "worst_time_to_speed_s": slowest if math.isfinite(slowest) else None})
+            tried[key] = (worst <= cap and math.isfinite(slowest), worst, slowest, law, trs)
+        return tried[key]
+
+    if c.gains is not None:
+        g = c.gains
+        results = [evaluate(g["kp_Nm_per_N"], g["ki_Nm_per_N_s"], g.get("rise_Nm_s", R), g.get("phi_set", cap))]
+    else:
+        results = []
+        for (a, b), share in progress([(g, sh) for g in GAINS for sh in SETPOINTS], "tune", "candidates"):
+            args, phi_set = (a * r, b * r), 1.0 + share * (cap - 1.0)
+            fast = evaluate(*args, R, phi_set)
+            if fast[0]:
+                results.append(fast)
+                continue
+            lo, hi = math.log(RISE_MIN * R), math.log(R)
+            best_here = evaluate(*args, math.exp(lo), phi_set)
+            if best_here[0]:
+                for _ in range(RISE_STEPS):
+                    mid = evaluate(*args, math.exp(0.5 * (lo + hi)), phi_set)
+                    if mid[0]:
+                        lo, best_here = 0.5 * (lo + hi), mid
+                    else:
+                        hi = 0.5 * (lo + hi)
+            results.append(best_here)
+    within = [x for x in results if x[0]]
+    reach = [x for x in results if math.isfinite(x[2])]
+    if not reach:
+        raise Failure(f"{problem.source}: controller: no candidate brings every log to speed within "
                       f"simulation.t_end_s = {problem.simulation.t_end:g} s; lengthen it or set controller.gains")
-    _, law, trs = best
-    nominal = optimise(problem)
-    law_nominal = nominal.solution.profile().increment_of(problem.params)
-    open_loop = {"open_loop_optimal": play_scenarios(problem, law_nominal, nominal.T) if problem.scenarios
-                 else [nominal.trajectory]}
-    if problem.scenarios:
-        rob = robust_start(problem)[1]
-        open_loop["open_loop_robust"] = play_scenarios(problem, rob.profile(), rob.T)
+    best = min(within, key=lambda x: (x[2], x[1])) if within else min(reach, key=lambda x: (x[1], x[2]))
+    law, trs = best[3], best[4]
+
+    notes, open_loop = [], {}
+    nominal = _attempt(lambda: optimise(problem), "the nominal optimal start", notes)
+    if nominal is not None:
+        law_nominal = nominal.solution.profile().increment_of(problem.params)
+        open_loop["open_loop_optimal"] = (play_scenarios(problem, law_nominal, nominal.T) if problem.scenarios
+                                          else [nominal.trajectory])
+        rob = _attempt(lambda: robust_start(problem)[1], "the robust start", notes) if problem.scenarios else None
+        if rob is not None:
+            open_loop["open_loop_robust"] = play_scenarios(problem, rob.profile(), rob.T)
     comparison = []
     for k, ((label, system), tr) in enumerate(zip(systems, trs)):
-        own = optimise(system) if system is not problem else nominal
-        row = {"scenario": label, "oracle": _open_loop(own.trajectory, system)}
+        own = nominal if system is problem else _attempt(lambda: optimise(system), f"{label}: its own optimal start",
+                                                        notes)
+        row = {"scenario": label} | ({"oracle": _open_loop(own.trajectory, system)} if own is not None else {})
         row.update({kind: _open_loop(played[k], system) for kind, played in open_loop.items()})
         row["feedback"] = _figures(tr)
         comparison.append(row)
     return TuneResult(problem=problem, law=law, loops=[(label, tr) for (label, _), tr in zip(systems, trs)],
                       candidates=candidates, comparison=comparison,
-                      grid=grid_check(problem, law, trs) if problem.scenarios else None)
+                      grid=grid_check(problem, law, trs) if problem.scenarios else None, notes=notes)
+
+
+def _attempt(solve, what: str, notes: list):
+    """``solve()``, or None with a note where it fails (a start infeasible at T_s, say): the comparison leaves
+    that start out and says why."""
+    try:
+        return solve()
+    except Failure as e:
+        notes.append(f"{what} is left out of the comparison: {e}")
+        return None
 
 
 def _open_loop(tr, system) -> dict:
