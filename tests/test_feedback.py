@@ -164,6 +164,15 @@ def test_tune_picks_the_best_of_its_candidates_on_a_drawn_crane(i, tmp_path):
         assert chosen["worst_weighted_overload"] == min(c["worst_weighted_overload"] for c in reach)
     assert s["closed_loop"][0]["max_command_rate_Nm_s"] <= d["start"]["torque_rate_max_Nm_s"] * (1 + 1e-9)
     assert s["gains"]["rise_Nm_s"] <= d["start"]["torque_rate_max_Nm_s"] and 1 < s["gains"]["phi_set"] <= s["phi"]
+    # the tuned controller, written and loaded as a drive loads it, replayed through replay.py's own plant
+    result.write(tmp_path / "out")
+    import casadi
+    step = casadi.Function.load(str(tmp_path / "out" / "controller.casadi"))
+    controller = json.loads((tmp_path / "out" / "controller.json").read_text(encoding="utf-8"))
+    claims = s["closed_loop"][0]
+    replayed = play_loop(crane(path), controller, step, claims["cycles"])
+    for n, v in replayed["overload"].items():
+        assert v == pytest.approx(claims["overload"][n], rel=5e-3), n
 
 
 def test_a_feedback_law_is_a_law_in_compare_and_map(tmp_path):
