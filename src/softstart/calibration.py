@@ -12,6 +12,10 @@
       noise: {rope_tension_N: 150}  # standard deviations per channel [its unit]; estimated when absent
       initial_tension: problem      # problem: S_k0 as the problem gives it; estimated: one per record
       hessian: gauss-newton         # or exact
+      columns:                      # a logger's own columns and units (optional): channel -> {column, unit}
+        t_s: {column: "Time", unit: ms}
+        rope_tension_N: {column: "LoadCell", unit: kN}
+      trim: auto                    # the start found in each record (optional); or {start: auto, keep_s: 4.0}
 
 Records are read when the fit runs (``records.read_record``); this module
 checks the section's structure as the problem loads.
@@ -26,12 +30,12 @@ from pathlib import Path
 from .drives import LAWS
 from .errors import ProblemError
 from .parameters import SYMBOLS, VECTOR
-from .records import CHANNELS
+from .records import CHANNELS, QUANTITY, START_CHANNELS, TIME, UNITS
 
 INPUT_CHANNELS = ("drive_torque_Nm", "motor_pressure_Pa")
 #: problem-file key path -> Parameters attribute, for the parameters a fit may estimate or set per record
 FITTABLE = {path: attr for attr, (_, path, _, _) in SYMBOLS.items() if attr in VECTOR and attr != "S_k0"}
-KEYS = ("records", "input", "per_record", "parameters", "noise", "initial_tension", "hessian")
+KEYS = ("records", "input", "per_record", "parameters", "noise", "initial_tension", "hessian", "columns", "trim")
 MAX_RECORDS = 50
 
 
@@ -57,6 +61,8 @@ class FitSettings:
     noise: dict             # channel -> standard deviation [its unit]
     initial_tension: str = "problem"
     hessian: str = "gauss-newton"
+    columns: dict | None = None  # channel -> (the logger's column, factor to SI); None: softstart's own columns
+    trim: dict | None = None     # {"channels": start channels, most preferred first, "keep_s": [s]}; None: as recorded
 
 
 def _number(file, key, v, words="a finite number"):
@@ -197,4 +203,53 @@ def parse_fit(file, raw, problem, schema) -> FitSettings | None:
         raise ProblemError(file, "fit", "the paper's model (a linear rope, no slack, no static friction): the fit "
                            "does not yet model the switching of rope.model unilateral, initial.slack_m or "
                            "log.f_static")
-    return FitSettings(records, inp, per_record, tuple(estimated), sigmas, init, hess)
+    return FitSettings(records, inp, per_record, tuple(estimated), sigmas, init, hess,
+                       _columns(file, raw.get("columns")), _trim(file, raw.get("trim"), inp))
+
+
+def _columns(file, raw) -> dict | None:
+    """``fit.columns``: {channel: (column, factor to SI)}, with t_s among them."""
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or not raw:
+        raise ProblemError(file, "fit.columns", "a mapping of channels (and t_s) to {column, unit}", raw)
+    out = {}
+    for channel, spec in raw.items():
+        key = f"fit.columns.{channel}"
+        if channel not in QUANTITY:
+            raise ProblemError(file, key, f"{TIME} or a channel among {', '.join(CHANNELS)}", channel)
+        if not isinstance(spec, dict) or set(spec) != {"column", "unit"}:
+            raise ProblemError(file, key, "a mapping with column (the logger's header) and unit", spec)
+        if not isinstance(spec["column"], str) or not spec["column"].strip():
+            raise ProblemError(file, f"{key}.column", "the logger's column header, a string", spec["column"])
+        units = UNITS[QUANTITY[channel]]
+        if spec["unit"] not in units:
+            raise ProblemError(file, f"{key}.unit", f"a unit of {QUANTITY[channel]}: {', '.join(units)}", spec["unit"])
+        out[str(channel)] = (spec["column"].strip(), units[spec["unit"]])
+    if TIME not in out:
+        raise ProblemError(file, f"fit.columns.{TIME}", "the column of the sample times and its unit (s or ms)")
+    names = [c for c, _ in out.values()]
+    dup = next((c for c in names if names.count(c) > 1), None)
+    if dup is not None:
+        raise ProblemError(file, "fit.columns", "each logger column for one channel only", dup)
+    return out
+
+
+def _trim(file, raw, inp) -> dict | None:
+    """``fit.trim``: auto, or {start: auto, keep_s}; the start channels with the fit's input first."""
+    if raw is None:
+        return None
+    keep = math.inf
+    if isinstance(raw, dict):
+        if set(raw) - {"start", "keep_s"} or raw.get("start") != "auto":
+            raise ProblemError(file, "fit.trim", "auto, or a mapping {start: auto, keep_s: the seconds to keep after "
+                               "the start}", raw)
+        if "keep_s" in raw:
+            keep = _number(file, "fit.trim.keep_s", raw["keep_s"], "a positive time [s]")
+            if keep <= 0:
+                raise ProblemError(file, "fit.trim.keep_s", "a positive time [s]", raw["keep_s"])
+    elif raw != "auto":
+        raise ProblemError(file, "fit.trim", "auto, or a mapping {start: auto, keep_s: the seconds to keep after the "
+                           "start}", raw)
+    first = (inp[1],) if inp[0] == "channel" else ()
+    return {"channels": first + tuple(c for c in START_CHANNELS if c not in first), "keep_s": keep}

@@ -452,7 +452,7 @@ class Calibration:
         if s is None:
             raise ProblemError(problem.source, "fit", "a fit: section (records, input, parameters) to calibrate on")
         self.problem, self.settings, self.hessian = problem, s, hessian or s.hessian
-        recs = [r if isinstance(r, Record) else read_record(r) for r in (records or s.records)]
+        recs = [r if isinstance(r, Record) else read_record(r, s.columns, s.trim) for r in (records or s.records)]
         if len(recs) != len(s.records) and s.per_record:
             raise ProblemError(problem.source, "fit.per_record", f"values for each of the {len(recs)} records")
         self.records, self.channels = recs, _check_channels(problem, recs)
