@@ -137,6 +137,7 @@ def test_compare_on_a_slack_start(slack, phased):
     assert rows["optimal"]["time_to_cap_s"] <= ttc
 
 
+@pytest.mark.slow  # suite budget: map keeps its default tests on the paper's model (test_robust.py)
 def test_map_of_a_slack_start(slack, phased):
     x, y = Axis("log.m_kg", (1000.0, 1600.0)), Axis("log.f0", (0.6, 0.8))
     result = robustness_map(slack, x, y, laws=["optimal"])

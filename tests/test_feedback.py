@@ -203,16 +203,35 @@ def test_a_feedback_law_is_a_law_in_compare_and_map(tmp_path):
         assert float(r["tension-limit_rope_overload"]) == pytest.approx(rope, rel=2e-3), r
 
 
+def _three_logs(tmp_path) -> Path:
+    d = yaml.safe_load(nominal_file(tmp_path, {"kp_Nm_per_N": 0.005, "ki_Nm_per_N_s": 0.1}).read_text("utf-8"))
+    d["scenarios"] = {"values": {"log.m_kg": [1280, 900, 1600]}}
+    path = tmp_path / "three.yaml"
+    path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
+    return path
+
+
+def test_the_grid_check_plays_the_law_between_the_scenarios(tmp_path):
+    """The tuned law on the dense grid over the scenarios' box: the scenarios' own logs are grid points, so the
+    grid's worst is at least theirs, and it lies on the grid."""
+    from softstart.scenarios import GRID
+    from softstart.studies.tune import _weighted, grid_check
+    problem = softstart.Problem.from_yaml(_three_logs(tmp_path))
+    law = TensionLimit.of(problem, problem.controller, 0.005, 0.1)
+    trs = [loop(problem, law, sc.problem) for sc in problem.scenarios]
+    g = grid_check(problem, law, trs)
+    assert g["points"] == GRID and g["failed_points"] == 0
+    assert g["worst_weighted"] >= max(_weighted(problem, tr) for tr in trs) * (1 - 1e-3)
+    assert g["worst_point"]["log.m_kg"] in np.linspace(900, 1600, GRID)
+
+
+@pytest.mark.slow  # the robust start's compile and solve: 7 s on an empty cache
 def test_tune_checks_its_law_on_the_box_grid_and_compares_the_robust_profile(tmp_path):
     """With scenarios, tune plays the tuned law on the dense grid over their box (the scenarios' own logs are
     grid points, so the grid's worst is at least theirs) and compares the open-loop robust profile."""
     from softstart.scenarios import GRID
     from softstart.studies.tune import tune
-    d = yaml.safe_load(nominal_file(tmp_path, {"kp_Nm_per_N": 0.005, "ki_Nm_per_N_s": 0.1}).read_text("utf-8"))
-    d["scenarios"] = {"values": {"log.m_kg": [1280, 900, 1600]}}
-    path = tmp_path / "two.yaml"
-    path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
-    s = tune(softstart.Problem.from_yaml(path)).summary()
+    s = tune(softstart.Problem.from_yaml(_three_logs(tmp_path))).summary()
     g = s["grid"]
     assert g["points"] == GRID and g["failed_points"] == 0
     assert g["worst_weighted"] >= s["worst_weighted_overload"] * (1 - 1e-3)

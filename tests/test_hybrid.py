@@ -183,6 +183,7 @@ def test_optimal_slack_start_near_the_acceleration_bound(slack):
     assert tr.overload("rope_tension_N") < 0.6 * base.overload("rope_tension_N")
 
 
+@pytest.mark.slow  # suite budget (7 s on an empty cache); the shortest multi-phase start keeps slow tests only
 def test_shortest_slack_start_meets_its_caps(slack):
     from softstart.starts import optimise as optimise_phased
     caps = {"rope_tension_N": 1.25, "boom_force_N": 1.25}
