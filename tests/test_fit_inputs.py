@@ -4,6 +4,7 @@ identify; on records of the independent model (``tests/replay.py``), as in ``tes
 import math
 import shutil
 
+import pytest
 import yaml
 from conftest import PAPER, ROOT
 from replay import crane, measured_start, read_csv, table_command, write_csv
@@ -24,6 +25,7 @@ def test_boom_unidentifiable_from_drum_speed_and_torque(tmp_path):
         assert any(w.startswith(f"{k} is not identifiable") and "load pin in the boom" in w for w in s["warnings"])
     assert s["parameters"]["rope.c_N_per_m"]["identifiable"] is True
 
+@pytest.mark.slow  # suite budget (5.5 s): the measured pressure's test keeps a measured input in the default suite
 def test_measured_torque_drives_a_smooth_start(tmp_path):
     """A valve ramp over 1 s, its measured torque the input (a first-order hold of 1 kHz samples follows a
     smooth start). An exact torque: the intervals hold the truth. A torque with 0.2 % noise of its own: the
@@ -89,3 +91,37 @@ def test_a_profile_csv_drives_the_model(tmp_path):
     e = r.summary()["parameters"]["rope.b_N_s_per_m"]
     assert r.input_label == f"the profile {tmp_path / 'profile.csv'}"
     assert abs(e["estimate"] - TRUTH["rope.b_N_s_per_m"]) < 4 * e["standard_error"], e
+
+
+@pytest.mark.parametrize("guess", [3.0, pytest.param(2.0, marks=pytest.mark.slow),
+                                   pytest.param(1 / 3, marks=pytest.mark.slow)])
+def test_a_load_cell_alone_finds_the_minimum_of_the_truth_from_a_guess_off(tmp_path, guess):
+    """The rope load cell alone, the measured pressure driving the model, the stiffness guessed 2 or 3 times
+    too stiff or 3 times too soft: the first solve may stop in a local minimum, which leaves the load cell
+    unexplained; the starts over the bounds then reach the minimum a fit started at the truth reaches, and
+    fit.json lists every start with its cost."""
+    disp = 2.0e-5  # [m^3/rev]
+    k = crane(PAPER)
+    hold, top = k["r"] * k["S_k0"], 0.9 * k["Mp"] * k["iw"] * k["eta"]
+    cmd, _ = table_command([0.0, 1.0], [hold, top], None)
+    ramp = lambda t: cmd(t) if t <= 1.0 else top  # noqa: E731
+    cols = measured_start(k, 2.0, 1000.0, {"drive_torque_Nm": 0.0, "rope_tension_N": 150.0}, 4, ramp)
+    cols["motor_pressure_Pa"] = 2 * math.pi * cols.pop("drive_torque_Nm") / (k["iw"] * k["eta"] * disp)
+    write_csv(tmp_path / "ramp.csv", cols)
+    estimates = {}
+    for name, factor in (("truth", 1.0), ("off", guess)):
+        d = yaml.safe_load(PAPER.read_text())
+        d["drive"]["motor_displacement_m3_rev"] = disp
+        d["rope"]["c_N_per_m"] = TRUTH["rope.c_N_per_m"] * factor
+        d["fit"] = {"records": ["ramp.csv"], "input": "motor_pressure_Pa",
+                    "parameters": {"rope.c_N_per_m": {"lo": 1e5, "hi": 2e6}}}
+        (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
+        r = load(tmp_path / f"{name}.yaml").fit()
+        estimates[name] = r
+    truth, off = estimates["truth"], estimates["off"]
+    assert off.estimate[0] == pytest.approx(truth.estimate[0], abs=1e-3 * truth.standard_error[0])
+    starts = off.solver["starts"]
+    assert len(starts) > 1 or guess < 1  # from too stiff a guess the first solve stopped short
+    assert sum(x["chosen"] for x in starts) == 1 and all(x["cost"] > 0 for x in starts)
+    chosen = next(x for x in starts if x["chosen"])
+    assert chosen["cost"] == min(x["cost"] for x in starts if x["converged"])

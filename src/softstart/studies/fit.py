@@ -51,6 +51,11 @@ SIGMA_RTOL = 0.1         # solved again with the residuals' noise levels when on
 MAX_SOLVES = 3           # solves with re-estimated noise levels, at most
 LACK_OF_FIT = 1.1        # residual RMS over the samples' own noise above which a channel is not explained
 STATIONARY = 1e-2        # a solution's Gauss-Newton step is below this many standard errors
+#: where the first solve leaves a channel unexplained (its residual RMS above LACK_OF_FIT times its samples'
+#: noise), the fit is solved again from STARTS points over the bounds (a Latin hypercube in the logarithm of each
+#: parameter, seeded by STARTS_SEED) and goes on from the lowest cost: with a rope load cell alone and the
+#: stiffness guessed 2 or 3 times too stiff, the first solve stopped in a local minimum (tests/test_fit_inputs.py)
+STARTS, STARTS_SEED = 6, 0
 STEP_RESOLUTION = 1.0   # RK4 step times the fastest mode's |eigenvalue| at most
 #: what pins each parameter down: the channel that sees it first, and the words for the instrument
 INSTRUMENTS = {"rope_tension_N": "a load cell in the rope (rope_tension_N)",
@@ -387,6 +392,12 @@ class FitResult(Results):
             lines.append(f"| {c} | {sd:.4g} | {'estimated' if est else 'given'} | {self.spread[c]:.4g} | " + " | ".join(
                 "-" if c not in self.residual_rms[r.name] else f"{self.residual_rms[r.name][c]:.4g}"
                 for r in self.records) + " |")
+        starts = self.solver.get("starts", [])
+        if len(starts) > 1:
+            best = next(x for x in starts if x["chosen"])
+            lines += ["", f"The first solve left a channel unexplained (cost {starts[0]['cost']:.6g}), so the fit was "
+                      f"solved again from {len(starts) - 1} starts over the bounds; it went on from the lowest cost, "
+                      f"{best['cost']:.6g} (fit.json, solver.starts)."]
         lines += ["", f"Reduced chi-square: {self.reduced_chi2:.4f}.", "", "## Correlations", "",
                   "| | " + " | ".join(self.labels()) + " |", "|---|" + "---|" * len(self.labels())]
         for label, row in zip(self.labels(), s["correlation"]["matrix"]):
@@ -503,12 +514,26 @@ class Calibration:
         free = int(sum(self.identifiable))
         total_iter, seconds, nodes, theta, sigma = 0, 0.0, None, self.theta0, self.sigma
         stages = progress(range(MAX_SOLVES + 1), desc="fit", unit="solve")
-        for _ in range(MAX_SOLVES if estimated.any() else 1):
+        starts = []
+        for stage in range(MAX_SOLVES if estimated.any() else 1):
             weights = sigma
             est, nodes = ls.solve(theta, self.lo, self.hi, 1.0 / weights, nodes)
             stages.update()
             total_iter += est.iterations
             seconds += est.seconds
+            if stage == 0:
+                starts.append(self._start(theta, est, weights))
+                if self._unexplained(est.theta):
+                    for theta_s in self._starts():
+                        est_s, nodes_s = ls.solve(theta_s, self.lo, self.hi, 1.0 / weights, None)
+                        total_iter += est_s.iterations
+                        seconds += est_s.seconds
+                        starts.append(self._start(theta_s, est_s, weights))
+                        if est_s.success and starts[-1]["cost"] < min(x["cost"] for x in starts[:-1]):
+                            est, nodes = est_s, nodes_s
+                best = min(range(len(starts)), key=lambda k: starts[k]["cost"] if starts[k]["converged"] else math.inf)
+                for k, x in enumerate(starts):
+                    x["chosen"] = k == best
             r, J = ls.residuals(est.theta, 1.0 / weights)  # the weighted residuals and Jacobian at the estimate
             step = _gauss_newton_step(r, J, est.theta, self.identifiable, self.lo, self.hi)
             if not (est.success or est.status == "Solved_To_Acceptable_Level") and not step < STATIONARY:
@@ -559,7 +584,36 @@ class Calibration:
                           "gauss_newton_step_in_standard_errors": step, "stationary": bool(step < STATIONARY),
                           "solve_s": seconds, "build_s": self.build_seconds,
                           "shooting_intervals": int(sum(ls.n_nodes)), "samples_per_interval": self.K,
-                          "rk4_step_max_s": self.h}, red)
+                          "rk4_step_max_s": self.h, "starts": starts}, red)
+
+    def _start(self, theta0, est, weights) -> dict:
+        """One start of the fit, for ``fit.json``: its first values (SI), the cost it reached (the weighted sum
+        of squared residuals), whether Ipopt converged."""
+        r, _ = self.ls.residuals(est.theta, 1.0 / weights)
+        return {"from": {u.key: float(v * u.scale) for u, v in zip(self.layout.unknowns, theta0)},
+                "cost": float(r @ r), "converged": bool(est.success or est.status == "Solved_To_Acceptable_Level"),
+                "iterations": int(est.iterations)}
+
+    def _unexplained(self, theta) -> bool:
+        """Whether a channel's residual RMS at ``theta`` exceeds LACK_OF_FIT times its samples' noise."""
+        raw, _ = self.ls.residuals(theta, np.ones(len(self.channels)))
+        counts = np.array([sum(float(srs.mask[j].sum()) for srs in self.series) for j in range(len(self.channels))])
+        rms = np.sqrt(_by_channel(raw, self.series, len(self.channels)) / np.maximum(counts, 1.0))
+        return bool(np.any(rms > LACK_OF_FIT * self.spread))
+
+    def _starts(self) -> list:
+        """``STARTS`` first values (scaled) over the bounds: a seeded Latin hypercube, in the logarithm of each
+        bound pair of one sign, linear otherwise; a parameter the records cannot identify stays at its guess."""
+        rng = np.random.default_rng(STARTS_SEED)
+        n = self.lo.size
+        u = (np.argsort(rng.random((n, STARTS)), axis=1) + rng.random((n, STARTS))) / STARTS
+        out = np.ones((STARTS, n))
+        for k in range(n):
+            lo, hi = self.lo[k], self.hi[k]
+            if lo == hi:
+                continue
+            out[:, k] = (lo * (hi / lo) ** u[k] if lo > 0 else lo + (hi - lo) * u[k])
+        return list(out)
 
 
 def fit(problem, records=None, hessian: str | None = None, compiled: bool = True) -> FitResult:
