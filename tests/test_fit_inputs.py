@@ -93,8 +93,8 @@ def test_a_profile_csv_drives_the_model(tmp_path):
     assert abs(e["estimate"] - TRUTH["rope.b_N_s_per_m"]) < 4 * e["standard_error"], e
 
 
-@pytest.mark.parametrize("guess", [3.0, pytest.param(2.0, marks=pytest.mark.slow),
-                                   pytest.param(1 / 3, marks=pytest.mark.slow)])
+@pytest.mark.slow  # suite budget: 8 s on an empty cache; test_fit_starts_lie_within_the_bounds stays
+@pytest.mark.parametrize("guess", [3.0, 2.0, 1 / 3])
 def test_a_load_cell_alone_finds_the_minimum_of_the_truth_from_a_guess_off(tmp_path, guess):
     """The rope load cell alone, the measured pressure driving the model, the stiffness guessed 2 or 3 times
     too stiff or 3 times too soft: the first solve may stop in a local minimum, which leaves the load cell
@@ -125,3 +125,22 @@ def test_a_load_cell_alone_finds_the_minimum_of_the_truth_from_a_guess_off(tmp_p
     assert sum(x["chosen"] for x in starts) == 1 and all(x["cost"] > 0 for x in starts)
     chosen = next(x for x in starts if x["chosen"])
     assert chosen["cost"] == min(x["cost"] for x in starts if x["converged"])
+
+
+def test_fit_starts_lie_within_the_bounds_and_repeat():
+    """The multistart's points: a Latin hypercube within each parameter's bounds (one per stratum of the
+    logarithm), the same on every run; a parameter the records cannot identify stays at its guess."""
+    import numpy as np
+
+    from softstart.studies.fit import STARTS, Calibration
+
+    class Fake:
+        _starts = Calibration._starts
+    fake = Fake()
+    fake.lo, fake.hi = np.array([0.25, 0.5, 1.0]), np.array([4.0, 2.0, 1.0])
+    a, b = np.array(fake._starts()), np.array(fake._starts())
+    assert a.shape == (STARTS, 3) and np.array_equal(a, b)
+    assert np.all(a[:, :2] >= fake.lo[:2]) and np.all(a[:, :2] <= fake.hi[:2]) and np.all(a[:, 2] == 1.0)
+    for k in range(2):
+        strata = np.floor(STARTS * np.log(a[:, k] / fake.lo[k]) / np.log(fake.hi[k] / fake.lo[k]))
+        assert sorted(strata) == list(range(STARTS))
