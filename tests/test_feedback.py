@@ -173,6 +173,13 @@ def test_tune_picks_the_best_of_its_candidates_on_a_drawn_crane(i, tmp_path):
     replayed = play_loop(crane(path), controller, step, claims["cycles"])
     for n, v in replayed["overload"].items():
         assert v == pytest.approx(claims["overload"][n], rel=5e-3), n
+    # tuned.yaml plays the tuned law wherever a law is named (here simulate --law tension-limit)
+    from softstart.starts import make_law, play
+    tuned = softstart.Problem.from_yaml(tmp_path / "out" / "tuned.yaml")
+    assert tuned.controller.gains == pytest.approx(s["gains"])
+    tr = play(tuned, make_law(tuned, "tension-limit", tuned.start.T), tuned.start.T)
+    for n in ("rope_tension_N", "boom_force_N"):
+        assert tr.overload(n) == pytest.approx(claims["overload"][n], rel=2e-3), n
 
 
 def test_a_feedback_law_is_a_law_in_compare_and_map(tmp_path):

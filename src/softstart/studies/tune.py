@@ -13,6 +13,7 @@ played open loop, and the feedback law; and writes the controller as files that 
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from dataclasses import dataclass, field
@@ -20,6 +21,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+import yaml
 
 from .._version import __version__
 from ..console import progress
@@ -154,9 +156,22 @@ class TuneResult(Results):
     def plot(self, ax=None) -> list:
         return list(self.figures().values())
 
+    def tuned_yaml(self) -> str:
+        """The problem file with the tuned gains in ``controller.gains``: ``compare``, ``map``, ``sweep`` and
+        ``simulate --law tension-limit`` on it play the tuned law."""
+        data = copy.deepcopy(self.problem.data)
+        data["name"] = f"{self.problem.name}_tuned"
+        data["controller"] = dict(data["controller"], gains={k: float(v) for k, v in self.law.gains.items()})
+        s = self.summary()
+        head = [f"# {self.problem.name}, its {self.law.name} feedback start tuned by softstart tune: worst weighted "
+                f"overload {s['worst_weighted_overload']:.4f} over {len(self.loops)} scenario(s), the cap phi "
+                f"{self.law.phi:.4f}"]
+        return "\n".join(head) + "\n" + yaml.safe_dump(data, sort_keys=False, allow_unicode=False, width=100)
+
     def write_files(self, tmp: Path, summary: dict) -> None:
-        """tune.md, closed_loop.csv, controller.casadi, controller.json, controller.c/.h, controller.st and the
-        figure."""
+        """tune.md, closed_loop.csv, controller.casadi, controller.json, controller.c/.h, controller.st,
+        tuned.yaml and the figure."""
+        (tmp / "tuned.yaml").write_text(self.tuned_yaml(), encoding="utf-8")
         (tmp / "tune.md").write_text(self.markdown(), encoding="utf-8")
         summary["tune"]["figures"] = save(self.figures(), tmp)
         (tmp / "closed_loop.csv").write_text(self.csv(), encoding="utf-8")
