@@ -258,3 +258,19 @@ def test_tune_command_regenerates_the_committed_result(tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)  # the problem's source is recorded as given, as scripts/regenerate-results gives it
     assert main(["tune", "problems/paper_feedback.yaml", "--out", str(tmp_path / "tune")]) == 0
     assert_reproduces(tmp_path / "tune", ROOT / "results" / "paper_feedback" / "tune")
+
+
+@pytest.mark.slow  # a robust solve over three logs
+def test_robust_compares_the_feedback_laws_of_a_controller_section(tmp_path):
+    """``robust`` on a file with a controller: section puts each feedback law beside the robust and nominal
+    profiles, its overloads those of its closed loop on each scenario."""
+    from softstart.studies.robust import robust
+    problem = softstart.Problem.from_yaml(_three_logs(tmp_path))
+    result = robust(problem, check_grid=False)
+    assert result.profiles == ("robust", "optimal", "tension-limit")
+    over = result.overloads()["tension-limit"]
+    law = TensionLimit.of(problem, problem.controller, 0.005, 0.1)
+    for k, sc in enumerate(problem.scenarios):
+        ref = loop(problem, law, sc.problem).overload("boom_force_N")
+        assert ref * (1 - 1e-9) <= over["boom_force_N"][k] <= ref * 1.002
+    assert result.markdown().splitlines()[4] == "| | robust | nominal optimal | tension-limit |"

@@ -29,7 +29,8 @@ from ..results import Results, header
 from ..settings import phi_2
 from ..scenarios import Scenario, box_grid
 from ..simulation import Batch, Trajectory
-from ..starts import VERIFY_TOL, VerifiedStart, batch_settings, play_scenarios, robust_start
+from ..drives import LAWS
+from ..starts import VERIFY_TOL, VerifiedStart, batch_settings, make_law, play_scenarios, robust_start
 
 #: the check between the scenarios: values per varied key (a 7 x 7 grid over two keys); the excess of a grid
 #: point's weighted overload over the scenarios' worst that makes it a scenario; the most points added a round
@@ -70,15 +71,21 @@ class RobustResult(Results):
     refinements: tuple
     within_tolerance: bool
     grid: dict = field(default_factory=dict)  # the check between the scenarios (``grid_check``); {} if none
+    feedback: tuple = ()  # (law name, its closed loop on each scenario): the feedback laws of a controller: section
 
     @property
     def T(self) -> float:
         return self.solution.T
 
+    @property
+    def profiles(self) -> tuple:
+        """The starts compared: the robust profile, the nominal optimal one, then the feedback laws."""
+        return PROFILES + tuple(name for name, _ in self.feedback)
+
     def overloads(self) -> dict:
-        """{profile: {load: [overload of each scenario]}}, verified."""
+        """{start: {load: [overload of each scenario]}}, verified."""
         return {name: {n: [tr.overload(n) for tr in trs] for n in LOADS}
-                for name, trs in (("robust", self.trajectories), ("optimal", self.nominal_played))}
+                for name, trs in (("robust", self.trajectories), ("optimal", self.nominal_played), *self.feedback)}
 
     def table(self) -> dict:
         """``robust.csv`` columns: the scenario's key values, its weight, then each profile's overloads."""
@@ -145,19 +152,21 @@ class RobustResult(Results):
         s = self.summary()
         scs = self.problem.scenarios
         keys = [k for k, _ in scs[0].values]
+        names = self.profiles
         lines = ["# Robust start: one profile for every scenario", "",
                  f"Start of T = {self.T:.4g} s over {len(scs)} scenarios ({', '.join(keys)}), the first the nominal "
                  "problem. Both profiles are played as an increment over each scenario's holding torque r*S_k0; "
                  "after T the command rises on at the rate limit until it meets the scenario's motor "
                  "characteristic, which then takes over; overload = verified peak over the "
-                 f"scenario's exact steady value (CVODES over [0, T + {self.problem.start.settle_window:g} s]).", "",
-                 "| | robust | nominal optimal |", "|---|---|---|"]
-        for n in LOADS:
-            lines.append(f"| worst {n} | {s['worst_overload']['robust'][n]:.4f} | "
-                         f"{s['worst_overload']['optimal'][n]:.4f} |")
-        for n in LOADS:
-            lines.append(f"| nominal {n} | {s['nominal_overload']['robust'][n]:.4f} | "
-                         f"{s['nominal_overload']['optimal'][n]:.4f} |")
+                 f"scenario's exact steady value (CVODES over [0, T + {self.problem.start.settle_window:g} s])."
+                 + (" The feedback laws of the controller: section run in their closed loop on each scenario "
+                    "(their gains: controller.gains, else their defaults)." if self.feedback else ""), "",
+                 "| | " + " | ".join("nominal optimal" if n == "optimal" else n for n in names) + " |",
+                 "|---" * (len(names) + 1) + "|"]
+        for kind in ("worst", "nominal"):
+            for n in LOADS:
+                lines.append(f"| {kind} {n} | " + " | ".join(f"{s[f'{kind}_overload'][name][n]:.4f}" for name in names)
+                             + " |")
         wr, wo = s["worst_weighted_overload"]["robust"], s["worst_weighted_overload"]["optimal"]
         pen = s["nominal_penalty_percent"]
         lines += ["", f"Worst weighted overload ({', '.join(s['weighted_loads'])}): robust {wr:.4f}, nominal optimal "
@@ -178,12 +187,13 @@ class RobustResult(Results):
                          "below)." if added else "No grid point had to join the scenarios.")
                       + (f" {g['note']}." if g.get("note") else "")]
         lines += ["", "## Every scenario", "",
-                  "| scenario | " + " | ".join(keys) + " | weight | robust rope | robust boom | robust torque | "
-                  "optimal rope | optimal boom | optimal torque |", "|---" * (len(keys) + 8) + "|"]
+                  "| scenario | " + " | ".join(keys) + " | weight | "
+                  + " | ".join(f"{name} {w}" for name in names for w in ("rope", "boom", "torque")) + " |",
+                  "|---" * (len(keys) + 2 + 3 * len(names)) + "|"]
         over = s["overload"]
         for k, sc in enumerate(scs):
             lines.append(f"| {k} | " + " | ".join(f"{v:g}" for _, v in sc.values) + f" | {sc.weight:g} | "
-                         + " | ".join(f"{over[name][n][k]:.4f}" for name in PROFILES
+                         + " | ".join(f"{over[name][n][k]:.4f}" for name in names
                                       for n in ("rope_tension_N", "boom_force_N", "drive_torque_Nm")) + " |")
         return "\n".join(lines) + "\n"
 
@@ -304,4 +314,7 @@ def robust(problem, T: float | None = None, compiled: bool = True, check_grid: b
     if grid:
         grid.setdefault("added_scenarios", added)
     played = play_scenarios(problem, nominal.solution.profile().increment_of(problem.params), sol.T)
-    return RobustResult(problem, sol, tuple(trs), nominal, tuple(played), tuple(notes), within, grid)
+    feedback = tuple((name, tuple(play_scenarios(problem, make_law(problem, name, sol.T), sol.T)))
+                     for name, law in LAWS.items() if law.feedback and problem.controller is not None
+                     and not problem.params.hybrid)
+    return RobustResult(problem, sol, tuple(trs), nominal, tuple(played), tuple(notes), within, grid, feedback)
