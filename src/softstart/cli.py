@@ -136,13 +136,19 @@ def cmd_pareto(problem, out: Path) -> None:
           f"{float(np.median(tab['iterations'][tab['iterations'] > 0])):g} Ipopt iterations a point")
 
 
-def cmd_robust(problem, out: Path) -> None:
-    from .studies.robust import robust
+def _written(study, problem, out: Path, warnings):
+    """``study(problem)`` run quietly, each of ``warnings(result)`` on stderr, the result written to ``out``."""
     with _quiet():
-        result = robust(problem)
-    for note in result.refinements:
+        result = study(problem)
+    for note in warnings(result):
         print(f"softstart: WARNING: {note}", file=sys.stderr)
     result.write(out)
+    return result
+
+
+def cmd_robust(problem, out: Path) -> None:
+    from .studies.robust import robust
+    result = _written(robust, problem, out, lambda r: r.refinements)
     s = result.summary()
     w, pen = s["worst_weighted_overload"], s["nominal_penalty_percent"]
     print(f"robust start in {s['start_time_s']:.4g} s over {len(s['scenarios'])} scenarios: worst weighted overload "
@@ -174,11 +180,7 @@ def cmd_map(problem, out: Path, x: str, y: str, laws: str | None) -> None:
 
 def cmd_fit(problem, out: Path) -> None:
     from .studies.fit import fit
-    with _quiet():
-        result = fit(problem)
-    for line in result.warnings():
-        print(f"softstart: WARNING: {line}", file=sys.stderr)
-    result.write(out)
+    result = _written(fit, problem, out, lambda r: r.warnings())
     s = result.summary()
     print(f"fit on {len(result.records)} record(s), driven by {s['input']}: Ipopt {s['status']}, {s['iterations']} "
           f"iterations ({result.solver['hessian']} Hessian); results in {out}")
@@ -190,11 +192,7 @@ def cmd_fit(problem, out: Path) -> None:
 
 def cmd_tune(problem, out: Path) -> None:
     from .studies.tune import tune
-    with _quiet():
-        result = tune(problem)
-    for note in result.notes:
-        print(f"softstart: WARNING: {note}", file=sys.stderr)
-    result.write(out)
+    result = _written(tune, problem, out, lambda r: r.notes)
     s = result.summary()
     g = s["gains"]
     print(f"feedback start {s['law']}: kp = {g['kp_Nm_per_N']:.4g} N*m/N, ki = {g['ki_Nm_per_N_s']:.4g} N*m/(N*s), "
