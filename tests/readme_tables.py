@@ -1,4 +1,5 @@
-"""The README's table of feedback starts, computed from the committed ``results/paper_feedback/tune``."""
+"""The README's table of feedback starts, computed from the committed ``results/paper_feedback/tune`` and
+``results/paper_nmpc/tune``."""
 
 import json
 from pathlib import Path
@@ -20,10 +21,17 @@ def feedback_table() -> list[str]:
     for kind, label in ROWS:
         rows = [r[kind] for r in s["comparison"]]
         log = next(r[kind] for r in s["comparison"] if r["scenario"] == LOG)
-        out.append(f"| {label} | {max(r['rope_tension_N'] for r in rows):.4f} | "
-                   f"{max(r['boom_force_N'] for r in rows):.4f} | "
-                   f"{max(log['rope_tension_N'], log['boom_force_N']):.4f} | {log['time_to_speed_s']:.3f} |")
+        out.append(_row(label, rows, log))
+    s = json.loads((ROOT / "results/paper_nmpc/tune/summary.json").read_text(encoding="utf-8"))["tune"]
+    rows = [r["feedback"] for r in s["comparison"]]
+    log = next(r["feedback"] for r in s["comparison"] if r["scenario"] == LOG)
+    out.append(_row("`nmpc` feedback with an EKF of the mass (noise, one cycle of delay)", rows, log))
     return out
+
+
+def _row(label: str, rows: list, log: dict) -> str:
+    return (f"| {label} | {max(r['rope_tension_N'] for r in rows):.4f} | {max(r['boom_force_N'] for r in rows):.4f} | "
+            f"{max(log['rope_tension_N'], log['boom_force_N']):.4f} | {log['time_to_speed_s']:.3f} |")
 
 
 if __name__ == "__main__":

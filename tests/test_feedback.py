@@ -5,6 +5,7 @@ by gcc and run in the loop (software in the loop), controller.st parsed by blark
 from __future__ import annotations
 
 import ctypes
+import math
 import json
 import os
 import shutil
@@ -274,3 +275,37 @@ def test_robust_compares_the_feedback_laws_of_a_controller_section(tmp_path):
         ref = loop(problem, law, sc.problem).overload("boom_force_N")
         assert ref * (1 - 1e-9) <= over["boom_force_N"][k] <= ref * 1.002
     assert result.markdown().splitlines()[4] == "| | robust | nominal optimal | tension-limit |"
+
+
+def nmpc_file(tmp_path: Path, base: Path | None = None, scenarios: bool = False) -> Path:
+    """problems/paper_nmpc.yaml (or a drawn crane's file with its sensors), without its scenarios unless asked."""
+    d = yaml.safe_load((base or ROOT / "problems" / "paper_nmpc.yaml").read_text(encoding="utf-8"))
+    if not scenarios:
+        d.pop("scenarios", None)
+    d["controller"] = d.get("controller") or {"cycle_s": 5.0e-3, "delay_cycles": 1, "seed": 2, "sensors": SENSORS}
+    d["controller"]["law"] = "nmpc"
+    path = tmp_path / "nmpc.yaml"
+    path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("i", [None] + [pytest.param(i, marks=pytest.mark.slow) for i in (0, 1, 2, 3, 4, 5)])
+def test_nmpc_keeps_the_cap_and_the_rate_and_replays_its_claims(i, tmp_path):
+    """The NMPC with its EKF, the file's noise and a cycle of delay, on the paper's log (None) and on drawn
+    cranes: the command within the rate limit, rope and boom within 1 % of the cap phi, the log at speed; the
+    same controller driving replay.py's own plant gives the same peaks within 0.5 %."""
+    from softstart.control import Nmpc
+    base = None if i is None else problem_file(i, tmp_path, laws=["abrupt"])
+    path = nmpc_file(tmp_path, base)
+    problem = softstart.Problem.from_yaml(path)
+    law = Nmpc.of(problem, problem.controller)
+    tr = loop(problem, law, problem)
+    assert tr.max_rate <= problem.start.torque_rate_max * (1 + 1e-9)
+    for n in ("rope_tension_N", "boom_force_N"):
+        assert tr.overload(n) <= 1.01 * law.phi, (n, tr.overload(n), law.phi)
+    assert math.isfinite(tr.time_to_speed) and tr.time_to_speed < 3.0
+    assert tr.solve_time_ms() is not None
+    replayed = play_loop(crane(path), {"y": list(problem.controller.order), "cycle_s": law.cycle,
+                                       "delay_cycles": law.delay, "x_c0": list(law.x0)}, law.step(), tr.command.size)
+    for n, v in replayed["overload"].items():
+        assert v == pytest.approx(tr.overload(n), rel=5e-3), n

@@ -194,12 +194,15 @@ def cmd_tune(problem, out: Path) -> None:
     from .studies.tune import tune
     result = _written(tune, problem, out, lambda r: r.notes)
     s = result.summary()
-    g = s["gains"]
-    print(f"feedback start {s['law']}: kp = {g['kp_Nm_per_N']:.4g} N*m/N, ki = {g['ki_Nm_per_N_s']:.4g} N*m/(N*s), "
-          f"ramp {g['rise_Nm_s']:.4g} N*m/s, setpoint {g['phi_set']:.4f} under the cap phi = {s['phi']:.4f}; worst "
+    g = ", ".join(f"{k} = {v:.4g}" for k, v in s["gains"].items())
+    print(f"feedback start {s['law']}: {g}; the cap phi = {s['phi']:.4f}; worst "
           f"weighted overload in the loop {s['worst_weighted_overload']:.4f}, worst time to speed "
           f"{max(r['time_to_speed_s'] for r in s['closed_loop']):.3f} s over {len(s['closed_loop'])} scenario(s) "
           f"({len(s['candidates'])} candidates tried); results in {out}")
+    solve = result.loops[0][1].solve_time_ms()
+    if solve is not None:
+        print(f"timings: the controller's solve per cycle on the nominal log: median {solve['median']:.2f} ms, p99 "
+              f"{solve['p99']:.2f} ms, max {solve['max']:.2f} ms (the cycle: {s['cycle_s'] * 1e3:g} ms)")
 
 
 def cmd_compile(problem) -> None:

@@ -33,7 +33,7 @@ from ..settings import HOISTING_CLASSES as HOISTING, phi_2
 
 SENSORS = ("rope_tension_N", "drum_speed_rad_s", "motor_pressure_Pa")
 KEYS = ("cycle_s", "delay_cycles", "seed", "sensors", "law", "phi", "hoisting_class", "gains")
-LAWS = ("tension-limit",)
+LAWS = ("tension-limit", "nmpc")
 GAIN_KEYS = ("kp_Nm_per_N", "ki_Nm_per_N_s")       # required in controller.gains
 GAIN_OPTIONAL = ("rise_Nm_s", "phi_set")          # default: the rate limit, the cap phi
 MAX_CYCLE_S, MAX_DELAY = 0.1, 20
@@ -139,7 +139,7 @@ def parse_controller(file, raw, problem) -> ControllerSettings | None:
                                "torque into the motor_pressure_Pa sensor's reading")
     names = [s.name for s in sensors]
     for need in ("rope_tension_N", "drum_speed_rad_s"):
-        if law == "tension-limit" and need not in names:
+        if need not in names:
             raise ProblemError(file, "controller.sensors", f"the sensor {need}, which the {law} law reads", names)
     phi = raw.get("phi")
     if phi is not None:

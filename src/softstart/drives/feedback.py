@@ -1,4 +1,5 @@
-"""Feedback laws as laws of the registry: ``tension-limit`` (``control.tension_limit``), sampled.
+"""Feedback laws as laws of the registry: ``tension-limit`` (``control.tension_limit``) and ``nmpc``
+(``control.nmpc``), sampled.
 
 A feedback law has no torque expression of its own: on each system it drives, the simulator runs its closed
 loop (``simulation.closed_loop``: the ``controller:`` section's cycle, delay, sensors and noise; the default
@@ -9,7 +10,7 @@ take it as any other law; it has no start time (T is ignored).
 
 from __future__ import annotations
 
-from ..control import ControllerSettings, TensionLimit
+from ..control import ControllerSettings, Nmpc, TensionLimit
 from .base import DriveLaw, Option, register
 
 
@@ -27,8 +28,8 @@ class FeedbackLaw(DriveLaw):
 
     def describe(self) -> str:
         c = self.settings
-        return (f"{self.law.name} feedback (kp = {self.law.kp:.4g} N*m/N, ki = {self.law.ki:.4g} N*m/(N*s), "
-                f"phi = {self.law.phi:.4g}; cycle {c.cycle * 1e3:g} ms, delay {c.delay})")
+        g = ", ".join(f"{k} = {v:.4g}" for k, v in self.law.gains.items())
+        return f"{self.law.name} feedback ({g}; phi = {self.law.phi:.4g}; cycle {c.cycle * 1e3:g} ms, delay {c.delay})"
 
 
 def _gain(key: str, otherwise):
@@ -55,3 +56,12 @@ register("tension-limit", _tension_limit,
                             _gain("phi_set", lambda p: 0.0))},
          "a PI cap on the load cell's tension over a ramp, in the closed loop (controller: section; gains, ramp "
          "rate and setpoint default to controller.gains, else 0, the rate limit and the cap)", feedback=True)
+
+
+def _nmpc(problem, T):
+    settings = getattr(problem, "controller", None) or ControllerSettings()
+    return FeedbackLaw(Nmpc.of(problem, settings), settings)
+
+
+register("nmpc", _nmpc, {}, "a receding-horizon start on the model (fatrop, warm-started every cycle) with an EKF of "
+         "the log's state and mass, in the closed loop (controller: section)", feedback=True)

@@ -37,6 +37,7 @@ class ClosedLoopTrajectory:
     t_fine: np.ndarray = field(repr=False)
     Q: np.ndarray = field(repr=False)
     torque: np.ndarray = field(repr=False)
+    solve_times: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)  # a solver's per cycle [s]
 
     def signal(self, name: str) -> np.ndarray:
         """A named output (``model.outputs``) on the fine grid."""
@@ -67,6 +68,15 @@ class ClosedLoopTrajectory:
     def summary(self) -> dict:
         return {"overload": {n: self.overload(n) for n in LOADS}, "time_to_speed_s": self.time_to_speed,
                 "cycles": int(self.command.size), "max_command_rate_Nm_s": self.max_rate}
+
+    def solve_time_ms(self) -> dict | None:
+        """The controller's solve per cycle [ms] (median, p99, max; the first cycle's cold solve apart), if it
+        solves one: a timing, so no committed file holds it."""
+        if self.solve_times.size < 2:
+            return None
+        ms = 1e3 * self.solve_times[1:]
+        return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)), "max": float(np.max(ms)),
+                "cycles": int(ms.size)}
 
 
 def plant(p: Parameters, cycle: float, samples: int, rtol: float, atol: float) -> ca.Function:
@@ -122,7 +132,8 @@ def run(p: Parameters, step: ca.Function, x0: np.ndarray, settings, t_end: float
     return ClosedLoopTrajectory(p=p, t=cycle * np.arange(n + 1), command=np.array(us), measured=np.array(ys),
                                 controller_state=np.array(xs), t_fine=np.concatenate(
                                     [[0.0]] + [cycle * k + np.linspace(0, cycle, samples + 1)[1:] for k in range(n)]),
-                                Q=np.vstack(qs), torque=np.concatenate(Ms))
+                                Q=np.vstack(qs), torque=np.concatenate(Ms),
+                                solve_times=np.array(getattr(step, "solve_times", []), float))
 
 
 class ClosedLoopSimulator(Simulator):

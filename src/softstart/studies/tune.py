@@ -93,10 +93,17 @@ class TuneResult(Results):
 
     def markdown(self) -> str:
         s = self.summary()
+        if hasattr(self.law, "structured_text"):
+            design = (f"Gains kp = {self.law.kp:.6g} N*m/N, ki = {self.law.ki:.6g} N*m/(N*s); ramp "
+                      f"{self.law.rise:.6g} N*m/s (the rate limit: {self.law.rate:.6g}); tension setpoint "
+                      f"{self.law.phi_set:.4f} and cap phi = {self.law.phi:.4f} of the holding tension")
+        else:
+            design = (", ".join(f"{k.replace('_', ' ')} {v:g}" for k, v in self.law.gains.items())
+                      + f"; the cap phi = {self.law.phi:.4f} of the holding tension; no C, CasADi or IEC 61131-3 "
+                      "export (its step is Python around CasADi Functions and the fatrop solver, which CasADi "
+                      "cannot generate as C)")
         lines = [f"# Feedback start: {self.law.name}", "",
-                 f"Gains kp = {self.law.kp:.6g} N*m/N, ki = {self.law.ki:.6g} N*m/(N*s); ramp {self.law.rise:.6g} "
-                 f"N*m/s (the rate limit: {self.law.rate:.6g}); tension setpoint {self.law.phi_set:.4f} and cap phi "
-                 f"= {self.law.phi:.4f} of the holding tension; cycle {s['cycle_s'] * 1e3:g} ms, measurement delay "
+                 f"{design}; cycle {s['cycle_s'] * 1e3:g} ms, measurement delay "
                  f"{s['delay_cycles']} cycle(s), sensors {', '.join(s['sensors'])}.", "",
                  "Per scenario: each log's own optimal start (the oracle), the nominal optimal profile played "
                  "open loop, and the feedback law in the loop (peaks over steady; time until the log's speed "
@@ -127,12 +134,19 @@ class TuneResult(Results):
         cols = {"t_s": tr.t[:n], "command_Nm": tr.command}
         for j, name in enumerate(self.problem.controller.order):
             cols[f"measured_{name}"] = tr.measured[:n, j]
-        for j, name in enumerate(STATE):
-            cols[f"state_{name}"] = tr.controller_state[:n, j]
+        if hasattr(self.law, "structured_text"):  # the NMPC's state is its EKF and warm start: not a column each
+            for j, name in enumerate(STATE):
+                cols[f"state_{name}"] = tr.controller_state[:n, j]
         return csv_text(cols)
 
     def controller_json(self) -> dict:
         c = self.problem.controller
+        if not hasattr(self.law, "structured_text"):
+            return {"softstart_version": __version__, "law": self.law.name, "y": list(c.order), "cycle_s": c.cycle,
+                    "delay_cycles": c.delay, "design": self.law.gains, "phi": self.law.phi,
+                    "torque_rate_max_Nm_s": self.law.rate,
+                    "exports": "none: the NMPC's step is Python around CasADi Functions and the fatrop solver, "
+                               "which CasADi cannot generate as C; run it through softstart.control.Nmpc"}
         return {"softstart_version": __version__, "law": self.law.name, "function": "step(x_c, y) -> (u, x_c_next)", "u": "drum torque command [N*m]",
                 "x_c0": [float(v) for v in self.law.x0], "x_c": list(STATE), "y": list(c.order),
                 "cycle_s": c.cycle, "delay_cycles": c.delay, "gains": self.law.gains, "phi": self.law.phi,
@@ -171,7 +185,8 @@ class TuneResult(Results):
     def write_files(self, tmp: Path, summary: dict) -> None:
         """tune.md, closed_loop.csv, controller.casadi, controller.json, controller.c/.h, controller.st,
         tuned.yaml and the figure."""
-        (tmp / "tuned.yaml").write_text(self.tuned_yaml(), encoding="utf-8")
+        if hasattr(self.law, "structured_text"):  # a law with gains to put in controller.gains
+            (tmp / "tuned.yaml").write_text(self.tuned_yaml(), encoding="utf-8")
         (tmp / "tune.md").write_text(self.markdown(), encoding="utf-8")
         summary["tune"]["figures"] = save(self.figures(), tmp)
         (tmp / "closed_loop.csv").write_text(self.csv(), encoding="utf-8")
@@ -186,7 +201,11 @@ def _two_axes():
 
 def write_controller(law, folder: Path) -> None:
     """``controller.casadi`` (``casadi.Function.load``), ``controller.c`` and ``.h`` (CasADi's C of the same
-    step, named ``softstart_controller``) and ``controller.st`` (IEC 61131-3) in ``folder``."""
+    step, named ``softstart_controller``) and ``controller.st`` (IEC 61131-3) in ``folder``; for a law whose step
+    is not one CasADi Function (``nmpc``: Python around its EKF and the fatrop solver, which CasADi cannot
+    generate as C), none of them."""
+    if not hasattr(law, "structured_text"):
+        return
     step = law.step()
     step.save(str(folder / "controller.casadi"))
     named = ca.Function(C_NAME, [step.sx_in(0), step.sx_in(1)], step.call([step.sx_in(0), step.sx_in(1)]),
@@ -210,14 +229,14 @@ def tune(problem) -> TuneResult:
     make = FEEDBACK[c.law]
     systems = scenarios(problem)
     r, R = problem.params.r, problem.start.torque_rate_max
-    cap = make.of(problem, c, 0.0, 0.0).phi
+    cap = c.cap(problem.params.steady["log_speed_m_s"])
     candidates, tried = [], {}
 
-    def evaluate(kp, ki, rise, phi_set):
+    def evaluate(*gains):
         """(within the cap and at speed, worst weighted overload, worst time to speed, law, loops)."""
-        key = (kp, ki, rise, phi_set)
+        key = gains
         if key not in tried:
-            law = make.of(problem, c, kp, ki, rise, phi_set)
+            law = make.of(problem, c, *gains)
             trs = [loop(problem, law, system) for _, system in systems]
             worst = max(_weighted(problem, tr) for tr in trs)
             slowest = max(tr.time_to_speed for tr in trs)
@@ -226,7 +245,9 @@ def tune(problem) -> TuneResult:
             tried[key] = (worst <= cap and math.isfinite(slowest), worst, slowest, law, trs)
         return tried[key]
 
-    if c.gains is not None:
+    if c.law == "nmpc":  # its weights are the design's: one candidate, checked as the others
+        results = [evaluate()]
+    elif c.gains is not None:
         g = c.gains
         results = [evaluate(g["kp_Nm_per_N"], g["ki_Nm_per_N_s"], g.get("rise_Nm_s", R), g.get("phi_set", cap))]
     else:
