@@ -113,9 +113,9 @@ class Nmpc:
         return (ca.Function("ekf_predict", [z, M, Sh], [zn, ca.jacobian(zn, z)]),
                 ca.Function("ekf_output", [z, M, Sh], [h, ca.jacobian(h, z)]))
 
-    def _ocp(self):
-        """(solver, lbw, ubw, lbg, ubg, state scales): the NLP in stage order, as fatrop's structure detection
-        wants it."""
+    def _ocp(self, plugin: str = "fatrop"):
+        """(first solver, warm solver, lbw, ubw, lbg, ubg, state scales): the NLP in stage order, as fatrop's
+        structure detection wants it; ``plugin="ipopt"``: the same NLP by Ipopt (the benchmark's peer)."""
         from ..ocp.transcription import scales  # lazily: ocp imports the drives, which import this package
         p, H = self.p, HORIZON
         D = np.array(scales(p, 1.0), float)
@@ -167,6 +167,10 @@ class Nmpc:
         nlp = {"x": ca.vertcat(*w), "p": P, "f": J, "g": ca.vertcat(*g)}
 
         def solver(iters):
+            if plugin == "ipopt":
+                return ca.nlpsol("nmpc", "ipopt", nlp, {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+                                                        "ipopt.max_iter": iters, "ipopt.tol": 1e-6,
+                                                        "ipopt.warm_start_init_point": "yes"})
             return ca.nlpsol("nmpc", "fatrop", nlp, {"structure_detection": "auto", "equality": eq, "expand": True,
                                                      "print_time": False,
                                                      "fatrop": {"print_level": 0, "max_iter": iters, "tol": 1e-6}})
@@ -186,11 +190,12 @@ class Nmpc:
         nw, ng = self.sizes
         return np.zeros(7 + 49 + 2 * nw + ng + 4 + self.delay + 1 + 1)
 
-    def step(self):
-        """``step(x_c, y) -> (u, x_c_next)``; its ``solve_times`` lists each cycle's NMPC solve [s]."""
+    def step(self, plugin: str = "fatrop"):
+        """``step(x_c, y) -> (u, x_c_next)``; its ``solve_times`` lists each cycle's NMPC solve [s];
+        ``plugin``: see ``_ocp``."""
         p = self.p
         predict, output = self._ekf()
-        first, warm, lbw, ubw, lbg, ubg, D = self._ocp()
+        first, warm, lbw, ubw, lbg, ubg, D = self._ocp(plugin)
         nw, ng = lbw.size, lbg.size
         assert (nw, ng) == self.sizes
         (sd_S, q_S), (sd_w, q_w) = self.noise
