@@ -152,7 +152,7 @@ def test_map_of_a_slack_start(slack, phased):
                 assert got[n] == pytest.approx(result.overload["optimal"][n][i, j], rel=REL), (m, f0, n)
 
 
-@pytest.mark.slow  # suite budget (4.5 s): sweeps keep their default tests (test_robust.py), and a slack sweep writes in test_every_result_writes.py
+@pytest.mark.slow  # suite budget (4.5 s): sweeps keep default tests (test_robust.py, test_every_result_writes.py)
 def test_sweep_over_a_slack_problem(tmp_path):
     (tmp_path / "s.yaml").write_text(f"problem: {SLACK}\nstudy: simulate\nlaw: linear\n"
                                      "points:\n  - {log.m_kg: 900}\n  - {log.m_kg: 1800}\n", encoding="utf-8")

@@ -112,8 +112,9 @@ def test_controller_c_in_the_loop_gives_the_python_loops_commands(tuned, tmp_pat
     def step(x_c, y):
         x_in, y_in = (real * n_x)(*np.ravel(x_c)), (real * n_y)(*np.ravel(y))
         u_out, x_out = (real * 1)(), (real * n_x)()
-        arg = (ctypes.POINTER(real) * 2)(ctypes.cast(x_in, ctypes.POINTER(real)), ctypes.cast(y_in, ctypes.POINTER(real)))
-        res = (ctypes.POINTER(real) * 2)(ctypes.cast(u_out, ctypes.POINTER(real)), ctypes.cast(x_out, ctypes.POINTER(real)))
+        ptr = ctypes.POINTER(real)
+        arg = (ptr * 2)(ctypes.cast(x_in, ptr), ctypes.cast(y_in, ptr))
+        res = (ptr * 2)(ctypes.cast(u_out, ptr), ctypes.cast(x_out, ptr))
         w = (real * 64)()
         iw = (ctypes.c_longlong * 64)()
         assert fn(arg, res, iw, w, 0) == 0

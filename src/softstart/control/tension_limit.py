@@ -2,13 +2,14 @@
 
 The command starts at the holding torque r*S_hold, S_hold the load cell's reading at the first cycle, and
 rises at the ramp's rate ``rise`` (at most the valve's rate limit R). A PI loop on the load cell caps the rope
-tension at its setpoint phi_set*S_hold (phi_set at most the cap phi): the command is
-min(ramp, r*phi_set*S_hold + kp*e + I), e = phi_set*S_hold - S, and the integral I stands still while the
-ramp rather than the PI sets the command and the tension is below its setpoint (anti-windup by conditional
-integration). Once the drum encoder reads 98 % of the steady drum speed, the law hands over: the cap lets
-go and the command rises on at its ramp rate, so the drum gets the motor's characteristic without a surge. The command never moves faster than R, never
-leaves [start.torque_min_Nm, the characteristic's maximum]. A setpoint below the cap and a ramp slower than
-the valve leave room for the overshoot of the rope and the boom that the PI, one cycle late, cannot stop.
+tension at its setpoint phi_set*S_hold (phi_set at most the cap phi): the command is min(ramp,
+r*phi_set*S_hold + kp*e + I), e = phi_set*S_hold - S, and the integral I stands still while the ramp rather
+than the PI sets the command and the tension is below its setpoint (anti-windup by conditional integration).
+Once the drum encoder reads 98 % of the steady drum speed, the law hands over: the cap lets go and the command
+rises on at its ramp rate, so the drum gets the motor's characteristic without a surge. The command never
+moves faster than R, never leaves [start.torque_min_Nm, the characteristic's maximum]. A setpoint below the
+cap and a ramp slower than the valve leave room for the overshoot of the rope and the boom that the PI, one
+cycle late, cannot stop.
 
 State x_c = [command u (N*m), integral I (N*m), S_hold (N), started (0/1), handed over (0/1)].
 """
@@ -58,7 +59,8 @@ class TensionLimit:
         phi = settings.cap(ss["log_speed_m_s"])
         return cls(cycle=settings.cycle, rate=st.torque_rate_max, r=p.r, phi=phi,
                    phi_set=phi if phi_set is None else float(phi_set),
-                   rise=st.torque_rate_max if rise is None else float(rise), kp=float(kp), ki=float(ki), w_hand=HANDOVER * ss["drum_speed_rad_s"], u_min=st.torque_min,
+                   rise=st.torque_rate_max if rise is None else float(rise), kp=float(kp), ki=float(ki),
+                   w_hand=HANDOVER * ss["drum_speed_rad_s"], u_min=st.torque_min,
                    u_max=float(np.max(p.motor_drum_torque(w))), i_tension=settings.order.index("rope_tension_N"),
                    i_speed=settings.order.index("drum_speed_rad_s"), n_y=len(settings.sensors))
 

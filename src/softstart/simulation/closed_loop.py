@@ -17,8 +17,8 @@ import numpy as np
 
 from ..drives.held import HeldCommand
 from ..model import LOADS, ode, outputs
-from ..parameters import Parameters
-from .tight import IntegrationFailed, Simulator, Trajectory
+from ..parameters import DERIVED, VECTOR, Parameters, SymbolicParameters
+from .tight import IntegrationFailed, Simulator, Trajectory, cached
 
 SETTLED = 0.02  # the log is at speed when its speed stays within 2 % of steady
 
@@ -79,13 +79,18 @@ class ClosedLoopTrajectory:
                 "cycles": int(ms.size)}
 
 
-def plant(p: Parameters, cycle: float, samples: int, rtol: float, atol: float) -> ca.Function:
-    """One cycle of the plant: ``F(x0, command) -> states at samples`` equal steps over the cycle."""
-    q, u = ca.SX.sym("q", 6), ca.SX.sym("u")
-    M = ca.fmin(u, p.motor_drum_torque(q[3]))
-    grid = list(np.linspace(0.0, cycle, samples + 1)[1:])
-    return ca.integrator("plant", "cvodes", {"x": q, "p": u, "ode": ode(p, q, M)}, 0.0, grid,
-                         {"abstol": atol, "reltol": rtol})
+def plant(cycle: float, samples: int, rtol: float, atol: float) -> ca.Function:
+    """One cycle of the plant, for any system: ``F(x0, p=[command, the system's parameter vector]) -> states at
+    samples`` equal steps over the cycle; built once per cycle, sampling and tolerances (``tight.cached``)."""
+    def build():
+        q, u = ca.SX.sym("q", 6), ca.SX.sym("u")
+        P = ca.SX.sym("P", len(VECTOR) + len(DERIVED))
+        ps = SymbolicParameters(P)
+        M = ca.fmin(u, ps.motor_drum_torque(q[3]))
+        grid = list(np.linspace(0.0, cycle, samples + 1)[1:])
+        return ca.integrator("plant", "cvodes", {"x": q, "p": ca.vertcat(u, P), "ode": ode(ps, q, M)}, 0.0, grid,
+                             {"abstol": atol, "reltol": rtol})
+    return cached(("closed_loop_plant", cycle, samples, rtol, atol), build)
 
 
 def true_signals(p: Parameters, q: np.ndarray, M: float, order: tuple) -> np.ndarray:
@@ -107,7 +112,8 @@ def run(p: Parameters, step: ca.Function, x0: np.ndarray, settings, t_end: float
     handed over (its state's last entry) and ``settle`` [s] have passed (inf: never), or to ``t_end`` [s]."""
     cycle = settings.cycle
     samples = max(1, int(math.ceil(cycle / dt_out - 1e-9)))
-    F = plant(p, cycle, samples, rtol, atol)
+    F = plant(cycle, samples, rtol, atol)
+    P = p.vector()
     K = int(math.floor(t_end / cycle + 1e-9))
     e = settings.noise(K)
     q = np.array(p.initial_state(), float)
@@ -119,7 +125,7 @@ def run(p: Parameters, step: ca.Function, x0: np.ndarray, settings, t_end: float
         ys.append(settings.measure(true_signals(p, q, M, settings.order), e[k]))
         u, x_next = step(x_c, ys[max(k - settings.delay, 0)])
         u, x_c = float(u), np.array(x_next, float).ravel()
-        Q = np.array(F(x0=q, p=u)["xf"], float).T
+        Q = np.array(F(x0=q, p=np.concatenate([[u], P]))["xf"], float).T
         torque = np.minimum(u, p.motor_drum_torque(Q[:, 3]))
         us.append(u), xs.append(x_c.copy()), qs.append(Q), Ms.append(torque)
         q, M = Q[-1], float(torque[-1])

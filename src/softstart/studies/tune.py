@@ -147,7 +147,8 @@ class TuneResult(Results):
                     "torque_rate_max_Nm_s": self.law.rate,
                     "exports": "none: the NMPC's step is Python around CasADi Functions and the fatrop solver, "
                                "which CasADi cannot generate as C; run it through softstart.control.Nmpc"}
-        return {"softstart_version": __version__, "law": self.law.name, "function": "step(x_c, y) -> (u, x_c_next)", "u": "drum torque command [N*m]",
+        return {"softstart_version": __version__, "law": self.law.name, "function": "step(x_c, y) -> (u, x_c_next)",
+                "u": "drum torque command [N*m]",
                 "x_c0": [float(v) for v in self.law.x0], "x_c": list(STATE), "y": list(c.order),
                 "cycle_s": c.cycle, "delay_cycles": c.delay, "gains": self.law.gains, "phi": self.law.phi,
                 "torque_rate_max_Nm_s": self.law.rate, "c_function": C_NAME,
