@@ -269,13 +269,13 @@ def test_robust_compares_the_feedback_laws_of_a_controller_section(tmp_path):
     from softstart.studies.robust import robust
     problem = softstart.Problem.from_yaml(_three_logs(tmp_path))
     result = robust(problem, check_grid=False)
-    assert result.profiles == ("robust", "optimal", "tension-limit")
+    assert result.profiles == ("robust", "optimal", "tension-limit", "nmpc")
     over = result.overloads()["tension-limit"]
     law = TensionLimit.of(problem, problem.controller, 0.005, 0.1)
     for k, sc in enumerate(problem.scenarios):
         ref = loop(problem, law, sc.problem).overload("boom_force_N")
         assert ref * (1 - 1e-9) <= over["boom_force_N"][k] <= ref * 1.002
-    assert result.markdown().splitlines()[4] == "| | robust | nominal optimal | tension-limit |"
+    assert result.markdown().splitlines()[4] == "| | robust | nominal optimal | tension-limit | nmpc |"
 
 
 def nmpc_file(tmp_path: Path, base: Path | None = None, scenarios: bool = False) -> Path:
