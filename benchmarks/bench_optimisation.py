@@ -29,7 +29,7 @@ from rockit import MultipleShooting, Ocp
 from softstart import model, ocp
 from softstart.ocp.compiled import build_queue
 from softstart.ocp.transcription import IPOPT_OPTIONS as IPOPT
-from softstart.ocp.transcription import REG, clear_cache, scales
+from softstart.ocp.transcription import REG, clear_cache
 from softstart.problem import load
 from softstart.simulation import clear_cache as clear_simulators
 
@@ -54,7 +54,7 @@ def optimise_softstart(problem):
 def solve_rockit(p, st):
     t0 = time.perf_counter()
     ss, T, N = p.steady, st.T, st.N
-    D = scales(p, T)
+    D = model.state_scales(p, T)
     oc = Ocp(T=T)
     q = [oc.state(scale=float(d)) for d in D[:6]]
     M = oc.state(scale=float(D[6]))

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 
 import casadi as ca
+import numpy as np
 
 from .parameters import Parameters
 
@@ -146,3 +147,13 @@ def power(p: Parameters, q, M, mode):
     sign = -1.0 if log == "backward" else 1.0
     return ca.vertcat(M * q[3], (S - elastic) * delta_dot, moving * sign * p.F0 * q[5], boom * q[4],
                       p.b_n * q[4] ** 2)
+
+
+def state_scales(p: Parameters, T: float) -> np.ndarray:
+    """Scales of the 6 states and the drum torque for a start of T [s]: the optimisers (``ocp``, the NMPC of
+    ``control``) work on values of order one."""
+    ss = p.steady
+    w_boom = math.sqrt(p.c_n / p.m_n)
+    return np.array([max(1.0, ss["drum_speed_rad_s"] * T), ss["boom_deflection_m"],
+                     max(0.1, ss["log_speed_m_s"] * T), ss["drum_speed_rad_s"],
+                     ss["boom_deflection_m"] * w_boom, ss["log_speed_m_s"], ss["drive_torque_Nm"]])

@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from ..modes import fastest_mode
-from ..model import ode, outputs
+from ..model import ode, outputs, state_scales
 from ..parameters import DERIVED, VECTOR, Parameters, SymbolicParameters
 from .tension_limit import HANDOVER
 
@@ -116,9 +116,8 @@ class Nmpc:
     def _ocp(self, plugin: str = "fatrop"):
         """(first solver, warm solver, lbw, ubw, lbg, ubg, state scales): the NLP in stage order, as fatrop's
         structure detection wants it; ``plugin="ipopt"``: the same NLP by Ipopt (the benchmark's peer)."""
-        from ..ocp.transcription import scales  # lazily: ocp imports the drives, which import this package
         p, H = self.p, HORIZON
-        D = np.array(scales(p, 1.0), float)
+        D = np.array(state_scales(p, 1.0), float)
         ss = p.steady
         x, u, th = ca.SX.sym("x", 7), ca.SX.sym("u"), ca.SX.sym("th", 2)
         ps = _params(p, th[0], th[1])

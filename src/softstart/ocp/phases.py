@@ -31,13 +31,13 @@ import casadi as ca
 import numpy as np
 
 from .. import interrupts
-from ..model import LOADS, STATE_NAMES, rhs, rope_loads
+from ..model import LOADS, STATE_NAMES, rhs, rope_loads, state_scales
 from ..parameters import Parameters
 from ..settings import MAX_START_S, StartSettings
 from .blocks import Block, structured_nlp
 from .solution import Solution
 from .solver import StartInfeasible, ipopt
-from .transcription import CAP_MARGIN, IPOPT_OPTIONS, NX, REG, rk4_steps, scales
+from .transcription import CAP_MARGIN, IPOPT_OPTIONS, NX, REG, rk4_steps
 
 MODE = {"take_up": ("slack", "stuck"), "tensioning": ("taut", "stuck"), "acceleration": ("taut", "forward")}
 PHASE_SHARE = {"take_up": 0.25, "tensioning": 0.25, "acceleration": 1.0}  # intervals per phase, times N
@@ -197,7 +197,7 @@ class PhasedTranscription:
         self.i_E = self.i_T + len(phases)  # the terminal gaps' positive and negative parts
         self.nw = self.i_E + 2 * len(TERMINAL) + 1
         ss = p.steady
-        self.D = scales(p, T)
+        self.D = state_scales(p, T)
         self.rate_scale = ss["drive_torque_Nm"] / T
         self.ss = ss
         blocks, lbg, ubg = [], [], []

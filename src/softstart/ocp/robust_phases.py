@@ -35,7 +35,7 @@ import numpy as np
 
 from .. import interrupts
 from ..drives import TorqueProfile
-from ..model import LOADS, rhs
+from ..model import LOADS, rhs, state_scales
 from ..modes import fastest_mode
 from ..parameters import Parameters
 from ..settings import StartSettings
@@ -54,7 +54,6 @@ from .transcription import (
     ROBUST_OPTIONS,
     post_window,
     rk4_steps,
-    scales,
 )
 
 EVENT_TOL = 1e-6   # events of several scenarios closer than this share of T make one boundary
@@ -288,7 +287,7 @@ class RobustPhasedTranscription:
         self.i_T = self.i_U + n_int
         self.i_tau = self.i_T + n_seg
         self.nw = self.i_tau + K + 1
-        self.D = [scales(p, T) for p in ps]
+        self.D = [state_scales(p, T) for p in ps]
         self.rate_scale = ps[0].steady["drive_torque_Nm"] / T
         self.weighted = tuple(n for n in LOADS if st.weights.get(n, 0) > 0)
         self.capped = tuple(n for n in LOADS if n in st.caps)

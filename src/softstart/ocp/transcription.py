@@ -354,21 +354,12 @@ def clear_cache() -> None:
     _CACHE.clear()
 
 
-def scales(p: Parameters, T: float) -> np.ndarray:
-    """Scales of the 7 states for a start of T [s]: the NLP works on values of order one."""
-    ss = p.steady
-    w_boom = math.sqrt(p.c_n / p.m_n)
-    return np.array([max(1.0, ss["drum_speed_rad_s"] * T), ss["boom_deflection_m"],
-                     max(0.1, ss["log_speed_m_s"] * T), ss["drum_speed_rad_s"],
-                     ss["boom_deflection_m"] * w_boom, ss["log_speed_m_s"], ss["drive_torque_Nm"]])
-
-
 def nlp_parameters(p: Parameters, T_ref: float, weights: dict,
                    rate_after: float = 0.0) -> tuple[np.ndarray, np.ndarray, float]:
     """(NLP parameter vector, state scales, rate scale [N*m/s]) for ``p`` and T_ref [s]; ``rate_after``: the
     command's rate after T [N*m/s] where the structure has ``ramp_after``."""
     ss = p.steady
-    D = scales(p, T_ref)
+    D = model.state_scales(p, T_ref)
     rate_scale = ss["drive_torque_Nm"] / T_ref
     P = np.concatenate([p.vector(), [T_ref], [weights.get(n, 0.0) for n in LOADS],
                         [ss["drive_torque_Nm"], ss["rope_tension_N"], ss["boom_force_N"], ss["log_speed_m_s"]],
