@@ -310,3 +310,74 @@ def test_nmpc_keeps_the_cap_and_the_rate_and_replays_its_claims(i, tmp_path):
                                        "delay_cycles": law.delay, "x_c0": list(law.x0)}, law.step(), tr.command.size)
     for n, v in replayed["overload"].items():
         assert v == pytest.approx(tr.overload(n), rel=5e-3), n
+
+
+def test_the_nmpcs_exported_step_loads_without_softstart_and_plays_its_commands(tmp_path):
+    """The NMPC's controller.casadi (its step with sqpmethod and qrqp, ``Nmpc.function``) loads with
+    casadi.Function.load in a fresh interpreter without softstart, and from controller.json's x_c0 gives the
+    commands the same Function gives in this process for the same measurements."""
+    from softstart.control import Nmpc
+    from softstart.studies.tune import write_controller
+    problem = softstart.Problem.from_yaml(nmpc_file(tmp_path))
+    law = Nmpc.of(problem, problem.controller)
+    write_controller(law, tmp_path)
+    f = law.function()
+    rng = np.random.default_rng(0)
+    ys = [[9086.18 + 50 * rng.standard_normal(), 0.01 * k] for k in range(4)]
+    x, here = law.x0, []
+    for y in ys:
+        u, x = f(x, y)
+        here.append(float(u))
+    np.save(tmp_path / "x0.npy", law.x0)
+    code = ("import sys, json, casadi, numpy as np\n"
+            f"f = casadi.Function.load({str(tmp_path / 'controller.casadi')!r})\n"
+            f"x = np.load({str(tmp_path / 'x0.npy')!r})\n"
+            f"out = []\nfor y in {ys!r}:\n    u, x = f(x, y)\n    out.append(float(u))\n"
+            "assert 'softstart' not in sys.modules\nprint(json.dumps(out))\n")
+    there = json.loads(subprocess.run([sys.executable, "-I", "-c", code], check=True, capture_output=True,
+                                      text=True).stdout)
+    assert there == pytest.approx(here, rel=1e-12)
+    assert here[0] > law.p.r * ys[0][0] * 0.99  # a command near the holding torque, rising
+
+
+@pytest.mark.slow  # gcc takes 9 s on the NMPC's generated C
+@pytest.mark.skipif(shutil.which("gcc") is None and not os.environ.get("CI"),
+                    reason="gcc (Debian's gcc package) is not installed; CI installs it")
+def test_the_nmpcs_c_in_the_loop_gives_its_functions_commands(tmp_path):
+    """Software in the loop for the NMPC: its generated C (sqpmethod and qrqp), built by gcc and called through
+    ctypes once a cycle against the plant, gives the command sequence of the CasADi Function within a relative
+    1e-9, and keeps rope and boom within 1 % of the cap on the paper's log."""
+    from softstart.control import Nmpc
+    from softstart.studies.tune import write_controller
+    problem = softstart.Problem.from_yaml(nmpc_file(tmp_path))
+    c, sim = problem.controller, problem.simulation
+    law = Nmpc.of(problem, c)
+    write_controller(law, tmp_path)
+    lib = tmp_path / "controller.so"
+    subprocess.run(["gcc", "-O2", "-shared", "-fPIC", "-o", str(lib), str(tmp_path / "controller.c"), "-lm"],
+                   check=True)
+    so = ctypes.CDLL(str(lib))
+    real, cint = ctypes.c_double, ctypes.c_longlong
+    sizes = [cint() for _ in range(4)]
+    so.softstart_controller_work(*[ctypes.byref(v) for v in sizes])
+    n_arg, n_res, n_iw, n_w = (v.value for v in sizes)
+    so.softstart_controller_incref()
+    mem = so.softstart_controller_checkout()
+    iw, w = (cint * max(n_iw, 1))(), (real * max(n_w, 1))()
+    nx, ptr = law.x0.size, ctypes.POINTER(real)
+
+    def step(x_c, y):
+        x_in, y_in, u_out, x_out = (real * nx)(*np.ravel(x_c)), (real * 2)(*np.ravel(y)), (real * 1)(), (real * nx)()
+        arg, res = (ptr * max(n_arg, 2))(), (ptr * max(n_res, 2))()
+        arg[0], arg[1] = ctypes.cast(x_in, ptr), ctypes.cast(y_in, ptr)
+        res[0], res[1] = ctypes.cast(u_out, ptr), ctypes.cast(x_out, ptr)
+        assert so.softstart_controller(arg, res, iw, w, mem) == 0
+        return u_out[0], np.array(x_out[:])
+
+    run = lambda s: closed_loop.run(problem.params, s, law.x0, c, sim.t_end, problem.start.settle_window,  # noqa: E731
+                                    dt_out=sim.dt_out, rtol=sim.rtol, atol=sim.atol)
+    in_c, function = run(step), run(law.function())
+    assert in_c.command.shape == function.command.shape
+    assert np.allclose(in_c.command, function.command, rtol=1e-9, atol=0)
+    for n in ("rope_tension_N", "boom_force_N"):
+        assert in_c.overload(n) <= 1.01 * law.phi, n

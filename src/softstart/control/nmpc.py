@@ -39,6 +39,9 @@ from .tension_limit import HANDOVER
 HORIZON, INTERVAL = 20, 0.025   # intervals of the prediction, and their length [s]
 MARGIN = 0.98                   # the caps the NMPC keeps, as a share of phi: room for the EKF's error
 MAX_ITER, FIRST_ITER = 10, 200  # fatrop's iterations a cycle (warm), and at the first cycle
+#: the exported step (``function``): sqpmethod with qrqp, which CasADi generates as C: SQP_ITER iterations a
+#: cycle (10 failed: the QP's line search wandered), SQP_FIRST such solves chained at the first cycle
+SQP_ITER, SQP_FIRST = 3, 15
 CAP_PENALTY = (1e3, 1e4)        # linear and quadratic weights of a cap's slack
 MASS_PRIOR, MASS_WALK = 0.5, 0.02  # the mass's prior standard deviation and random walk per sqrt(s), over its nominal
 
@@ -166,6 +169,13 @@ class Nmpc:
         nlp = {"x": ca.vertcat(*w), "p": P, "f": J, "g": ca.vertcat(*g)}
 
         def solver(iters):
+            if plugin == "sqpmethod":
+                quiet = {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False}
+                return ca.nlpsol("nmpc", "sqpmethod", nlp, {"qpsol": "qrqp", "max_iter": SQP_ITER,
+                                                            "print_header": False, "print_iteration": False,
+                                                            "print_time": False, "print_status": False,
+                                                            "error_on_fail": False, "qpsol_options": quiet,
+                                                            "convexify_strategy": "regularize"})
             if plugin == "ipopt":
                 return ca.nlpsol("nmpc", "ipopt", nlp, {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                                                         "ipopt.max_iter": iters, "ipopt.tol": 1e-6,
@@ -271,3 +281,70 @@ class Nmpc:
             return u, x_next
         step.solve_times = times
         return step
+
+    def function(self) -> ca.Function:
+        """The step as one CasADi Function ``step(x_c, y) -> (u, x_c_next)``, its NLP solved by sqpmethod with
+        qrqp (``SQP_ITER`` iterations a cycle, ``SQP_FIRST`` solves at the first): what ``controller.casadi`` and
+        the generated C hold. The same EKF, caps, hand-over and rate limit as ``step``; only the solver differs."""
+        p, d = self.p, self.delay
+        predict, output = self._ekf()
+        _, warm, lbw, ubw, lbg, ubg, D = self._ocp("sqpmethod")
+        nw, ng = self.sizes
+        x_c, y = ca.MX.sym("x_c", self.x0.size), ca.MX.sym("y", self.n_y)
+        parts, k = [], 0
+        for n in (7, 49, nw, ng, nw, 4, d + 1, 1):
+            parts.append(x_c[k:k + n])
+            k += n
+        z, Pf, wk, lam_g, lam_x, sc, sent, started = parts
+        first = started < 0.5
+        S, w = y[self.i_tension], y[self.i_speed]
+        S_hold = ca.if_else(first, S, sc[1], True)
+        # the steady drum speed: the characteristic char0 + w*(char1 + w*char2) = r*S_hold
+        root = (-p.char1 - ca.sqrt(p.char1 ** 2 - 4 * p.char2 * (p.char0 - p.r * S_hold))) / (2 * p.char2)
+        w_ss = ca.if_else(first, root, sc[2], True)
+        z0 = ca.vertcat(S_hold / (p.c * p.r), S_hold * p.cos_theta / p.c_n, 0, 0, 0, 0, p.m)
+        hold = p.r * S_hold
+        cmd = ca.if_else(first, hold, sc[0], True)
+        sent = ca.if_else(first, ca.repmat(hold, d + 1, 1), sent, True)
+        Qz = ca.diag(ca.DM([1e-12, 1e-14, 1e-12, 1e-6, 1e-8, 1e-8, (MASS_WALK * p.m) ** 2 * self.cycle]))
+        P0 = ca.diag(ca.DM([1e-10, 1e-12, 1e-10, 1e-8, 1e-8, 1e-8, (MASS_PRIOR * p.m) ** 2]))
+        zp, A = predict(z, ca.fmin(sent[0], p.motor_drum_torque(z[3])), S_hold)
+        P = ca.reshape(Pf, 7, 7)
+        z = ca.if_else(first, z0, zp, True)
+        P = ca.if_else(first, P0, A @ P @ A.T + Qz, True)
+        (sd_S, q_S), (sd_w, q_w) = self.noise
+        Rm = ca.diag(ca.DM([max(sd_S, 1e-3) ** 2 + q_S ** 2 / 12, max(sd_w, 1e-6) ** 2 + q_w ** 2 / 12]))
+        h, Hm = output(z, ca.fmin(cmd, p.motor_drum_torque(z[3])), S_hold)
+        K = P @ Hm.T @ ca.inv(Hm @ P @ Hm.T + Rm)
+        z = z + K @ (ca.vertcat(S, w) - h)
+        P = (ca.DM.eye(7) - K @ Hm) @ P
+        z = ca.vertcat(z[:6], ca.fmax(z[6], 0.2 * p.m))
+        zn = z
+        for j in range(1, d + 1):
+            zn = predict(zn, ca.fmin(sent[j], p.motor_drum_torque(zn[3])), S_hold)[0]
+        handed = ca.fmax(sc[3], w >= HANDOVER * w_ss)
+        applied = ca.fmin(cmd, p.motor_drum_torque(zn[3]))
+        xw = ca.vertcat(z0[:6], hold) / D
+        wk = ca.if_else(first, ca.vertcat(*([ca.vertcat(xw, 0, 0)] * HORIZON + [xw])), wk, True)
+        lam_g = ca.if_else(first, ca.DM.zeros(ng), lam_g, True)
+        lam_x = ca.if_else(first, ca.DM.zeros(nw), lam_x, True)
+        wv, lg, lx, pv = ca.MX.sym("w", nw), ca.MX.sym("lam_g", ng), ca.MX.sym("lam_x", nw), ca.MX.sym("p", 10)
+        r = warm(x0=wv, p=pv, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, lam_g0=lg, lam_x0=lx)
+        once = ca.Function("nmpc_once", [wv, lg, lx, pv], [r["x"], r["lam_g"], r["lam_x"]])
+        chain = (wv, lg, lx)
+        for _ in range(SQP_FIRST):
+            chain = once(*chain, pv)
+        many = ca.Function("nmpc_first", [wv, lg, lx, pv], list(chain))
+        pvv = ca.vertcat(zn[:6], applied, zn[6], S_hold, w_ss * p.r * p.cos_alpha)
+        r1, r2 = once(wk, lam_g, lam_x, pvv), many(wk, lam_g, lam_x, pvv)
+        wk, lam_g, lam_x = (ca.if_else(first, b, a, True) for a, b in zip(r1, r2))
+        du = self.rate * self.cycle
+        u = ca.if_else(handed > 0.5, cmd + du, applied + wk[7] * du)
+        u = ca.fmin(ca.fmax(ca.fmax(u, cmd - du), self.u_min), ca.fmin(cmd + du, self.u_max))
+        x_mpc = ca.vertcat(z, ca.vec(P), wk, lam_g, lam_x, u, S_hold, w_ss, handed, sent[1:], u, 1.0)
+        i_cmd = 7 + 49 + 2 * nw + ng
+        was = x_c[i_cmd + 3] > 0.5  # handed over at the last cycle: the command rises on, the rest stands
+        u_hand = ca.fmin(x_c[i_cmd] + du, self.u_max)
+        x_hand = ca.vertcat(x_c[:i_cmd], u_hand, x_c[i_cmd + 1:])
+        return ca.Function("step", [x_c, y], [ca.if_else(was, u_hand, u, True), ca.if_else(was, x_hand, x_mpc, True)],
+                           ["x_c", "y"], ["u", "x_c_next"])

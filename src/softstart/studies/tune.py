@@ -99,9 +99,9 @@ class TuneResult(Results):
                       f"{self.law.phi_set:.4f} and cap phi = {self.law.phi:.4f} of the holding tension")
         else:
             design = (", ".join(f"{k.replace('_', ' ')} {v:g}" for k, v in self.law.gains.items())
-                      + f"; the cap phi = {self.law.phi:.4f} of the holding tension; no C, CasADi or IEC 61131-3 "
-                      "export (its step is Python around CasADi Functions and the fatrop solver, which CasADi "
-                      "cannot generate as C)")
+                      + f"; the cap phi = {self.law.phi:.4f} of the holding tension. The loops below solve by "
+                      "fatrop, which CasADi cannot generate as C; controller.casadi and controller.c hold the same "
+                      "law solved by sqpmethod with qrqp (no IEC 61131-3 block)")
         lines = [f"# Feedback start: {self.law.name}", "",
                  f"{design}; cycle {s['cycle_s'] * 1e3:g} ms, measurement delay "
                  f"{s['delay_cycles']} cycle(s), sensors {', '.join(s['sensors'])}.", "",
@@ -142,11 +142,20 @@ class TuneResult(Results):
     def controller_json(self) -> dict:
         c = self.problem.controller
         if not hasattr(self.law, "structured_text"):
-            return {"softstart_version": __version__, "law": self.law.name, "y": list(c.order), "cycle_s": c.cycle,
-                    "delay_cycles": c.delay, "design": self.law.gains, "phi": self.law.phi,
-                    "torque_rate_max_Nm_s": self.law.rate,
-                    "exports": "none: the NMPC's step is Python around CasADi Functions and the fatrop solver, "
-                               "which CasADi cannot generate as C; run it through softstart.control.Nmpc"}
+            return {"softstart_version": __version__, "law": self.law.name,
+                    "function": "step(x_c, y) -> (u, x_c_next)", "u": "drum torque command [N*m]",
+                    "x_c0": [float(v) for v in self.law.x0],
+                    "x_c": "the EKF's mean (7) and covariance (49), the NLP's warm start, the command, the holding "
+                           "tension, the steady drum speed, handed over, the commands sent, started",
+                    "y": list(c.order), "cycle_s": c.cycle, "delay_cycles": c.delay, "design": self.law.gains,
+                    "phi": self.law.phi, "torque_rate_max_Nm_s": self.law.rate, "c_function": C_NAME,
+                    "c_memory": "call softstart_controller_incref() and softstart_controller_checkout() once, then "
+                                "softstart_controller(arg, res, iw, w, mem) with arg, res, iw and w of the sizes "
+                                "softstart_controller_work gives",
+                    "solver": "the exported step solves its NLP by sqpmethod with qrqp (3 iterations a cycle); the "
+                              "closed loops of tune.md by fatrop, which CasADi cannot generate as C",
+                    "rule": "call step once a cycle with the measurement of delay_cycles cycles ago; hold u over the "
+                            "cycle"}
         return {"softstart_version": __version__, "law": self.law.name, "function": "step(x_c, y) -> (u, x_c_next)",
                 "u": "drum torque command [N*m]",
                 "x_c0": [float(v) for v in self.law.x0], "x_c": list(STATE), "y": list(c.order),
@@ -202,19 +211,19 @@ def _two_axes():
 
 def write_controller(law, folder: Path) -> None:
     """``controller.casadi`` (``casadi.Function.load``), ``controller.c`` and ``.h`` (CasADi's C of the same
-    step, named ``softstart_controller``) and ``controller.st`` (IEC 61131-3) in ``folder``; for a law whose step
-    is not one CasADi Function (``nmpc``: Python around its EKF and the fatrop solver, which CasADi cannot
-    generate as C), none of them."""
-    if not hasattr(law, "structured_text"):
-        return
-    step = law.step()
+    step, named ``softstart_controller``) and, for the tension-limit law, ``controller.st`` (IEC 61131-3) in
+    ``folder``. The NMPC's online step is Python around its EKF and fatrop, which CasADi cannot generate as C:
+    its exported step is ``Nmpc.function()``, the same law with sqpmethod and qrqp."""
+    text = getattr(law, "structured_text", None)
+    step = law.step() if text is not None else law.function()
     step.save(str(folder / "controller.casadi"))
-    named = ca.Function(C_NAME, [step.sx_in(0), step.sx_in(1)], step.call([step.sx_in(0), step.sx_in(1)]),
-                        ["x_c", "y"], ["u", "x_c_next"])
+    ins = [step.sx_in(i) for i in range(2)] if step.is_a("SXFunction") else [step.mx_in(i) for i in range(2)]
+    named = ca.Function(C_NAME, ins, step.call(ins), ["x_c", "y"], ["u", "x_c_next"])
     gen = ca.CodeGenerator("controller.c", {"with_header": True})
     gen.add(named)
     gen.generate(str(folder) + "/")
-    (folder / "controller.st").write_text(law.structured_text(), encoding="utf-8")
+    if text is not None:
+        (folder / "controller.st").write_text(text(), encoding="utf-8")
 
 
 def _figures(tr) -> dict:
