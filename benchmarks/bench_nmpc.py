@@ -8,6 +8,7 @@ Usage: python benchmarks/bench_nmpc.py
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,21 @@ def main() -> None:
         print(f"{plugin:6s}: solve per cycle median {out[plugin][0]:.2f} ms, p99 {out[plugin][1]:.2f} ms, max "
               f"{out[plugin][2]:.2f} ms over {ms.size} cycles; rope {tr.overload('rope_tension_N'):.4f}, boom "
               f"{tr.overload('boom_force_N'):.4f}, at speed in {tr.time_to_speed:.3f} s")
+    exported = law.function()  # the exported step: sqpmethod with qrqp, in CasADi's virtual machine
+    ts = []
+
+    def timed(x_c, y):
+        t0 = time.perf_counter()
+        r = exported(x_c, y)
+        ts.append(time.perf_counter() - t0)
+        return r
+    tr = closed_loop.run(problem.params, timed, law.x0, c, sim.t_end, problem.start.settle_window,
+                         dt_out=sim.dt_out, rtol=sim.rtol, atol=sim.atol)
+    handed = np.flatnonzero(tr.controller_state[1:, -(law.delay + 3)] > 0.5)  # cycles before the hand-over
+    ms = 1e3 * np.array(ts[1:handed[0] if handed.size else None])
+    print(f"exported (sqpmethod, qrqp; CasADi's virtual machine): step median {np.median(ms):.2f} ms, p99 "
+          f"{np.percentile(ms, 99):.2f} ms over {ms.size} cycles; rope {tr.overload('rope_tension_N'):.4f}, boom "
+          f"{tr.overload('boom_force_N'):.4f}; its p99 over the cycle: {np.percentile(ms, 99) / (c.cycle * 1e3):.2f}")
     f, i = out["fatrop"], out["ipopt"]
     print(f"fatrop/ipopt: median {f[0] / i[0]:.2f}, p99 {f[1] / i[1]:.2f}; fatrop's p99 over the cycle "
           f"({c.cycle * 1e3:g} ms): {f[1] / (c.cycle * 1e3):.2f} (target: below 1)")
