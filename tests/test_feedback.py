@@ -255,11 +255,12 @@ def test_tune_checks_its_law_on_the_box_grid_and_compares_the_robust_profile(tmp
 
 
 @pytest.mark.slow
-def test_tune_command_regenerates_the_committed_result(tmp_path, monkeypatch):
+@pytest.mark.parametrize("name", ["paper_feedback", "paper_nmpc"])
+def test_tune_command_regenerates_the_committed_result(name, tmp_path, monkeypatch):
     from reproduce import assert_reproduces
     monkeypatch.chdir(ROOT)  # the problem's source is recorded as given, as scripts/regenerate-results gives it
-    assert main(["tune", "problems/paper_feedback.yaml", "--out", str(tmp_path / "tune")]) == 0
-    assert_reproduces(tmp_path / "tune", ROOT / "results" / "paper_feedback" / "tune")
+    assert main(["tune", f"problems/{name}.yaml", "--out", str(tmp_path / "tune")]) == 0
+    assert_reproduces(tmp_path / "tune", ROOT / "results" / name / "tune")
 
 
 @pytest.mark.slow  # a robust solve over three logs
