@@ -24,6 +24,7 @@ fatrop cannot be generated as C, so the NMPC exports no C (``tune`` says so).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -34,7 +35,7 @@ import numpy as np
 from ..modes import fastest_mode
 from ..model import ode, outputs, state_scales
 from ..parameters import DERIVED, VECTOR, Parameters, SymbolicParameters
-from .tension_limit import HANDOVER
+from .tension_limit import HANDOVER, characteristic_peak
 
 HORIZON, INTERVAL = 20, 0.025   # intervals of the prediction, and their length [s]
 MARGIN = 0.98                   # the caps the NMPC keeps, as a share of phi: room for the EKF's error
@@ -87,13 +88,12 @@ class Nmpc:
     @classmethod
     def of(cls, problem, settings) -> "Nmpc":
         p, st = problem.params, problem.start
-        w = np.linspace(0.0, p.omega_0 / p.i_w, 2001)
         order = settings.order
         it, iw = order.index("rope_tension_N"), order.index("drum_speed_rad_s")
         sens = settings.sensors
         return cls(p=p, cycle=settings.cycle, delay=settings.delay, rate=st.torque_rate_max,
                    phi=settings.cap(p.steady["log_speed_m_s"]), u_min=st.torque_min,
-                   u_max=float(np.max(p.motor_drum_torque(w))), i_tension=it, i_speed=iw, n_y=len(order),
+                   u_max=characteristic_peak(p), i_tension=it, i_speed=iw, n_y=len(order),
                    noise=((sens[it].noise_std, sens[it].quantum), (sens[iw].noise_std, sens[iw].quantum)))
 
     @property
@@ -105,7 +105,8 @@ class Nmpc:
     def gains(self) -> dict:
         return {"horizon_intervals": HORIZON, "interval_s": INTERVAL, "cap_margin": MARGIN}
 
-    # --- the pieces, built once per law -------------------------------------------------------------------
+    # --- the pieces, built once per law and process (every scenario's loop shares them) --------------------
+    @functools.lru_cache(maxsize=4)
     def _ekf(self):
         p = self.p
         z, M, Sh = ca.SX.sym("z", 7), ca.SX.sym("M"), ca.SX.sym("S_hold")
@@ -116,6 +117,7 @@ class Nmpc:
         return (ca.Function("ekf_predict", [z, M, Sh], [zn, ca.jacobian(zn, z)]),
                 ca.Function("ekf_output", [z, M, Sh], [h, ca.jacobian(h, z)]))
 
+    @functools.lru_cache(maxsize=4)
     def _ocp(self, plugin: str = "fatrop"):
         """(first solver, warm solver, lbw, ubw, lbg, ubg, state scales): the NLP in stage order, as fatrop's
         structure detection wants it; ``plugin="ipopt"``: the same NLP by Ipopt (the benchmark's peer)."""

@@ -25,6 +25,11 @@ HANDOVER = 0.98       # share of the steady drum speed at which the law hands ov
 STATE = ("command_Nm", "integral_Nm", "holding_tension_N", "started", "handed_over")
 
 
+def characteristic_peak(p) -> float:
+    """The motor characteristic's largest drum torque over [0, omega_0/i_w] [N*m]: the commands' ceiling."""
+    return float(np.max(p.motor_drum_torque(np.linspace(0.0, p.omega_0 / p.i_w, 2001))))
+
+
 @dataclass(frozen=True)
 class TensionLimit:
     """The law's constants: cycle [s], rate limit [N*m/s], drum radius [m], the cap phi, the tuned setpoint
@@ -55,13 +60,12 @@ class TensionLimit:
         sensors and cap; ``rise`` [N*m/s] defaults to the rate limit, ``phi_set`` to the cap."""
         p, st = problem.params, problem.start
         ss = p.steady
-        w = np.linspace(0.0, p.omega_0 / p.i_w, 2001)
         phi = settings.cap(ss["log_speed_m_s"])
         return cls(cycle=settings.cycle, rate=st.torque_rate_max, r=p.r, phi=phi,
                    phi_set=phi if phi_set is None else float(phi_set),
                    rise=st.torque_rate_max if rise is None else float(rise), kp=float(kp), ki=float(ki),
                    w_hand=HANDOVER * ss["drum_speed_rad_s"], u_min=st.torque_min,
-                   u_max=float(np.max(p.motor_drum_torque(w))), i_tension=settings.order.index("rope_tension_N"),
+                   u_max=characteristic_peak(p), i_tension=settings.order.index("rope_tension_N"),
                    i_speed=settings.order.index("drum_speed_rad_s"), n_y=len(settings.sensors))
 
     @property

@@ -23,6 +23,16 @@ from .tight import IntegrationFailed, Simulator, Trajectory, cached
 SETTLED = 0.02  # the log is at speed when its speed stays within 2 % of steady
 
 
+def settled_time(t: np.ndarray, v: np.ndarray, v_ss: float) -> float:
+    """The first time [s] of ``t`` from which the log speed ``v`` stays within ``SETTLED`` of ``v_ss`` (inf:
+    it is outside at the end)."""
+    out = np.abs(v / v_ss - 1.0) > SETTLED
+    if out[-1]:
+        return math.inf
+    last = np.nonzero(out)[0]
+    return float(t[last[-1] + 1]) if last.size else 0.0
+
+
 @dataclass(frozen=True)
 class ClosedLoopTrajectory:
     """A closed-loop start: cycle times t [s], the command held over each cycle [N*m], the measurements (sensor
@@ -52,12 +62,7 @@ class ClosedLoopTrajectory:
     @property
     def time_to_speed(self) -> float:
         """The first time [s] from which the log's speed stays within 2 % of steady (inf: never)."""
-        v = self.signal("log_speed_m_s") / self.p.steady["log_speed_m_s"]
-        out = np.abs(v - 1.0) > SETTLED
-        if out[-1]:
-            return math.inf
-        last = np.nonzero(out)[0]
-        return float(self.t_fine[last[-1] + 1]) if last.size else 0.0
+        return settled_time(self.t_fine, self.signal("log_speed_m_s"), self.p.steady["log_speed_m_s"])
 
     @property
     def max_rate(self) -> float:

@@ -523,7 +523,7 @@ class Calibration:
             seconds += est.seconds
             if stage == 0:
                 starts.append(self._start(theta, est, weights))
-                if self._unexplained(est.theta):
+                if self._unexplained(est.theta, counts):
                     for theta_s in self._starts():
                         est_s, nodes_s = ls.solve(theta_s, self.lo, self.hi, 1.0 / weights, None)
                         total_iter += est_s.iterations
@@ -594,10 +594,10 @@ class Calibration:
                 "cost": float(r @ r), "converged": bool(est.success or est.status == "Solved_To_Acceptable_Level"),
                 "iterations": int(est.iterations)}
 
-    def _unexplained(self, theta) -> bool:
-        """Whether a channel's residual RMS at ``theta`` exceeds LACK_OF_FIT times its samples' noise."""
+    def _unexplained(self, theta, counts) -> bool:
+        """Whether a channel's residual RMS at ``theta`` exceeds LACK_OF_FIT times its samples' noise (``counts``:
+        each channel's samples)."""
         raw, _ = self.ls.residuals(theta, np.ones(len(self.channels)))
-        counts = np.array([sum(float(srs.mask[j].sum()) for srs in self.series) for j in range(len(self.channels))])
         rms = np.sqrt(_by_channel(raw, self.series, len(self.channels)) / np.maximum(counts, 1.0))
         return bool(np.any(rms > LACK_OF_FIT * self.spread))
 

@@ -319,7 +319,8 @@ def _attempt(solve, what: str, notes: list):
 
 
 def _open_loop(tr, system) -> dict:
-    return {**{n: tr.overload(n) for n in LOADS}, "time_to_speed_s": _time_to_speed(tr, system)}
+    return {**{n: tr.overload(n) for n in LOADS},
+            "time_to_speed_s": closed_loop.settled_time(tr.t, tr["log_speed_m_s"], system.params.steady["log_speed_m_s"])}
 
 
 def grid_check(problem, law, trs) -> dict:
@@ -341,11 +342,3 @@ def grid_check(problem, law, trs) -> dict:
             "worst_overload": {n: float(np.nanmax(over[n])) for n in LOADS},
             "worst_weighted": float(weighted[worst]), "worst_point": cases[worst],
             "excess_percent": 100.0 * (float(weighted[worst]) / scenario_worst - 1.0)}
-
-
-def _time_to_speed(tr, system) -> float:
-    """When an open-loop trajectory's log speed stays within 2 % of steady [s]."""
-    v = tr["log_speed_m_s"] / system.params.steady["log_speed_m_s"]
-    out = np.abs(v - 1.0) > closed_loop.SETTLED
-    last = np.nonzero(out)[0]
-    return float(tr.t[last[-1] + 1]) if last.size and last[-1] + 1 < tr.t.size else (0.0 if not last.size else math.inf)
