@@ -382,3 +382,24 @@ def test_the_nmpcs_c_in_the_loop_gives_its_functions_commands(tmp_path):
     assert np.allclose(in_c.command, function.command, rtol=1e-9, atol=0)
     for n in ("rope_tension_N", "boom_force_N"):
         assert in_c.overload(n) <= 1.01 * law.phi, n
+
+
+@pytest.mark.slow  # the exported step in CasADi's virtual machine: about 6 ms a cycle, twice over 600 cycles
+def test_the_nmpcs_controller_casadi_replays_its_claims_through_the_independent_plant(tmp_path):
+    """The NMPC's controller.casadi, loaded as a drive loads it, drives replay.py's own plant (no softstart
+    code) to the peaks it gives in softstart's closed loop, within 0.5 %."""
+    import casadi
+    from softstart.control import Nmpc
+    from softstart.studies.tune import write_controller
+    path = nmpc_file(tmp_path)
+    problem = softstart.Problem.from_yaml(path)
+    c, sim = problem.controller, problem.simulation
+    law = Nmpc.of(problem, c)
+    write_controller(law, tmp_path)
+    step = casadi.Function.load(str(tmp_path / "controller.casadi"))
+    claims = closed_loop.run(problem.params, step, law.x0, c, sim.t_end, problem.start.settle_window,
+                             dt_out=sim.dt_out, rtol=sim.rtol, atol=sim.atol)
+    replayed = play_loop(crane(path), {"y": list(c.order), "cycle_s": c.cycle, "delay_cycles": c.delay,
+                                       "x_c0": list(law.x0)}, step, claims.command.size)
+    for n, v in replayed["overload"].items():
+        assert v == pytest.approx(claims.overload(n), rel=5e-3), n
