@@ -98,49 +98,52 @@ def amplifier_torque(level: float, ramp_s: float):
     return lambda t: level + (1.0 - level) * min(t / ramp_s, 1.0)
 
 
-def play(k: dict, t_end: float, command=None, share=None, breaks=(), dt=2e-4) -> dict:
-    """Overload factors {load: peak/steady} of a start over [0, t_end]: the drum gets min(command(t), M) (or
-    share(t) * M); integration restarts at ``breaks`` (kinks of the command) and at every mode switch."""
+def _rope(k: dict, y, taut: bool):
+    """(tension, boom load) of the rope in state y: zero while slack."""
     ca, ct = math.cos(k["alpha"]), math.cos(k["theta"])
+    d, dd = y[0] * k["r"] - y[2] / ca, y[3] * k["r"] - y[5] / ca
+    return (k["c"] * d + k["b"] * dd, k["c"] * d * ct) if taut else (0.0, 0.0)
 
-    def torque(t, bd):
-        M = characteristic(k, bd)
-        return share(t) * M if share is not None else min(command(t), M)
 
-    def rope(y, taut):
-        d, dd = y[0] * k["r"] - y[2] / ca, y[3] * k["r"] - y[5] / ca
-        return (k["c"] * d + k["b"] * dd, k["c"] * d * ct) if taut else (0.0, 0.0)
-
-    def f(t, y, taut, log):
-        S, boom = rope(y, taut)
-        x_dd = 0.0 if log == 0 else (S / ca - k["grav"] - log * k["F0"]) / k["m"]
-        return [y[3], y[4], 0.0 if log == 0 else y[5], (torque(t, y[3]) - S * k["r"]) / k["J"],
-                (boom - k["c_n"] * y[1] - k["b_n"] * y[4]) / k["m_n"], x_dd]
-
+def _at_rest(k: dict) -> tuple:
+    """(state, rope taut, log mode: 0 stuck, 1 moving) at t = 0."""
+    ca, ct = math.cos(k["alpha"]), math.cos(k["theta"])
     if k["slack"] > 0:
         y = np.array([-k["slack"] / k["r"], 0, 0, 0, 0, 0], float)
     else:
         y = np.array([k["S_k0"] / (k["c"] * k["r"]), k["S_k0"] * ct / k["c_n"], 0, 0, 0, 0], float)
     taut = y[0] * k["r"] - y[2] / ca > 0 or not k["unilateral"]
     sticky = k["f_st"] is not None
-    log = 0 if sticky and abs(rope(y, taut)[0] / ca - k["grav"]) <= k["F_st"] * (1 + 1e-9) else 1
-    peak = {"rope_tension_N": -np.inf, "boom_force_N": -np.inf, "drive_torque_Nm": -np.inf}
-    stops = sorted(set(b for b in breaks if 0 < b < t_end)) + [t_end]
-    t = 0.0
-    while t < t_end - 1e-12:
-        t_stop = next(b for b in stops if b > t + 1e-12)
+    log = 0 if sticky and abs(_rope(k, y, taut)[0] / ca - k["grav"]) <= k["F_st"] * (1 + 1e-9) else 1
+    return y, taut, log
+
+
+def _advance(k: dict, y, taut: bool, log: int, t: float, t_stop: float, torque, peak: dict, dt: float,
+             rtol: float = 1e-9, atol: float = 1e-11, max_step: float = 2e-3) -> tuple:
+    """Carry the state y (rope taut, log mode) from t to t_stop under the drum torque torque(t, beta_dot), restarting
+    at every mode switch; the peaks of the loads, sampled every dt, go into ``peak``. Returns (y, taut, log)."""
+    ca = math.cos(k["alpha"])
+    sticky = k["f_st"] is not None
+
+    def f(t, y, taut, log):
+        S, boom = _rope(k, y, taut)
+        x_dd = 0.0 if log == 0 else (S / ca - k["grav"] - log * k["F0"]) / k["m"]
+        return [y[3], y[4], 0.0 if log == 0 else y[5], (torque(t, y[3]) - S * k["r"]) / k["J"],
+                (boom - k["c_n"] * y[1] - k["b_n"] * y[4]) / k["m_n"], x_dd]
+
+    while t < t_stop - 1e-12:
         events = []
         if k["unilateral"]:
             if taut:
-                e = lambda t, y: rope(y, True)[0]  # noqa: E731 -- the tension falls to zero
+                e = lambda t, y: _rope(k, y, True)[0]  # noqa: E731 -- the tension falls to zero
                 e.direction = -1
             else:
-                e = lambda t, y: min(k["c"] * (y[0] * k["r"] - y[2] / ca), rope(y, True)[0])  # noqa: E731
+                e = lambda t, y: min(k["c"] * (y[0] * k["r"] - y[2] / ca), _rope(k, y, True)[0])  # noqa: E731
                 e.direction = 1
             events.append(("rope", e))
         if sticky:
             if log == 0:
-                e = lambda t, y: rope(y, taut)[0] / ca - k["grav"] - k["F_st"]  # noqa: E731 -- breakaway
+                e = lambda t, y: _rope(k, y, taut)[0] / ca - k["grav"] - k["F_st"]  # noqa: E731 -- breakaway
                 e.direction = 1
             else:
                 e = lambda t, y: y[5]  # noqa: E731 -- the log stops
@@ -148,13 +151,13 @@ def play(k: dict, t_end: float, command=None, share=None, breaks=(), dt=2e-4) ->
             events.append(("log", e))
         for _, e in events:
             e.terminal = True
-        sol = solve_ivp(lambda t, y: f(t, y, taut, log), (t, t_stop), y, method="LSODA", rtol=1e-9, atol=1e-11,
-                        max_step=2e-3, events=[e for _, e in events] or None, dense_output=True)
+        sol = solve_ivp(lambda t, y: f(t, y, taut, log), (t, t_stop), y, method="LSODA", rtol=rtol, atol=atol,
+                        max_step=max_step, events=[e for _, e in events] or None, dense_output=True)
         assert sol.status >= 0, sol.message
         t1 = float(sol.t[-1])
         tt = np.linspace(t, t1, max(3, int(math.ceil((t1 - t) / dt)) + 1))
         Y = sol.sol(tt)
-        S = np.array([rope(Y[:, i], taut)[0] for i in range(tt.size)])
+        S = np.array([_rope(k, Y[:, i], taut)[0] for i in range(tt.size)])
         M = np.array([torque(tt[i], Y[3, i]) for i in range(tt.size)])
         peak["rope_tension_N"] = max(peak["rope_tension_N"], float(S.max()))
         peak["boom_force_N"] = max(peak["boom_force_N"], float((k["c_n"] * Y[1]).max()))
@@ -168,6 +171,23 @@ def play(k: dict, t_end: float, command=None, share=None, breaks=(), dt=2e-4) ->
                 log = 1
             else:
                 y[5], log = 0.0, 0
+    return y, taut, log
+
+
+def play(k: dict, t_end: float, command=None, share=None, breaks=(), dt=2e-4) -> dict:
+    """Overload factors {load: peak/steady} of a start over [0, t_end]: the drum gets min(command(t), M) (or
+    share(t) * M); integration restarts at ``breaks`` (kinks of the command) and at every mode switch."""
+    def torque(t, bd):
+        M = characteristic(k, bd)
+        return share(t) * M if share is not None else min(command(t), M)
+
+    y, taut, log = _at_rest(k)
+    peak = {"rope_tension_N": -np.inf, "boom_force_N": -np.inf, "drive_torque_Nm": -np.inf}
+    stops = sorted(set(b for b in breaks if 0 < b < t_end)) + [t_end]
+    t = 0.0
+    for t_stop in stops:
+        y, taut, log = _advance(k, y, taut, log, t, t_stop, torque, peak, dt)
+        t = t_stop
     ss = steady(k)
     return {n: peak[n] / ss[n] for n in peak}
 
@@ -227,34 +247,24 @@ def write_csv(path: Path, cols: dict) -> Path:
 
 
 def play_loop(k: dict, controller: dict, step, cycles: int) -> dict:
-    """Overload factors of a closed loop on the paper's model: ``step(x_c, y) -> (u, x_c_next)`` (the loaded
-    controller.casadi) once a cycle of ``controller.json``'s ``cycle_s``, held over the cycle, fed the measurement
-    of ``delay_cycles`` cycles ago (the first cycles: the one at t = 0). The measurement follows the README's rule,
-    typed anew: round((y + noise_std * e) / quantum) * quantum, e = numpy.random.default_rng(seed)
-    .standard_normal((cycles + 1, sensors)), with ``sensors`` and ``seed`` from the problem file's controller:
-    section. Returns {load: peak/steady} and the commands."""
-    ca, ct = math.cos(k["alpha"]), math.cos(k["theta"])
+    """Overload factors of a closed loop: ``step(x_c, y) -> (u, x_c_next)`` (the loaded controller.casadi) once a
+    cycle of ``controller.json``'s ``cycle_s``, held over the cycle, fed the measurement of ``delay_cycles``
+    cycles ago (the first cycles: the one at t = 0), on the crane's model (a slack or unilateral rope and a sticking
+    log switch as in ``play``). The measurement follows the README's rule, typed anew: round((y + noise_std * e) /
+    quantum) * quantum, e = numpy.random.default_rng(seed).standard_normal((cycles + 1, sensors)), with
+    ``sensors`` and ``seed`` from the problem file's controller: section. Returns {load: peak/steady} and the
+    commands."""
     sec = k["controller"]
     sensors = list(sec["sensors"].items())
     assert [n for n, _ in sensors] == controller["y"], (sensors, controller["y"])
     e = np.random.default_rng(sec.get("seed", 0)).standard_normal((cycles + 1, len(sensors)))
     dt, delay = controller["cycle_s"], controller["delay_cycles"]
-
-    def tension(y):
-        return k["c"] * (y[0] * k["r"] - y[2] / ca) + k["b"] * (y[3] * k["r"] - y[5] / ca)
-
-    def f(t, y, u):
-        S = tension(y)
-        M = min(u, characteristic(k, y[3]))
-        return [y[3], y[4], y[5], (M - S * k["r"]) / k["J"], (S * ct - k["c_n"] * y[1] - k["b_n"] * y[4]) / k["m_n"],
-                (S / ca - k["grav"] - k["F0"]) / k["m"]]
-
-    y = np.array([k["S_k0"] / (k["c"] * k["r"]), k["S_k0"] * ct / k["c_n"], 0, 0, 0, 0], float)
+    y, taut, log = _at_rest(k)
     x_c = np.array(controller["x_c0"], float)
-    peak = {"rope_tension_N": tension(y), "boom_force_N": k["c_n"] * y[1], "drive_torque_Nm": k["r"] * k["S_k0"]}
+    peak = {"rope_tension_N": _rope(k, y, taut)[0], "boom_force_N": k["c_n"] * y[1], "drive_torque_Nm": k["r"] * k["S_k0"]}
     measured, commands = [], []
     for i in range(cycles):
-        true = {"rope_tension_N": tension(y), "drum_speed_rad_s": y[3]}
+        true = {"rope_tension_N": _rope(k, y, taut)[0], "drum_speed_rad_s": y[3]}
         row = []
         for j, (name, s) in enumerate(sensors):
             v = true[name] + (s or {}).get("noise_std", 0.0) * e[i, j]
@@ -264,14 +274,7 @@ def play_loop(k: dict, controller: dict, step, cycles: int) -> dict:
         u, x_next = step(x_c, measured[max(i - delay, 0)])
         u, x_c = float(u), np.array(x_next, float).ravel()
         commands.append(u)
-        sol = solve_ivp(lambda t, y: f(t, y, u), (0.0, dt), y, method="LSODA", rtol=1e-10, atol=1e-12,
-                        max_step=dt / 5, dense_output=True)
-        Y = sol.sol(np.linspace(0.0, dt, 26))
-        S = np.array([tension(Y[:, m]) for m in range(Y.shape[1])])
-        M = np.minimum(u, [characteristic(k, bd) for bd in Y[3]])
-        peak["rope_tension_N"] = max(peak["rope_tension_N"], float(S.max()))
-        peak["boom_force_N"] = max(peak["boom_force_N"], float((k["c_n"] * Y[1]).max()))
-        peak["drive_torque_Nm"] = max(peak["drive_torque_Nm"], float(M.max()))
-        y = sol.y[:, -1].copy()
+        y, taut, log = _advance(k, y, taut, log, i * dt, (i + 1) * dt, lambda t, bd: min(u, characteristic(k, bd)),
+                                peak, dt / 25, rtol=1e-10, atol=1e-12, max_step=dt / 5)
     ss = steady(k)
     return {"overload": {n: peak[n] / ss[n] for n in peak}, "commands": np.array(commands)}

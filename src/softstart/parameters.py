@@ -161,6 +161,11 @@ class Parameters(Physics):
         return f * self.m * self.g * (cl - (fl * cl + sl) / (fl * sl + cl) * math.sin(self.alpha))
 
     @property
+    def S_breakaway(self) -> float:
+        """The rope tension at which the log breaks away, cos(alpha)*(F_static + m*g*sin(lambda)) [N]."""
+        return math.cos(self.alpha) * (self.F_static + self.m * self.g * math.sin(self.lam))
+
+    @property
     def S_initial(self) -> float:
         """Initial rope tension S_k0 actually used [N]."""
         return self.S_st if self.S_k0 is None else self.S_k0

@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 
 from .calibration import parse_fit
-from .control.sensors import parse_controller
+from .control.sensors import NMPC_TIGHT, parse_controller
 from .drives import LAWS, check_options
 from .errors import REQUIRED, ProblemError, read_text
 from .model import LOADS
@@ -463,6 +463,10 @@ def parse(data, file="<problem>") -> Problem:
         problem = replace(problem, calibration=parse_fit(file, data["fit"], problem, SCHEMA))
     if data.get("controller") is not None:
         problem = replace(problem, controller=parse_controller(file, data["controller"], problem))
+        if p.hybrid and "nmpc" in laws:  # the NMPC predicts with the paper's model
+            if data.get("laws") is not None:
+                raise ProblemError(file, "laws.nmpc", f"laws that run on the model options: {NMPC_TIGHT}", "nmpc")
+            problem = replace(problem, laws={k: v for k, v in laws.items() if k != "nmpc"})
     if data.get("scenarios") is None:
         return problem
     return replace(problem, scenarios=parse_scenarios(file, data["scenarios"], problem, SCHEMA))

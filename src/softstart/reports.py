@@ -187,7 +187,7 @@ def problem_block(problem) -> dict:
     if p.hybrid:  # model options beyond the paper's (absent for the paper's model, so its files stay as they were)
         block["model"] = {"rope.model": p.rope_model, "log.f_static": p.f0 if p.f_static is None else p.f_static,
                           "initial.slack_m": p.slack, "F_static_N": p.F_static,
-                          "breakaway_rope_tension_N": math.cos(p.alpha) * (p.F_static + p.m * p.g * math.sin(p.lam))}
+                          "breakaway_rope_tension_N": p.S_breakaway}
     return block
 
 

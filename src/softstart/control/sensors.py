@@ -37,6 +37,7 @@ LAWS = ("tension-limit", "nmpc")
 GAIN_KEYS = ("kp_Nm_per_N", "ki_Nm_per_N_s")       # required in controller.gains
 GAIN_OPTIONAL = ("rise_Nm_s", "phi_set")          # default: the rate limit, the cap phi
 MAX_CYCLE_S, MAX_DELAY = 0.1, 20
+NMPC_TIGHT = "the nmpc law predicts with the paper's model, not a slack or unilateral rope or static friction"
 
 
 @dataclass(frozen=True)
@@ -161,8 +162,14 @@ def parse_controller(file, raw, problem) -> ControllerSettings | None:
                  "phi_set": (lambda v: 1 < v <= cap, f"a setpoint in (1, {cap:.4g}] (the cap phi)")}
         gains = {k: _number(file, f"controller.gains.{k}", v, *rules.get(k, (lambda v: v >= 0, "a gain >= 0")))
                  for k, v in gains.items()}
-    if problem.params.hybrid:
-        raise ProblemError(file, "controller", "the paper's model (a linear rope, no slack, no f_static): the closed "
-                           "loop does not run on the model options yet")
+    p = problem.params
+    breakaway = p.S_breakaway / p.steady["rope_tension_N"]
+    cap = phi if phi is not None else phi_2(p.steady["log_speed_m_s"])[hc]
+    if p.hybrid and cap <= breakaway:
+        raise ProblemError(file, "controller.phi" if phi is not None else "controller.hoisting_class",
+                           f"a tension cap above the breakaway tension, {breakaway:.4f} of steady (the cap keeps the "
+                           "log held)", phi if phi is not None else f"{hc}: phi = {cap:.4f}")
+    if problem.params.hybrid and law == "nmpc":
+        raise ProblemError(file, "controller.law", f"tension-limit: {NMPC_TIGHT}", law)
     return ControllerSettings(cycle=cycle, delay=delay, seed=seed, sensors=sensors, law=law, phi=phi,
                               hoisting_class=hc, gains=gains)

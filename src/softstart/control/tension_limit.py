@@ -11,7 +11,15 @@ moves faster than R, never leaves [start.torque_min_Nm, the characteristic's max
 cap and a ramp slower than the valve leave room for the overshoot of the rope and the boom that the PI, one
 cycle late, cannot stop.
 
-State x_c = [command u (N*m), integral I (N*m), S_hold (N), started (0/1), handed over (0/1)].
+A rope that is slack at the start reads no holding tension: where the first reading is below ``TAUT`` times the
+nominal log's steady tension S_ref, the law takes S_ref as its holding tension (the cap is then that of the
+file's log, not of the log it pulls) and takes the slack up first. A P loop on the drum encoder holds the drum
+at the take-up speed w_take = R/(c*r^2), the command from zero: a drum that meets the rope faster than 2R/(c*r^2)
+is thrown back by it against a torque rising at R (docs/slack.md), and one that meets it at w_take snaps the
+rope by only w_take*sqrt(J*c). Once the load cell reads TAUT*S_ref, the slack is taken up, and the ramp starts
+from the command of that cycle.
+
+State x_c = [command u (N*m), integral I (N*m), S_hold (N), started (0/1), taken up (0/1), handed over (0/1)].
 """
 
 from __future__ import annotations
@@ -22,7 +30,9 @@ import casadi as ca
 import numpy as np
 
 HANDOVER = 0.98       # share of the steady drum speed at which the law hands over to the characteristic
-STATE = ("command_Nm", "integral_Nm", "holding_tension_N", "started", "handed_over")
+TAUT = 0.05           # a reading below this share of the nominal steady tension: the rope is slack
+TAKE_TAU = 0.05       # the take-up speed loop's time constant [s]: its gain is J/TAKE_TAU
+STATE = ("command_Nm", "integral_Nm", "holding_tension_N", "started", "taken_up", "handed_over")
 
 
 def characteristic_peak(p) -> float:
@@ -34,7 +44,8 @@ def characteristic_peak(p) -> float:
 class TensionLimit:
     """The law's constants: cycle [s], rate limit [N*m/s], drum radius [m], the cap phi, the tuned setpoint
     phi_set, ramp rate rise [N*m/s] and gains kp [N*m/N] and ki [N*m/(N*s)], hand-over drum speed [rad/s],
-    command limits [N*m], and the sensors' indices in y."""
+    command limits [N*m], the nominal steady tension S_ref [N], the take-up drum speed [rad/s] and its loop's
+    gain [N*m/(rad/s)], and the sensors' indices in y."""
 
     cycle: float
     rate: float
@@ -47,6 +58,9 @@ class TensionLimit:
     w_hand: float
     u_min: float
     u_max: float
+    S_ref: float
+    w_take: float
+    k_take: float
     i_tension: int
     i_speed: int
     n_y: int
@@ -65,7 +79,8 @@ class TensionLimit:
                    phi_set=phi if phi_set is None else float(phi_set),
                    rise=st.torque_rate_max if rise is None else float(rise), kp=float(kp), ki=float(ki),
                    w_hand=HANDOVER * ss["drum_speed_rad_s"], u_min=st.torque_min,
-                   u_max=characteristic_peak(p), i_tension=settings.order.index("rope_tension_N"),
+                   u_max=characteristic_peak(p), S_ref=ss["rope_tension_N"],
+                   w_take=st.torque_rate_max / (p.c * p.r ** 2), k_take=p.J / TAKE_TAU, i_tension=settings.order.index("rope_tension_N"),
                    i_speed=settings.order.index("drum_speed_rad_s"), n_y=len(settings.sensors))
 
     @property
@@ -81,21 +96,24 @@ class TensionLimit:
         x, y = ca.SX.sym("x_c", len(STATE)), ca.SX.sym("y", self.n_y)
         S, w = y[self.i_tension], y[self.i_speed]
         started = x[3] > 0.5
-        S_hold = ca.if_else(started, x[2], S)
-        u_prev = ca.if_else(started, x[0], self.r * S)
+        taut = S >= TAUT * self.S_ref
+        S_hold = ca.if_else(started, x[2], ca.if_else(taut, S, self.S_ref))
+        u_prev = ca.if_else(started, x[0], ca.if_else(taut, self.r * S, 0.0))
+        taken = ca.fmax(x[4], taut)
         du = self.rate * self.cycle
         cap = self.phi_set * S_hold
         e = cap - S
-        handed = ca.fmax(x[4], w >= self.w_hand)
+        handed = ca.fmax(x[5], w >= self.w_hand)
         ramp = u_prev + self.rise * self.cycle
         pi = self.r * cap + self.kp * e + x[1]
         u = ca.if_else(handed > 0.5, ramp, ca.fmin(ramp, pi))
-        u = ca.fmin(ca.fmax(u, u_prev - du), ramp)
+        u = ca.if_else(taken > 0.5, u, self.k_take * (self.w_take - w))
+        u = ca.fmin(ca.fmax(u, u_prev - du), ca.if_else(taken > 0.5, ramp, u_prev + du))
         u = ca.fmin(ca.fmax(u, self.u_min), self.u_max)
-        hold = ca.logic_or(handed > 0.5, ca.logic_and(pi >= ramp, e > 0))
+        hold = ca.logic_or(ca.logic_or(handed > 0.5, taken < 0.5), ca.logic_and(pi >= ramp, e > 0))
         integral = ca.if_else(hold, x[1], x[1] + self.ki * self.cycle * e)
         integral = ca.fmin(ca.fmax(integral, -self.u_max), self.u_max)
-        return ca.Function("step", [x, y], [u, ca.vertcat(u, integral, S_hold, 1.0, handed)],
+        return ca.Function("step", [x, y], [u, ca.vertcat(u, integral, S_hold, 1.0, taken, handed)],
                            ["x_c", "y"], ["u", "x_c_next"])
 
     def structured_text(self) -> str:
@@ -103,7 +121,9 @@ class TensionLimit:
         def num(v: float) -> str:
             return f"{v:.17g}" if "e" in f"{v:.17g}" or "." in f"{v:.17g}" else f"{v:.17g}.0"
         return f"""(* softstart tension-limit start: the command [N*m] rises at RISE from the holding torque; a PI loop
-   on the load cell caps the rope tension at PHI_SET times the holding tension read at the first cycle;
+   on the load cell caps the rope tension at PHI_SET times the holding tension read at the first cycle
+   (a slack rope, read below TAUT_N: the nominal log's steady tension S_REF_N; the slack is then taken up
+   first, the drum held at W_TAKE by a P loop of gain K_TAKE, until the load cell reads TAUT_N);
    at HANDOVER drum speed the cap lets go, the command rises on and the motor's characteristic takes over;
    the command never moves faster than RATE.
    Call once per cycle of CYCLE_S seconds. *)
@@ -121,6 +141,7 @@ VAR
     integral : LREAL := 0.0;
     hold_N : LREAL := 0.0;
     started : BOOL := FALSE;
+    taken : BOOL := FALSE;
     handed : BOOL := FALSE;
     u_prev : LREAL;
     cap_N : LREAL;
@@ -138,12 +159,17 @@ VAR CONSTANT
     KP : LREAL := {num(self.kp)};           (* [N*m/N] *)
     KI : LREAL := {num(self.ki)};           (* [N*m/(N*s)] *)
     HANDOVER : LREAL := {num(self.w_hand)}; (* [rad/s] *)
+    S_REF_N : LREAL := {num(self.S_ref)};   (* the nominal log's steady rope tension [N] *)
+    TAUT_N : LREAL := {num(TAUT * self.S_ref)};    (* a reading below it: the rope is slack [N] *)
+    W_TAKE : LREAL := {num(self.w_take)};   (* the take-up drum speed [rad/s] *)
+    K_TAKE : LREAL := {num(self.k_take)};   (* the take-up speed loop's gain [N*m/(rad/s)] *)
     U_MIN : LREAL := {num(self.u_min)};
     U_MAX : LREAL := {num(self.u_max)};
 END_VAR
 
 IF NOT enable THEN
     started := FALSE;
+    taken := FALSE;
     handed := FALSE;
     integral := 0.0;
     u := 0.0;
@@ -152,9 +178,15 @@ IF NOT enable THEN
 END_IF;
 IF started THEN
     u_prev := u;
-ELSE
+ELSIF tension_N >= TAUT_N THEN
     hold_N := tension_N;
     u_prev := R_M * tension_N;
+ELSE
+    hold_N := S_REF_N;
+    u_prev := 0.0;
+END_IF;
+IF tension_N >= TAUT_N THEN
+    taken := TRUE;
 END_IF;
 cap_N := PHI_SET * hold_N;
 e_N := cap_N - tension_N;
@@ -168,9 +200,14 @@ IF handed THEN
 ELSE
     u := MIN(ramp, pi_Nm);
 END_IF;
-u := MIN(MAX(u, u_prev - RATE * CYCLE_S), ramp);
+IF taken THEN
+    u := MIN(MAX(u, u_prev - RATE * CYCLE_S), ramp);
+ELSE
+    u := K_TAKE * (W_TAKE - drum_speed_rad_s);
+    u := MIN(MAX(u, u_prev - RATE * CYCLE_S), u_prev + RATE * CYCLE_S);
+END_IF;
 u := MIN(MAX(u, U_MIN), U_MAX);
-hold_integral := handed OR ((pi_Nm >= ramp) AND (e_N > 0.0));
+hold_integral := handed OR (NOT taken) OR ((pi_Nm >= ramp) AND (e_N > 0.0));
 IF NOT hold_integral THEN
     integral := integral + KI * CYCLE_S * e_N;
 END_IF;

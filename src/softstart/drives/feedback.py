@@ -11,6 +11,8 @@ take it as any other law; it has no start time (T is ignored).
 from __future__ import annotations
 
 from ..control import ControllerSettings, Nmpc, TensionLimit
+from ..control.sensors import NMPC_TIGHT
+from ..errors import ProblemError
 from .base import DriveLaw, Option, register
 
 
@@ -59,6 +61,8 @@ register("tension-limit", _tension_limit,
 
 
 def _nmpc(problem, T):
+    if problem.params.hybrid:
+        raise ProblemError(problem.source, "laws.nmpc", f"laws that run on the model options: {NMPC_TIGHT}", "nmpc")
     settings = getattr(problem, "controller", None) or ControllerSettings()
     return FeedbackLaw(Nmpc.of(problem, settings), settings)
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -59,6 +60,21 @@ def guards(p: Parameters, q, mode):
     else:
         out.append((q[5], (rope, "stop")))
     return out
+
+
+@dataclass
+class Path:
+    """A hybrid integration so far: its time [s], state and mode, and its samples (times, states, work, the mode
+    of each interval) and switching events (time, from, to)."""
+
+    t: float
+    q: np.ndarray
+    mode: tuple
+    ts: list
+    Qs: list
+    Ws: list
+    modes: list
+    events: list
 
 
 class HybridSimulator(Simulator):
@@ -116,15 +132,28 @@ class HybridSimulator(Simulator):
 
     def run(self, energy: bool = False) -> "HybridTrajectory":
         """Integrate over the output grid, switching modes exactly where the guards say."""
-        tg0 = self.grid()
-        forced = sorted(tj for tj in self.drive.discontinuities() if tg0[0] < tj < tg0[-1])
+        path = self.start()
+        self.advance(path, self.grid(), energy)
+        return self.trajectory(path, energy)
+
+    def start(self) -> "Path":
+        """The path at t = 0: the initial state, in its mode."""
         q = np.array(self.p.initial_state(), dtype=float)
-        mode = self.initial_mode(q)
-        ts, Qs, Ws, modes, events = [0.0], [q.copy()], [np.zeros(len(POWER))], [], []
-        t = 0.0
-        n_events = 0
+        return Path(0.0, q, self.initial_mode(q), [0.0], [q.copy()], [np.zeros(len(POWER))], [], [])
+
+    def trajectory(self, path: "Path", energy: bool = False) -> "HybridTrajectory":
+        """The trajectory of the samples of ``path``."""
+        return HybridTrajectory(self, np.array(path.ts), np.array(path.Qs), self.u_on(np.array(path.ts)),
+                                path.modes + [path.modes[-1]], path.events,
+                                np.array(path.Ws) if energy else None)
+
+    def advance(self, path: "Path", tg0: np.ndarray, energy: bool = False) -> None:
+        """Carry ``path`` over the samples ``tg0`` (from its time on), switching modes where the guards say."""
+        forced = sorted(tj for tj in self.drive.discontinuities() if tg0[0] < tj < tg0[-1])
+        t, q, mode = path.t, path.q, path.mode
+        ts, Qs, Ws, modes, events = path.ts, path.Qs, path.Ws, path.modes, path.events
         while t < tg0[-1]:
-            if n_events > MAX_EVENTS:
+            if len(events) > MAX_EVENTS:
                 raise IntegrationFailed(f"more than {MAX_EVENTS} mode switches before t = {t:.4g} s (the log or "
                                         "the rope chatters); check the problem's parameters")
             stop = next((tj for tj in forced if tj > t + 1e-12), tg0[-1])
@@ -160,11 +189,8 @@ class HybridSimulator(Simulator):
             Ws += list(W[1:k]) + [we]
             modes += [mode] * k
             events.append((te, mode, new))
-            n_events += 1
             mode, t, q = new, te, qe.copy()
-        tr = HybridTrajectory(self, np.array(ts), np.array(Qs), self.u_on(np.array(ts)), modes + [modes[-1]],
-                              events, np.array(Ws) if energy else None)
-        return tr
+        path.t, path.q, path.mode = t, q, mode
 
     def _integrate_mode(self, mode, tg, U, q0, energy, w0):
         F = self._integrator(mode, tg, energy)

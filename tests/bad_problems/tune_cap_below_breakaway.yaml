@@ -1,6 +1,6 @@
-# softstart bad tune: a feedback start on the slack model, which the closed loop does not run on yet
-# expect-key: controller
-name: bad_tune_slack
+# softstart bad tune: a feedback start from a slack rope whose cap (HC1, 1.155) lies below the breakaway tension (1.17)
+# expect-key: controller.hoisting_class
+name: bad_tune_cap_below_breakaway
 description: >-
   The paper's crane-winch (section 5.1) starting with 5 cm of slack in a
   unilateral rope, the log held by static friction (f_static = 0.85) until the
@@ -60,3 +60,4 @@ pareto:
   points: 7
 controller:
   cycle_s: 5.0e-3
+  hoisting_class: HC1
