@@ -255,7 +255,7 @@ def test_tune_checks_its_law_on_the_box_grid_and_compares_the_robust_profile(tmp
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["paper_feedback", "paper_nmpc"])
+@pytest.mark.parametrize("name", ["paper_feedback", "paper_nmpc", "slack_feedback"])
 def test_tune_command_regenerates_the_committed_result(name, tmp_path, monkeypatch):
     from reproduce import assert_reproduces
     monkeypatch.chdir(ROOT)  # the problem's source is recorded as given, as scripts/regenerate-results gives it

@@ -1,5 +1,8 @@
 (* softstart tension-limit start: the command [N*m] rises at RISE from the holding torque; a PI loop
-   on the load cell caps the rope tension at PHI_SET times the holding tension read at the first cycle;
+   on the load cell caps the rope tension at PHI_SET times the holding tension read at the first cycle
+   (a slack rope, read below TAUT_N: the nominal log's steady tension S_REF_N; the slack is then taken up
+   first, the drum held at W_TAKE by a PI loop of gains KP_TAKE (on the speed) and KI_TAKE, until the load
+   cell reads TAUT_N);
    at HANDOVER drum speed the cap lets go, the command rises on and the motor's characteristic takes over;
    the command never moves faster than RATE.
    Call once per cycle of CYCLE_S seconds. *)
@@ -17,7 +20,11 @@ VAR
     integral : LREAL := 0.0;
     hold_N : LREAL := 0.0;
     started : BOOL := FALSE;
+    taken : BOOL := FALSE;
     handed : BOOL := FALSE;
+    was_taken : BOOL;
+    e_w : LREAL;
+    take_integral : LREAL;
     u_prev : LREAL;
     cap_N : LREAL;
     e_N : LREAL;
@@ -34,12 +41,18 @@ VAR CONSTANT
     KP : LREAL := 0.0;           (* [N*m/N] *)
     KI : LREAL := 0.0;           (* [N*m/(N*s)] *)
     HANDOVER : LREAL := 6.1067681208595159; (* [rad/s] *)
+    S_REF_N : LREAL := 9086.1793574796575;   (* the nominal log's steady rope tension [N] *)
+    TAUT_N : LREAL := 454.30896787398291;    (* a reading below it: the rope is slack [N] *)
+    W_TAKE : LREAL := 0.48995590396864269;   (* the take-up drum speed [rad/s] *)
+    KP_TAKE : LREAL := 38.759999999999998;  (* the take-up speed loop's gains [N*m/(rad/s)] *)
+    KI_TAKE : LREAL := 193.79999999999995;  (* [N*m/rad] *)
     U_MIN : LREAL := 0.0;
     U_MAX : LREAL := 4236.9286997629115;
 END_VAR
 
 IF NOT enable THEN
     started := FALSE;
+    taken := FALSE;
     handed := FALSE;
     integral := 0.0;
     u := 0.0;
@@ -48,9 +61,22 @@ IF NOT enable THEN
 END_IF;
 IF started THEN
     u_prev := u;
-ELSE
+ELSIF tension_N >= TAUT_N THEN
     hold_N := tension_N;
     u_prev := R_M * tension_N;
+ELSE
+    hold_N := S_REF_N;
+    u_prev := 0.0;
+END_IF;
+was_taken := taken;
+IF tension_N >= TAUT_N THEN
+    taken := TRUE;
+END_IF;
+e_w := W_TAKE - drum_speed_rad_s;
+IF (integral - KP_TAKE * drum_speed_rad_s <= U_MIN) AND (e_w < 0.0) THEN
+    take_integral := integral;
+ELSE
+    take_integral := integral + KI_TAKE * CYCLE_S * e_w;
 END_IF;
 cap_N := PHI_SET * hold_N;
 e_N := cap_N - tension_N;
@@ -64,10 +90,19 @@ IF handed THEN
 ELSE
     u := MIN(ramp, pi_Nm);
 END_IF;
-u := MIN(MAX(u, u_prev - RATE * CYCLE_S), ramp);
+IF taken THEN
+    u := MIN(MAX(u, u_prev - RATE * CYCLE_S), ramp);
+ELSE
+    u := take_integral - KP_TAKE * drum_speed_rad_s;
+    u := MIN(MAX(u, u_prev - RATE * CYCLE_S), u_prev + RATE * CYCLE_S);
+END_IF;
 u := MIN(MAX(u, U_MIN), U_MAX);
 hold_integral := handed OR ((pi_Nm >= ramp) AND (e_N > 0.0));
-IF NOT hold_integral THEN
+IF NOT taken THEN
+    integral := take_integral;
+ELSIF started AND NOT was_taken THEN
+    integral := 0.0;
+ELSIF NOT hold_integral THEN
     integral := integral + KI * CYCLE_S * e_N;
 END_IF;
 integral := MIN(MAX(integral, -U_MAX), U_MAX);

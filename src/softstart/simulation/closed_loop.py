@@ -174,9 +174,10 @@ class _Hybrid:
     """The model options over a cycle: the switching simulator carries its path on, the command held."""
 
     def __init__(self, p, samples, dt_out, rtol, atol):
-        self.samples, self.times, self.commands = samples, [], []
+        self.samples = samples
         self.sim = HybridSimulator(p, HeldCommand([0.0, 1.0], [0.0, 0.0]),
                                    SimulationSettings(dt_out=dt_out, rtol=rtol, atol=atol))
+        self.sim.time_invariant = True
         self.path = self.sim.start()
 
     @property
@@ -185,8 +186,7 @@ class _Hybrid:
 
     def cycle(self, q, u, t0, t1) -> np.ndarray:
         """The states at the cycle's samples (and its switches) after t0 [s] under the command u [N*m]."""
-        self.times.append(t0), self.commands.append(u)
-        self.sim.drive = HeldCommand(self.times, self.commands)
+        self.sim.drive = HeldCommand([t0], [u])
         n = len(self.path.ts)
         self.sim.advance(self.path, np.linspace(t0, t1, self.samples + 1))
         return np.array(self.path.Qs[n:], float)

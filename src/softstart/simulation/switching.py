@@ -37,6 +37,7 @@ from .tight import IntegrationFailed, SimulationSettings, Simulator, Trajectory
 MAX_EVENTS = 2000
 CHUNK = 50  # output samples integrated in one mode before its guards are checked
 ROOT_TOL = 1e-12  # [s] width of the final bracket of a switching time
+SHIFTED_KEPT = 64  # integrators kept per simulator for the grids of a time-invariant drive
 POWER = ("motor_work_J", "rope_dissipation_J", "resistance_work_J", "boom_input_work_J", "boom_dissipation_J")
 
 
@@ -83,6 +84,9 @@ class HybridSimulator(Simulator):
     def __init__(self, p: Parameters, drive: DriveLaw, settings: SimulationSettings):
         super().__init__(p, drive, settings)
         self._modes: dict = {}
+        #: the drive's torque does not depend on time (a held command): the integrators of each mode and grid
+        #: serve every start time (the closed loop's cycles)
+        self.time_invariant = False
 
     def _mode(self, mode):
         """(ode, power, guard Function) of a mode, built once."""
@@ -117,6 +121,15 @@ class HybridSimulator(Simulator):
         dae = {"x": q, "t": t, "u": u, "ode": ode}
         if energy:
             dae["quad"] = pw
+        if self.time_invariant and not energy:  # one integrator per mode and grid, shifted to each start
+            key = ("shifted", mode, tuple(np.round(tg - tg[0], 12)))
+            if key not in self._modes:
+                assert not ca.depends_on(ode, t), "a drive whose torque depends on time is not time invariant"
+                if len(self._modes) > SHIFTED_KEPT:
+                    for k in [k for k in self._modes if k[0] == "shifted"][:SHIFTED_KEPT // 2]:
+                        del self._modes[k]
+                self._modes[key] = ca.integrator("hybrid", "cvodes", dae, 0.0, tg - tg[0], self._opts())
+            return self._modes[key]
         return ca.integrator("hybrid", "cvodes", dae, float(tg[0]), tg, self._opts())
 
     def _stepper(self, mode):

@@ -32,7 +32,7 @@ from ..reports import csv_text
 from ..settings import phi_2
 from ..results import Results, header
 from ..control import FEEDBACK
-from ..control.tension_limit import STATE
+from ..control.tension_limit import STATE, TAUT
 from ..drives.feedback import FeedbackLaw
 from ..scenarios import box_grid
 from ..simulation import SimulationSettings, closed_loop, overloads
@@ -94,9 +94,13 @@ class TuneResult(Results):
     def markdown(self) -> str:
         s = self.summary()
         if hasattr(self.law, "structured_text"):
+            p = self.problem.params
+            base = ("the holding tension" if p.S_initial >= TAUT * p.steady["rope_tension_N"] else
+                    f"the file's log's steady tension (the rope is slack at the start, and the load cell reads no "
+                    f"holding tension); the slack is taken up at the drum speed {self.law.w_take:.4g} rad/s first")
             design = (f"Gains kp = {self.law.kp:.6g} N*m/N, ki = {self.law.ki:.6g} N*m/(N*s); ramp "
                       f"{self.law.rise:.6g} N*m/s (the rate limit: {self.law.rate:.6g}); tension setpoint "
-                      f"{self.law.phi_set:.4f} and cap phi = {self.law.phi:.4f} of the holding tension")
+                      f"{self.law.phi_set:.4f} and cap phi = {self.law.phi:.4f} of {base}")
         else:
             design = (", ".join(f"{k.replace('_', ' ')} {v:g}" for k, v in self.law.gains.items())
                       + f"; the cap phi = {self.law.phi:.4f} of the holding tension. The loops below solve by "
