@@ -29,6 +29,22 @@ def feedback_table() -> list[str]:
     return out
 
 
+def shortest_robust_sentence() -> str:
+    """The README's sentence on the shortest open-loop robust start within the cap, from both tune results."""
+    sums = {name: json.loads((ROOT / f"results/{name}/tune/summary.json").read_text(encoding="utf-8"))["tune"]
+            for name in ("paper_feedback", "paper_nmpc")}
+    sr = sums["paper_feedback"]["shortest_robust"]
+    slowest = {name: max(r["time_to_speed_s"] for r in s["closed_loop"]) for name, s in sums.items()}
+    if sr["within_cap"]:
+        head = f"The shortest open-loop robust start within the cap lasts {sr['T_s']:.3f} s."
+    else:
+        failed = f" (the robust NLP fails at {sr['failed']['T_s']:.3f} s)" if sr["failed"] else ""
+        head = (f"No open-loop robust start of up to {sr['longer_than_T_s']:.3f} s keeps the nine logs within the cap"
+                f"{failed}, so the shortest that does is longer.")
+    return (f"{head} `nmpc` brings every log to speed within {slowest['paper_nmpc']:.3f} s, `tension-limit` within "
+            f"{slowest['paper_feedback']:.3f} s.")
+
+
 def _row(label: str, rows: list, log: dict) -> str:
     return (f"| {label} | {max(r['rope_tension_N'] for r in rows):.4f} | {max(r['boom_force_N'] for r in rows):.4f} | "
             f"{max(log['rope_tension_N'], log['boom_force_N']):.4f} | {log['time_to_speed_s']:.3f} |")
@@ -36,3 +52,4 @@ def _row(label: str, rows: list, log: dict) -> str:
 
 if __name__ == "__main__":
     print("\n".join(feedback_table()))
+    print(shortest_robust_sentence())

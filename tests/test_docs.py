@@ -66,3 +66,5 @@ def test_the_readmes_feedback_table_is_the_committed_result():
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     for line in feedback_table():
         assert line in text, line
+    from readme_tables import shortest_robust_sentence
+    assert shortest_robust_sentence() in text

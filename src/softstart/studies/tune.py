@@ -41,6 +41,8 @@ from ..starts import optimise, play_scenarios, robust_start
 GAINS = ((0.0, 0.0), (0.05, 1.0))     # (kp [N*m/N], ki [N*m/(N*s)]) as multiples of r [m] and r per second
 SETPOINTS = (1.0, 0.6)                # phi_set - 1 as shares of phi - 1
 RISE_MIN, RISE_STEPS = 1.0 / 16, 4    # the ramp rate's search: from RISE_MIN times the rate limit, halvings
+#: the shortest robust start's continuation in T: steps of ROBUST_STEP from start.T_s, up to ROBUST_T_MAX times it
+ROBUST_STEP, ROBUST_T_MAX = 1.1, 3.0
 C_NAME = "softstart_controller"
 #: the starts compared per scenario
 STARTS = ("oracle", "open_loop_optimal", "open_loop_robust", "feedback")
@@ -76,6 +78,7 @@ class TuneResult(Results):
     comparison: list         # per scenario: oracle, open-loop nominal optimum (and robust profile), feedback
     grid: dict | None = None  # the tuned law on the dense grid over the scenarios' box
     notes: list = field(default_factory=list)  # starts left out of the comparison, and why
+    shortest_robust: dict | None = None  # the shortest open-loop robust start within the cap (``shortest_robust``)
     keep = ()
 
     def summary(self) -> dict:
@@ -86,7 +89,9 @@ class TuneResult(Results):
                                                                               for label, tr in self.loops],
                 "worst_weighted_overload": max(_weighted(self.problem, tr) for _, tr in self.loops),
                 "candidates": self.candidates, "comparison": self.comparison,
-                **({"grid": self.grid} if self.grid is not None else {}), "notes": self.notes}
+                **({"grid": self.grid} if self.grid is not None else {}),
+                **({"shortest_robust": self.shortest_robust} if self.shortest_robust is not None else {}),
+                "notes": self.notes}
 
     def file_summary(self) -> dict:
         return dict(header(self.problem), tune=self.summary())
@@ -122,6 +127,22 @@ class TuneResult(Results):
                   f"{self.law.phi:.4f}); worst time to speed {max(tr.time_to_speed for _, tr in self.loops):.3f} s. "
                   f"{len(self.candidates)} candidates were tried (summary.json, `candidates`).", ""]
         lines += [f"- {n}" for n in self.notes] + ([""] if self.notes else [])
+        sr = self.shortest_robust
+        if sr is not None:
+            slowest = max(tr.time_to_speed for _, tr in self.loops)
+            tried = ", ".join(f"{T:.3f} s: {v:.4f}" for T, v in sr["steps_T_s_objective"])
+            if sr["within_cap"]:
+                verdict = (f"The shortest open-loop robust start within the cap {sr['cap']:.4f} over the scenarios is "
+                           f"T = {sr['T_s']:.3f} s, its logs at speed within {sr['worst_time_to_speed_s']:.3f} s; the "
+                           f"feedback law's within {slowest:.3f} s ({'shorter' if slowest < sr['worst_time_to_speed_s'] else 'not shorter'}).")
+            else:
+                how = (f"the robust NLP failed at T = {sr['failed']['T_s']:.3f} s" if sr["failed"] else
+                       f"the search stops at {ROBUST_T_MAX:g} times T_s")
+                verdict = (f"No open-loop robust start up to T = {sr['longer_than_T_s']:.3f} s keeps the scenarios within "
+                           f"the cap {sr['cap']:.4f} ({how}): the shortest that does lasts longer than that. The "
+                           f"feedback law brings every log to speed within {slowest:.3f} s, "
+                           + ("sooner." if slowest < sr["longer_than_T_s"] else "which this bound does not show shorter."))
+            lines += [verdict + f" Robust starts tried (T: worst weighted overload over the scenarios): {tried}.", ""]
         if self.grid is not None:
             g = self.grid
             lines += [f"On the {' x '.join(map(str, g['shape']))} grid over the scenarios' box: worst rope "
@@ -290,7 +311,7 @@ def tune(problem) -> TuneResult:
     best = min(within, key=lambda x: (x[2], x[1])) if within else min(reach, key=lambda x: (x[1], x[2]))
     law, trs = best[3], best[4]
 
-    notes, open_loop = [], {}
+    notes, open_loop, shortest = [], {}, None
     nominal = _attempt(lambda: optimise(problem), "the nominal optimal start", notes)
     if nominal is not None:
         law_nominal = nominal.solution.profile().increment_of(problem.params)
@@ -299,6 +320,7 @@ def tune(problem) -> TuneResult:
         rob = _attempt(lambda: robust_start(problem)[1], "the robust start", notes) if problem.scenarios else None
         if rob is not None:
             open_loop["open_loop_robust"] = play_scenarios(problem, rob.profile(), rob.T)
+            shortest = shortest_robust(problem, cap, rob)
     comparison = []
     for k, ((label, system), tr) in enumerate(zip(systems, trs)):
         own = nominal if system is problem else _attempt(lambda: optimise(system), f"{label}: its own optimal start",
@@ -309,7 +331,34 @@ def tune(problem) -> TuneResult:
         comparison.append(row)
     return TuneResult(problem=problem, law=law, loops=[(label, tr) for (label, _), tr in zip(systems, trs)],
                       candidates=candidates, comparison=comparison,
-                      grid=grid_check(problem, law, trs) if problem.scenarios else None, notes=notes)
+                      grid=grid_check(problem, law, trs) if problem.scenarios else None, notes=notes,
+                      shortest_robust=shortest)
+
+
+def shortest_robust(problem, cap: float, first) -> dict:
+    """The shortest open-loop robust start whose worst weighted overload over the scenarios stays within the cap:
+    robust starts at T_s * ``ROBUST_STEP``^k, each from the previous one's rates stretched to its T, until one is
+    within the cap, the robust NLP fails, or T passes ``ROBUST_T_MAX`` times T_s. A failure leaves a bracket: the
+    longest T solved is over the cap, so the shortest start is longer (over the box as well, since the scenarios
+    are points of it). ``first``: the robust start at T_s."""
+    N, T0 = problem.start.N, problem.start.T
+    T, sol, steps, failed = T0, first, [[T0, first.objective]], None
+    while sol.objective > cap and T * ROBUST_STEP <= ROBUST_T_MAX * T0 * (1 + 1e-9):
+        T_next = T * ROBUST_STEP
+        try:
+            sol_next = robust_start(problem, T_next, rates=sol.starts[0].rate[:N] * T / T_next)[1]
+        except Failure as e:
+            failed = {"T_s": T_next, "error": str(e)}
+            break
+        T, sol = T_next, sol_next
+        steps.append([T, sol.objective])
+    out = {"cap": cap, "steps_T_s_objective": steps, "failed": failed, "within_cap": sol.objective <= cap,
+           "T_s": T if sol.objective <= cap else None, "longer_than_T_s": None if sol.objective <= cap else T}
+    if sol.objective <= cap:
+        played = play_scenarios(problem, sol.profile(), T)
+        out["worst_time_to_speed_s"] = max(_open_loop(tr, sc.problem)["time_to_speed_s"]
+                                           for tr, sc in zip(played, problem.scenarios))
+    return out
 
 
 def _attempt(solve, what: str, notes: list):
