@@ -32,7 +32,7 @@ from softstart.cli import main
 #: other of the first ten that does; each takes 7 s of the 2-minute budget); the slow test runs 30
 DEFAULT = (0,)
 CAMPAIGN = 30
-SHORTEST = re.compile(r"the shortest feasible start is ([0-9.e+-]+) s")
+SHORTEST = re.compile(r"the shortest feasible start is ([0-9.e+-]+) s(?: \(with start.M at least ([0-9]+) there\))?")
 
 
 def _run(path: Path, out: Path) -> tuple[int, str]:
@@ -73,6 +73,9 @@ def check_crane(i: int, folder: Path) -> dict:
     d = yaml.safe_load(path.read_text(encoding="utf-8"))
     drawn = d["start"]["T_s"]
     assert T > drawn, (i, T, drawn)
+    if shortest.group(2):  # a longer start needs more RK4 steps per interval, as the message says
+        d["start"]["M"] = int(shortest.group(2))
+    d["simulation"]["t_end_s"] = max(d["simulation"]["t_end_s"], T + d["start"]["settle_window_s"] + 1.0)
     for T_s, want in ((T, 0), (round(0.98 * T, 4), 3)):
         d["start"]["T_s"] = T_s
         again = folder / f"at_{want}.yaml"

@@ -29,10 +29,14 @@ from .drives import DriveLaw, LinearRamp, TorqueProfile, make_law
 from .errors import Infeasible, NumericalFailure, ProblemError
 from .model import LOADS
 from .plots import paper_figures, save
-from .problem import VERBS
+from .modes import fastest_mode
+from .problem import RK4_STEP_RESOLUTION, VERBS
 from .reports import profile_csv, table1, timeseries_csv
 from .results import KEEP, Results, header
-from .simulation import IntegrationFailed, Trajectory, simulate, verify_settings
+from .control import ControllerSettings, TensionLimit
+from .drives.feedback import FeedbackLaw
+from .simulation import IntegrationFailed, SimulationSettings, Trajectory, simulate, verify_settings
+from .simulation.closed_loop import ClosedLoopSimulator
 
 VERIFY_TOL = 0.005    # a verified peak may exceed the optimiser's by at most 0.5 %
 MAX_REFINEMENTS = 3   # times the RK4 steps per interval may be doubled to pass verification
@@ -316,13 +320,13 @@ class VerifiedPhasedStart(VerifiedStart):
         return sol.t[knots], sol.torque[knots]
 
 
-def _phased(problem, T, warm=None):
+def _phased(problem, T, warm=None, take_up_first: bool = False):
     """``solve(st, previous)`` of the multi-phase start, for ``verified``: each solve starts from the abrupt
-    start's trajectory with the phase ends of the previous solution (or shares of T); the first from ``warm``
-    (a ``PhasedStart`` of a neighbouring T, same phases and intervals) where given, and cold if that fails."""
+    start's trajectory with the phase ends of the previous solution (or shares of T), then (from a slack rope)
+    from ``take_up_guess``'s; the first from ``warm`` (a ``PhasedStart`` of a neighbouring T, same phases and
+    intervals) where given, and cold if that fails. ``take_up_first``: from ``take_up_guess`` first."""
     p = problem.params
     phases = ocp.phases_of(p)
-    guess_tr = play(problem, make_law(problem, "abrupt", T), T)
 
     def solution(tx, st, previous):
         if previous is None and warm is not None and warm.counts == tx.counts and warm.phases == phases:
@@ -330,15 +334,58 @@ def _phased(problem, T, warm=None):
                 return tx.solve(tx.warm_from(warm))
             except (ocp.StartInfeasible, ocp.SolverFailed):
                 pass  # cold, as without a neighbour
+        if take_up_first and previous is None:
+            try:
+                return tx.solve(tx.guess(take_up_guess(problem)))
+            except ocp.SolverFailed:
+                pass  # from the abrupt start's, as without it
+        guess_tr = play(problem, make_law(problem, "abrupt", T), T)
         ends = [e * T for e in GUESS_ENDS[len(phases)]] if previous is None else list(previous.sol.phase_ends[:-1])
         try:
             return tx.solve(tx.guess(guess_tr, ends))
         except ocp.SolverFailed as failed:  # not StartInfeasible: a start may exist, from another first guess
-            return _by_rate_continuation(p, st, T, phases, tx, guess_tr, ends, failed)
+            try:
+                return _by_rate_continuation(p, st, T, phases, tx, guess_tr, ends, failed)
+            except ocp.SolverFailed:
+                if "take_up" not in phases or take_up_first:
+                    raise
+            try:
+                return tx.solve(tx.guess(take_up_guess(problem)))
+            except ocp.SolverFailed:
+                pass
+            # the last resort: the shortest start (searched from the take-up start where its take-up is long),
+            # a start of T's phases and intervals, if it is no longer than T
+            shortest = shortest_phased_start(problem, replace(st, objective="minmax"))
+            if shortest.T > T * (1 + 1e-9):
+                raise ocp.StartInfeasible(f"T = {T:g} s is shorter than the shortest start, {shortest.T:.4g} s")
+            return tx.solve(tx.warm_from(shortest))
 
     def solve(st, previous):
         return _One(solution(ocp.PhasedTranscription(p, st, T, phases), st, previous), verify_settings(st, T))
     return solve
+
+
+def take_up_guess(problem) -> Trajectory:
+    """A start from a slack rope that meets the rope slowly: the ``tension-limit`` law's closed loop, noise-free and
+    without delay, its ramp at the rate limit and its cap out of the way (phi = 5), over its take-up at the drum
+    speed R/(c*r^2) and 3 T_s more. A drum that meets the rope faster than 2R/(c*r^2) is thrown back by it, so on
+    cranes whose slack that speed takes seconds to take up, the abrupt start's trajectory (the slack gone in a
+    fraction of a second) is far from every start; from this one the min-max start converged on drawn cranes
+    where the abrupt start's did not in 10 minutes (issue 30)."""
+    c = ControllerSettings(phi=5.0, delay=0)
+    law = TensionLimit.of(problem, c, 0.0, 0.0)
+    take_up = problem.params.slack / (problem.params.r * law.w_take)
+    sim = problem.simulation
+    return ClosedLoopSimulator(problem.params, FeedbackLaw(law, c), SimulationSettings(
+        t_end=1.5 * take_up + 3.0 * problem.start.T, dt_out=sim.dt_out, rtol=sim.rtol, atol=sim.atol)).run()
+
+
+def take_up_time(problem) -> float:
+    """When ``take_up_guess``'s log first comes within 2 % of its steady speed [s]: a start that exists."""
+    tr = take_up_guess(problem)
+    v = tr["log_speed_m_s"] / problem.params.steady["log_speed_m_s"]
+    near = np.flatnonzero(np.abs(v - 1.0) < 0.02)
+    return float(tr.t[near[0]]) if near.size else float(tr.t[-1])
 
 
 #: rate limits, as multiples of the problem's, whose optimum starts the problem's own solve when the abrupt
@@ -380,22 +427,52 @@ def _too_short(p, st) -> str:
 #: guess, Ipopt's shortest start failed on 8 of 10 drawn slack cranes; from a converged min-max start it
 #: converged on 5 of the 6 that had one, in 23 to 133 iterations)
 SHORTEST_GROWTH, SHORTEST_TRIES = 1.4, 4
+TAKE_UP_MARGIN = 1.3  # the shortest search's first T over the take-up start's time to speed (``take_up_time``)
 
 
 def shortest_phased(problem, st) -> float:
     """The shortest feasible multi-phase start [s] of ``problem`` within ``st``'s envelope, rate limit and caps,
     searched above ``st.T``; ``ocp.StartInfeasible`` or ``ocp.SolverFailed`` if none was found."""
-    p, T, failure = problem.params, st.T, None
-    for _ in range(SHORTEST_TRIES):
-        T *= SHORTEST_GROWTH
+    return shortest_phased_start(problem, st).T
+
+
+_SHORTEST: dict = {}  # the last shortest multi-phase starts found, by problem and settings: one search a command
+
+
+def shortest_phased_start(problem, st) -> "ocp.PhasedStart":
+    """The shortest feasible multi-phase start of ``problem`` within ``st``'s envelope, rate limit and caps,
+    searched above ``st.T`` (``shortest_phased``). From a slack rope whose take-up at the drum speed R/(c*r^2)
+    (``take_up_guess``) outlasts the search, the one try is TAKE_UP_MARGIN times the time that start needs, from
+    its trajectory."""
+    key = (problem.source, repr(problem.params), repr(replace(st, T=0.0)), st.T)
+    if key in _SHORTEST:
+        return _SHORTEST[key]
+    p, failure = problem.params, None
+    Ts, from_take_up = _shortest_tries(problem, st)
+    for T in Ts:
         try:
-            sol = _phased(problem, T)(replace(st, T=T, objective="minmax"), None).sol
+            sol = _phased(problem, T, take_up_first=from_take_up)(replace(st, T=T, objective="minmax"), None).sol
             short = replace(st, T=sol.T, objective="shortest")
             tx = ocp.PhasedTranscription(p, short, sol.T, sol.phases)
-            return tx.solve(tx.warm_from(sol)).T
+            out = tx.solve(tx.warm_from(sol))
+            if len(_SHORTEST) > 8:
+                _SHORTEST.clear()
+            _SHORTEST[key] = out
+            return out
         except (ocp.StartInfeasible, ocp.SolverFailed) as e:
             failure = e
     raise failure
+
+
+def _shortest_tries(problem, st) -> tuple[list, bool]:
+    """The T [s] at which ``shortest_phased`` solves a min-max start to start its search from, and whether they
+    come from ``take_up_time``."""
+    Ts = [st.T * SHORTEST_GROWTH ** k for k in range(1, SHORTEST_TRIES + 1)]
+    if problem.params.slack > 0:
+        T_take = TAKE_UP_MARGIN * take_up_time(problem)
+        if T_take > Ts[-1]:
+            return [T_take], True
+    return Ts, False
 
 
 def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailure:
@@ -407,7 +484,7 @@ def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailur
     try:
         shortest = shortest_phased(problem, st)
     except (ocp.StartInfeasible, ocp.SolverFailed):
-        searched = st.T * SHORTEST_GROWTH ** SHORTEST_TRIES
+        searched = max(_shortest_tries(problem, st)[0])
         if failed:
             return NumericalFailure(f"{problem.source}: start: Ipopt failed on the multi-phase start, and found no "
                                     f"start up to T_s = {searched:.3g} s either; try more intervals (start.N), a "
@@ -415,8 +492,11 @@ def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailur
         return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}, and no start was found up to "
                           f"{searched:.3g} s; try a higher start.torque_rate_max_Nm_s or a stronger motor")
     if shortest > st.T:
+        need = math.ceil(_up(shortest) * fastest_mode(problem.params, closed_loop=False)
+                         / (st.N * RK4_STEP_RESOLUTION))
+        steps = f" (with start.M at least {need} there)" if need > st.M else ""
         return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}; the shortest feasible start is "
-                          f"{_up(shortest):g} s")
+                          f"{_up(shortest):g} s{steps}")
     return NumericalFailure(f"{problem.source}: start: Ipopt failed on the multi-phase start at T_s = {st.T:g} s, "
                             f"though a start exists from {_up(shortest):g} s; try more intervals (start.N) or "
                             "another T_s")

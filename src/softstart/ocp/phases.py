@@ -32,6 +32,7 @@ import numpy as np
 
 from .. import interrupts
 from ..model import LOADS, STATE_NAMES, rhs, rope_loads, state_scales
+from ..modes import fastest_mode
 from ..parameters import Parameters
 from ..settings import MAX_START_S, StartSettings
 from .blocks import Block, structured_nlp
@@ -59,7 +60,13 @@ GAP_TOL = 1e-6
 # perturbation to 1e15 and MUMPS's pivoting grew with it, to seconds a factorisation: the shortest start of
 # problems/slack_start.yaml from T = 0.8 s took over 150 s for 60 iterations; capped, it converges in 142
 # iterations and 4.2 s
+#: the RK4 step times the fastest mode's frequency, at most (per phase, at the longest the phase can last): within
+#: RK4's stability (2.8 on the imaginary axis), with room
+STEP_OMEGA = 2.0
 PHASED_OPTIONS = {"ipopt.tol": 1e-7, "ipopt.max_iter": 200, "ipopt.max_hessian_perturbation": 1e6}
+# a shortest start from a take-up of seconds (issue 30: drawn crane 1, from its min-max start at 13.2 s) took 851
+# iterations to its 5.64 s; at 200 it was reported failed
+SHORTEST_MAX_ITER = 1000
 
 
 def phases_of(p: Parameters) -> tuple:
@@ -131,6 +138,7 @@ class PhasedStart(Solution):
     solve_seconds: float
     M: int
     terminal_gap: tuple = ()  # the end's distance from the steady state in TERMINAL's states, scaled
+    Ms: tuple = ()            # RK4 steps per interval of each phase (default: M in every phase)
     _planned: dict = field(default_factory=dict, repr=False, compare=False)  # planned_overload, once
 
     @property
@@ -158,16 +166,17 @@ class PhasedStart(Solution):
         """The optimiser's own trajectory at every RK4 step: (t [s], {load: values})."""
         ts, Xs = [np.zeros(1)], [self.X[:1]]
         k0, t0 = 0, 0.0
-        for ph, n_i, d in zip(self.phases, self.counts, self.durations):
+        Ms = self.Ms or (self.M,) * len(self.phases)
+        for ph, n_i, d, M in zip(self.phases, self.counts, self.durations, Ms):
             x, r = ca.SX.sym("x", NX), ca.SX.sym("r")
-            h = d / (n_i * self.M)
+            h = d / (n_i * M)
             steps = ca.Function("steps", [x, r], [ca.horzcat(*rk4_steps(_augmented(self.p, MODE[ph]), x, r, h,
-                                                                         self.M))]).map(n_i)
+                                                                         M))]).map(n_i)
             Xs.append(np.array(steps(self.X[k0:k0 + n_i].T, self.rate[None, k0:k0 + n_i])).T)
-            ts.append(t0 + h * np.arange(1, n_i * self.M + 1))
+            ts.append(t0 + h * np.arange(1, n_i * M + 1))
             k0, t0 = k0 + n_i, t0 + d
-        modes = [MODE[self.phases[0]]] + [MODE[ph] for ph, n_i in zip(self.phases, self.counts)
-                                          for _ in range(n_i * self.M)]
+        modes = [MODE[self.phases[0]]] + [MODE[ph] for ph, n_i, M in zip(self.phases, self.counts, Ms)
+                                          for _ in range(n_i * M)]
         X = np.vstack(Xs)
         ys = {n: np.empty(X.shape[0]) for n in LOADS}
         for i, (xi, mode) in enumerate(zip(X, modes)):
@@ -190,6 +199,15 @@ class PhasedTranscription:
     def __init__(self, p: Parameters, st: StartSettings, T: float, phases: tuple, compiled: bool = False):
         self.p, self.st, self.T, self.phases = p, st, T, phases
         self.counts = tuple(max(10, int(round(PHASE_SHARE[ph] * st.N))) for ph in phases)
+        self.shortest = st.objective == "shortest"
+        # RK4 steps per interval: start.M, or more where a phase as long as T (the longest a min-max start's can
+        # be; a shortest start's is shorter than its first guess's T) would step past STEP_OMEGA/omega of the
+        # fastest mode
+        # (the boom's, on most cranes): beyond RK4's stability (h*omega about 2.8 on the imaginary axis) a step
+        # multiplies a mode by up to 200, an interval's Jacobian grows by 1e9, and Ipopt's restoration failed
+        # (issue 30: drawn slack cranes whose take-up and tensioning last seconds)
+        omega = fastest_mode(p, closed_loop=False)
+        self.Ms = tuple(max(st.M, math.ceil(T * omega / (n_i * STEP_OMEGA))) for n_i in self.counts)
         n_int = sum(self.counts)
         self.n_nodes = n_int + 1
         self.nX = NX * self.n_nodes
@@ -202,8 +220,8 @@ class PhasedTranscription:
         self.ss = ss
         blocks, lbg, ubg = [], [], []
         k0 = 0
-        for i, (ph, n_i) in enumerate(zip(phases, self.counts)):
-            phi, lb, ub = self._interval(ph, n_i)
+        for i, (ph, n_i, M) in enumerate(zip(phases, self.counts, self.Ms)):
+            phi, lb, ub = self._interval(ph, n_i, M)
             ks = np.arange(k0, k0 + n_i)
             idx = np.vstack([NX * ks + j for j in range(NX)] + [NX * (ks + 1) + j for j in range(NX)]
                             + [self.i_U + ks, np.full(n_i, self.i_T + i), np.full(n_i, self.nw - 1)])
@@ -224,7 +242,6 @@ class PhasedTranscription:
                             np.array([[NX * (self.n_nodes - 1) + i] for i in TERMINAL]
                                      + [[self.i_E + k] for k in range(2 * nE)])))
         lbg.append(np.zeros(nE)), ubg.append(np.zeros(nE))
-        self.shortest = st.objective == "shortest"
         w, pp = ca.SX.sym("w", self.nw), ca.SX.sym("p", 1)
         U = w[self.i_U:self.i_T]
         elastic = ELASTIC_WEIGHT * ca.sum1(w[self.i_E:self.i_E + 2 * nE])
@@ -241,12 +258,14 @@ class PhasedTranscription:
                                      compile_blocks=compiled)
         self.lbg, self.ubg = np.concatenate([np.asarray(a, float) for a in lbg]), \
             np.concatenate([np.asarray(a, float) for a in ubg])
-        self.solver = interrupts.interruptible(ca.nlpsol, "softstart_phases", "ipopt", nlp,
-                                               dict(IPOPT_OPTIONS, **PHASED_OPTIONS, **derivs))
+        opts = dict(IPOPT_OPTIONS, **PHASED_OPTIONS, **derivs)
+        if self.shortest:
+            opts["ipopt.max_iter"] = SHORTEST_MAX_ITER
+        self.solver = interrupts.interruptible(ca.nlpsol, "softstart_phases", "ipopt", nlp, opts)
 
-    def _interval(self, ph, n_i):
-        """(block function, lower and upper bounds of its outputs) of one interval of phase ``ph``."""
-        p, st, D, ss, M = self.p, self.st, self.D, self.ss, self.st.M
+    def _interval(self, ph, n_i, M):
+        """(block function, lower and upper bounds of its outputs) of one interval of phase ``ph`` (M RK4 steps)."""
+        p, st, D, ss = self.p, self.st, self.D, self.ss
         mode = MODE[ph]
         xk, xn, u, z, Ti = (ca.SX.sym("xk", NX), ca.SX.sym("xn", NX), ca.SX.sym("u"), ca.SX.sym("z"),
                             ca.SX.sym("Ti"))
@@ -346,7 +365,7 @@ class PhasedTranscription:
                            durations=tuple(float(v) * self.T for v in w[self.i_T:self.i_T + len(self.phases)]),
                            X=X, rate=w[self.i_U:self.i_T] * self.rate_scale, objective=float(w[-1]),
                            status=status, iterations=int(stats["iter_count"]), solve_seconds=seconds, M=self.st.M,
-                           terminal_gap=tuple(float(g) for g in gap))
+                           terminal_gap=tuple(float(g) for g in gap), Ms=self.Ms)
 
 
 def lower_bound_acceleration(p: Parameters, T3: float) -> dict:
