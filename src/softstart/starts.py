@@ -436,7 +436,7 @@ def shortest_phased(problem, st) -> float:
     return shortest_phased_start(problem, st).T
 
 
-_SHORTEST: dict = {}  # the last shortest multi-phase starts found, by problem and settings: one search a command
+_SHORTEST: dict = {}  # the last shortest multi-phase starts found, by system and settings: one search a process
 
 
 def shortest_phased_start(problem, st) -> "ocp.PhasedStart":
@@ -444,7 +444,7 @@ def shortest_phased_start(problem, st) -> "ocp.PhasedStart":
     searched above ``st.T`` (``shortest_phased``). From a slack rope whose take-up at the drum speed R/(c*r^2)
     (``take_up_guess``) outlasts the search, the one try is TAKE_UP_MARGIN times the time that start needs, from
     its trajectory."""
-    key = (problem.source, repr(problem.params), repr(replace(st, T=0.0)), st.T)
+    key = (repr(problem.params), repr(replace(st, T=0.0, objective="minmax")))  # not T_s: the search's start
     if key in _SHORTEST:
         return _SHORTEST[key]
     p, failure = problem.params, None
