@@ -344,6 +344,11 @@ def _phased(problem, T, warm=None, take_up_first: bool = False):
         try:
             return tx.solve(tx.guess(guess_tr, ends))
         except ocp.SolverFailed as failed:  # not StartInfeasible: a start may exist, from another first guess
+            if _long_take_up(problem, T) and not take_up_first:
+                # the rate continuation and the take-up guess failed slowly near the shortest start of a long
+                # take-up (drawn crane 3: over 20 minutes at its shortest T); the shortest start is a start of
+                # T's phases and intervals
+                return _from_shortest(problem, st, tx, T)
             try:
                 return _by_rate_continuation(p, st, T, phases, tx, guess_tr, ends, failed)
             except ocp.SolverFailed:
@@ -353,16 +358,20 @@ def _phased(problem, T, warm=None, take_up_first: bool = False):
                 return tx.solve(tx.guess(take_up_guess(problem)))
             except ocp.SolverFailed:
                 pass
-            # the last resort: the shortest start (searched from the take-up start where its take-up is long),
-            # a start of T's phases and intervals, if it is no longer than T
-            shortest = shortest_phased_start(problem, replace(st, objective="minmax"))
-            if shortest.T > T * (1 + 1e-9):
-                raise ocp.StartInfeasible(f"T = {T:g} s is shorter than the shortest start, {shortest.T:.4g} s")
-            return tx.solve(tx.warm_from(shortest))
+            return _from_shortest(problem, st, tx, T)  # the last resort
 
     def solve(st, previous):
         return _One(solution(ocp.PhasedTranscription(p, st, T, phases), st, previous), verify_settings(st, T))
     return solve
+
+
+def _from_shortest(problem, st, tx, T: float):
+    """The start of ``tx`` (T [s]) from the shortest start (searched from the take-up start where its take-up is
+    long), a start of the same phases and intervals; ``ocp.StartInfeasible`` where that is longer than T."""
+    shortest = shortest_phased_start(problem, replace(st, objective="minmax"))
+    if shortest.T > T * (1 + 1e-9):
+        raise ocp.StartInfeasible(f"T = {T:g} s is shorter than the shortest start, {shortest.T:.4g} s")
+    return tx.solve(tx.warm_from(shortest))
 
 
 def take_up_guess(problem) -> Trajectory:
@@ -428,6 +437,7 @@ def _too_short(p, st) -> str:
 #: converged on 5 of the 6 that had one, in 23 to 133 iterations)
 SHORTEST_GROWTH, SHORTEST_TRIES = 1.4, 4
 TAKE_UP_MARGIN = 1.3  # the shortest search's first T over the take-up start's time to speed (``take_up_time``)
+LONG_TAKE_UP = 0.5    # a take-up of more than this share of T: the shortest start is the first guess (``_phased``)
 
 
 def shortest_phased(problem, st) -> float:
@@ -470,9 +480,17 @@ def _shortest_tries(problem, st) -> tuple[list, bool]:
     Ts = [st.T * SHORTEST_GROWTH ** k for k in range(1, SHORTEST_TRIES + 1)]
     if problem.params.slack > 0:
         T_take = TAKE_UP_MARGIN * take_up_time(problem)
-        if T_take > Ts[-1]:
-            return [T_take], True
+        if T_take > Ts[-1] or _long_take_up(problem, st.T):
+            return [max(T_take, Ts[0])], True
     return Ts, False
+
+
+def _long_take_up(problem, T: float) -> bool:
+    """Whether the slack alone takes more than LONG_TAKE_UP of T [s] to take up at the fastest the drum may meet
+    the rope, 2R/(c*r^2) (docs/slack.md): the abrupt start's guess, which takes it up at once, is far from every
+    start then."""
+    p = problem.params
+    return p.slack > 0 and p.slack / (p.r * 2 * problem.start.torque_rate_max / (p.c * p.r ** 2)) > LONG_TAKE_UP * T
 
 
 def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailure:
