@@ -465,6 +465,13 @@ def shortest_phased_start(problem, st) -> "ocp.PhasedStart":
             short = replace(st, T=sol.T, objective="shortest")
             tx = ocp.PhasedTranscription(p, short, sol.T, sol.phases)
             out = tx.solve(tx.warm_from(sol))
+            need = _steps_needed(problem, st, _up(out.T))
+            if need > st.M or out.T < 0.8 * sol.T:
+                # again on the RK4 steps a run at the shortest T gets (start.M raised as the exit-3 message
+                # says, and the phases' steps for that T): the shortest T is then that of the run's own NLP
+                again = replace(st, T=out.T, M=max(st.M, need), objective="shortest")
+                tx = ocp.PhasedTranscription(p, again, out.T, out.phases)
+                out = tx.solve(tx.warm_from(out))
             if len(_SHORTEST) > 8:
                 _SHORTEST.clear()
             _SHORTEST[key] = out
@@ -510,14 +517,19 @@ def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailur
         return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}, and no start was found up to "
                           f"{searched:.3g} s; try a higher start.torque_rate_max_Nm_s or a stronger motor")
     if shortest > st.T:
-        need = math.ceil(_up(shortest) * fastest_mode(problem.params, closed_loop=False)
-                         / (st.N * RK4_STEP_RESOLUTION))
+        need = _steps_needed(problem, st, _up(shortest))
         steps = f" (with start.M at least {need} there)" if need > st.M else ""
         return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}; the shortest feasible start is "
                           f"{_up(shortest):g} s{steps}")
     return NumericalFailure(f"{problem.source}: start: Ipopt failed on the multi-phase start at T_s = {st.T:g} s, "
                             f"though a start exists from {_up(shortest):g} s; try more intervals (start.N) or "
                             "another T_s")
+
+
+def _steps_needed(problem, st, T: float) -> int:
+    """The RK4 steps per interval a problem file of start T [s] needs (the check on load: T/(N*M) at most
+    RK4_STEP_RESOLUTION/omega)."""
+    return math.ceil(T * fastest_mode(problem.params, closed_loop=False) / (st.N * RK4_STEP_RESOLUTION))
 
 
 def _up(T: float) -> float:
