@@ -381,12 +381,26 @@ def take_up_guess(problem) -> Trajectory:
     cranes whose slack that speed takes seconds to take up, the abrupt start's trajectory (the slack gone in a
     fraction of a second) is far from every start; from this one the min-max start converged on drawn cranes
     where the abrupt start's did not in 10 minutes (issue 30)."""
-    c = ControllerSettings(phi=5.0, delay=0)
-    law = TensionLimit.of(problem, c, 0.0, 0.0)
-    take_up = problem.params.slack / (problem.params.r * law.w_take)
     sim = problem.simulation
-    return ClosedLoopSimulator(problem.params, FeedbackLaw(law, c), SimulationSettings(
-        t_end=1.5 * take_up + 3.0 * problem.start.T, dt_out=sim.dt_out, rtol=sim.rtol, atol=sim.atol)).run()
+    t_end = 3.0 * _take_up_bound(problem) + 3.0 * problem.start.T  # the loop takes up at half the bound's speed
+    key = (repr(problem.params), problem.start.torque_rate_max, t_end, sim.dt_out, sim.rtol, sim.atol)
+    if key not in _TAKE_UP:  # a search asks for it up to three times
+        c = ControllerSettings(phi=5.0, delay=0)
+        law = TensionLimit.of(problem, c, 0.0, 0.0)
+        _TAKE_UP.clear()
+        _TAKE_UP[key] = ClosedLoopSimulator(problem.params, FeedbackLaw(law, c), SimulationSettings(
+            t_end=t_end, dt_out=sim.dt_out, rtol=sim.rtol, atol=sim.atol)).run()
+    return _TAKE_UP[key]
+
+
+_TAKE_UP: dict = {}  # the last take-up start simulated
+
+
+def _take_up_bound(problem) -> float:
+    """The shortest the take-up can last [s]: the slack taken up at the fastest the drum may meet the rope,
+    2R/(c*r^2) (docs/slack.md)."""
+    p = problem.params
+    return p.slack / (p.r * 2 * problem.start.torque_rate_max / (p.c * p.r ** 2))
 
 
 def take_up_time(problem) -> float:
@@ -493,11 +507,9 @@ def _shortest_tries(problem, st) -> tuple[list, bool]:
 
 
 def _long_take_up(problem, T: float) -> bool:
-    """Whether the slack alone takes more than LONG_TAKE_UP of T [s] to take up at the fastest the drum may meet
-    the rope, 2R/(c*r^2) (docs/slack.md): the abrupt start's guess, which takes it up at once, is far from every
-    start then."""
-    p = problem.params
-    return p.slack > 0 and p.slack / (p.r * 2 * problem.start.torque_rate_max / (p.c * p.r ** 2)) > LONG_TAKE_UP * T
+    """Whether the slack alone takes more than LONG_TAKE_UP of T [s] to take up (``_take_up_bound``): the abrupt
+    start's guess, which takes it up at once, is far from every start then."""
+    return problem.params.slack > 0 and _take_up_bound(problem) > LONG_TAKE_UP * T
 
 
 def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailure:
