@@ -10,6 +10,7 @@ fit with an empty cache, in a subprocess).  Usage: python benchmarks/bench_fit.p
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -23,6 +24,7 @@ from scipy.optimize import least_squares
 
 from softstart.drives import make_law
 from softstart.problem import load
+import softstart.studies.fit as fit_study
 from softstart.studies.fit import Calibration, synthetic_record
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -78,20 +80,29 @@ def input_studies(folder: Path) -> None:
           f"first 1-ms sample; its linear hold leaves the drum {rec.channels['drum_speed_rad_s'][3] - model[3]:.3f} "
           "rad/s slow after 3 ms at the true parameters (no noise)")
     law = make_law(truth, "linear", 1.0)
-    for sd in (0.0, 2.0):
-        f = folder / f"ramp{sd:g}"
+    steady = truth.params.r * truth.params.S_st
+    for sd, as_exact in ((0.0, False), (2.0, False), (0.005 * steady, False), (0.005 * steady, True)):
+        f = folder / f"ramp{sd:g}{'x' if as_exact else ''}"
         f.mkdir()
         noise = {"drive_torque_Nm": sd, "drum_speed_rad_s": 0.02, "rope_tension_N": 150.0}
         (f / "r.csv").write_text(synthetic_record(truth, 2.5, 1000.0, noise, seed=11, law=law), encoding="utf-8")
         d["fit"] = {"records": ["r.csv"], "input": "drive_torque_Nm",
                     "parameters": {"rope.c_N_per_m": {"lo": 1e5, "hi": 2e6}, "log.f0": {"lo": 0.2, "hi": 1.2}}}
         (f / "p.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
-        r = Calibration(load(f / "p.yaml")).solve()
+        threshold = fit_study.EXACT_INPUT
+        fit_study.EXACT_INPUT = math.inf if as_exact else threshold  # the peer: the same input taken as exact
+        t0 = time.perf_counter()
+        try:
+            r = Calibration(load(f / "p.yaml")).solve()
+        finally:
+            fit_study.EXACT_INPUT = threshold
+        seconds = time.perf_counter() - t0
         e = dict(zip(r.labels(), zip(r.estimate, r.standard_error)))["log.f0"]
         print(f"valve ramp over 1 s, measured torque as the input with noise {sd:g} N*m "
-              f"({100 * sd / (truth.params.r * truth.params.S_st):.1f} % of the steady torque): log.f0 "
+              f"({100 * sd / steady:.1f} % of the steady torque), {r.solver['input']}"
+              + (" (forced, for comparison)" if as_exact else "") + f": log.f0 "
               f"{(e[0] - truth.params.f0) / e[1]:+.1f} standard errors from the truth; lack-of-fit warnings: "
-              f"{sum(w.count('the residuals') for w in r.warnings())}")
+              f"{sum(w.count('the residuals') for w in r.warnings())}; {seconds:.2f} s")
 
 
 def main() -> int:

@@ -98,6 +98,7 @@ def test_partial_folder_of_a_live_run_is_kept(previous):
     assert live.exists()
 
 
+@pytest.mark.slow  # suite budget (4.4 s): the killed and live runs above keep the atomic write in the default suite
 def test_concurrent_writers_serialise(tmp_path):
     """Several runs into one folder at once: all exit 0 and the folder is one complete result."""
     target = tmp_path / "results" / "paper"

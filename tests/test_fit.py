@@ -73,6 +73,7 @@ def _standardised(tmp_path, seeds) -> dict:
     return z
 
 
+@pytest.mark.slow  # suite budget (7 s): tests/test_fit_measured_input.py keeps a coverage test in the default suite
 def test_intervals_cover_the_truth(tmp_path):
     """Five noise seeds (0-4). Five fits cannot show 85 % per parameter (it would take all five, which true 95 %
     intervals of five parameters often miss by chance alone): the 25 intervals pooled hold the

@@ -28,28 +28,26 @@ def test_boom_unidentifiable_from_drum_speed_and_torque(tmp_path):
 @pytest.mark.slow  # suite budget (5.5 s): the measured pressure's test keeps a measured input in the default suite
 def test_measured_torque_drives_a_smooth_start(tmp_path):
     """A valve ramp over 1 s, its measured torque the input (a first-order hold of 1 kHz samples follows a
-    smooth start). An exact torque: the intervals hold the truth. A torque with 0.2 % noise of its own: the
-    noise runs through the model, the drum speed's residuals exceed the scatter of its samples, and the fit says
-    that its intervals are too narrow."""
+    smooth start). An exact torque: the input is taken as exact and the intervals hold the truth. A torque with
+    0.08 % noise of its own: the input is estimated as a signal, no channel is left unexplained, and the
+    intervals hold the truth."""
     k = crane(PAPER)
     hold, top = k["r"] * k["S_k0"], 0.9 * k["Mp"] * k["iw"] * k["eta"]
     cmd, _ = table_command([0.0, 1.0], [hold, top], None)
     ramp = lambda t: cmd(t) if t <= 1.0 else top  # noqa: E731
     keys = ("rope.c_N_per_m", "rope.b_N_s_per_m", "log.f0")
-    for torque_noise in (0.0, 2.0):
+    for torque_noise, treated in ((0.0, "exact"), (2.0, "estimated")):
         noise = {"drive_torque_Nm": torque_noise, "drum_speed_rad_s": 0.02, "rope_tension_N": 150.0}
         (tmp_path / str(torque_noise)).mkdir()
         p = fit_problem(tmp_path / str(torque_noise), 11, channels=noise, fit_input="drive_torque_Nm", command=ramp,
                         keys=keys, t_end=2.0)
         s = p.fit().summary()
-        misfit = [w for w in s["warnings"] if w.startswith("drum_speed_rad_s: the residuals")]
-        if torque_noise == 0.0:
-            assert not s["warnings"]
-            for key in keys:
-                e = s["parameters"][key]
-                assert abs(e["estimate"] - TRUTH[key]) < 3 * e["standard_error"], (key, e)
-        else:
-            assert misfit and "too narrow" in misfit[0]
+        assert s["solver"]["input"] == treated
+        assert not s["warnings"], s["warnings"]
+        for key in keys:
+            e = s["parameters"][key]
+            assert abs(e["estimate"] - TRUTH[key]) < 3 * e["standard_error"], (key, e)
+
 
 def test_motor_pressure_drives_the_model(tmp_path):
     """The measured motor pressure as the input (the problem's displacement turns it into torque), on a smooth

@@ -98,7 +98,8 @@ def unilateral():
     return softstart.Problem.from_yaml(ROOT / "problems" / "paper_unilateral.yaml")
 
 
-@pytest.mark.parametrize("name", ["slack", "unilateral"])
+# suite budget: the slack rope (a unilateral rope that starts slack) keeps the switching check in the default suite
+@pytest.mark.parametrize("name", ["slack", pytest.param("unilateral", marks=pytest.mark.slow)])
 def test_peaks_agree_with_an_independent_implementation(name, slack, unilateral):
     prob = slack if name == "slack" else unilateral
     p = prob.params

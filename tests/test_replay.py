@@ -71,7 +71,8 @@ def test_run_exports_deliver_their_claims(name):
         _check(amp["overload"], got, f"{name}/amplifier settings")
 
 
-@pytest.mark.parametrize("name", ["paper_robust", "slack_robust"])
+# suite budget: the slack robust start replays in the slow suite; paper_robust keeps the check in the default one
+@pytest.mark.parametrize("name", ["paper_robust", pytest.param("slack_robust", marks=pytest.mark.slow)])
 def test_robust_profile_delivers_robust_csv_in_every_scenario(name):
     folder = ROOT / "results" / name / "robust"
     s = json.loads((folder / "summary.json").read_text(encoding="utf-8"))

@@ -15,6 +15,14 @@ covariance.
 
 Parameters are scaled by their guesses (``z = value/guess``) and node states
 by the size of the guess's simulated states.
+
+A measured input that carries noise of its own is estimated as a signal
+(errors in variables, ``input_scale``): every sample of the input is a
+decision variable with a residual ``(a - a_measured)/sigma_a`` of its own, so
+that the model follows the input the drum got, not its noisy record. The
+covariance of the estimates is then the parameters' block of the inverse of
+the sparse Gauss-Newton KKT matrix over all variables (``covariance``): the
+inputs, like the nodes, are eliminated exactly.
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ import numpy as np
 
 from .. import interrupts
 from ..drives.base import CASADI, DriveLaw
+from ..errors import NumericalFailure
 from ..model import ode
 from ..parameters import DERIVED, VECTOR, Physics, SymbolicParameters
 from .blocks import scatter
@@ -105,9 +114,9 @@ class Drive:
         return a
 
 
-def block_function(drive: Drive, channels: tuple, K: int) -> ca.Function:
+def block_function(drive: Drive, channels: tuple, K: int, substeps: int = 1) -> ca.Function:
     """(x0, t[K], dt[K], a[K+1], u[n_u x K], P) -> (x after K samples, outputs [n_ch x K] at the K samples):
-    one RK4 step from each sample to the next, the input linear between them."""
+    ``substeps`` RK4 steps from each sample to the next, the input linear between them."""
     nP = len(VECTOR) + len(DERIVED)
     x0, P = ca.SX.sym("x0", 6), ca.SX.sym("P", nP)
     t, dt, a = ca.SX.sym("t", K), ca.SX.sym("dt", K), ca.SX.sym("a", K + 1)
@@ -115,18 +124,20 @@ def block_function(drive: Drive, channels: tuple, K: int) -> ca.Function:
     p = SymbolicParameters(P)
     x, Y = x0, []
     for j in range(K):
-        u, h = U[:, j], dt[j]
+        u, h = U[:, j], dt[j] / substeps
 
         def f(tau, q, j=j, u=u):  # tau: share of the sample interval
             return ode(p, q, drive.torque(p, t[j] + tau * dt[j], q, a[j] + tau * (a[j + 1] - a[j]), u))
 
         M = drive.torque(p, t[j], x, a[j], u)
         Y.append(ca.vertcat(*[output(c, p, x, M, drive.displacement) for c in channels]))
-        k1 = f(0.0, x)
-        k2 = f(0.5, x + h / 2 * k1)
-        k3 = f(0.5, x + h / 2 * k2)
-        k4 = f(1.0, x + h * k3)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        for s in range(substeps):
+            s0, d = s / substeps, 1.0 / substeps
+            k1 = f(s0, x)
+            k2 = f(s0 + d / 2, x + h / 2 * k1)
+            k3 = f(s0 + d / 2, x + h / 2 * k2)
+            k4 = f(s0 + d, x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         interrupts.check()  # CasADi's argument conversions swallow an interrupt that lands in them
     return ca.Function("block", [x0, t, dt, a, U, P], [x, ca.horzcat(*Y)],
                        ["x0", "t", "dt", "a", "u", "P"], ["xf", "y"])
@@ -142,15 +153,24 @@ class Series:
     u: np.ndarray        # n_u x (K*nb) law vectors (at least one row)
     y: np.ndarray        # n_ch x (K*nb) measured values (missing: 0)
     mask: np.ndarray     # n_ch x (K*nb): 1 where a sample was measured
+    ap: np.ndarray       # K*nb+1 input samples in a row (padding: the last)
+    amask: np.ndarray    # (K+1) x nb: 1 where the interval's residual holds the input's measured sample
 
     @property
     def nb(self) -> int:
         return self.t.shape[1]
 
+    @property
+    def windows(self) -> np.ndarray:
+        """(K+1) x nb indices into ``ap`` of each interval's input samples."""
+        K = self.t.shape[0]
+        return np.arange(K + 1)[:, None] + K * np.arange(self.nb)[None, :]
+
 
 def lay_out(t, a, u, y: dict, K: int, channels: tuple) -> Series:
     """Cut a grid (times t, input a, law vectors u [n_u x n], measured y {channel: values, NaN missing}) into
-    shooting intervals of K samples."""
+    shooting intervals of K samples. Each input sample's residual (an estimated input's) belongs to the interval
+    it opens, the last one to the last interval; the padding's hold it at the last sample."""
     n = t.size
     nb = max(1, math.ceil(n / K))
     total = nb * K + 1
@@ -162,8 +182,11 @@ def lay_out(t, a, u, y: dict, K: int, channels: tuple) -> Series:
     Y = np.array([np.concatenate([y.get(c, np.full(n, np.nan)), np.full(pad, np.nan)])[:nb * K] for c in channels])
     cols = lambda v: v[:nb * K].reshape(nb, K).T  # noqa: E731
     A = np.stack([ap[b * K:(b + 1) * K + 1] for b in range(nb)], axis=1)
+    owned = np.zeros((K + 1, nb))
+    owned[:K, :] = 1.0
+    owned[K, -1] = 1.0
     return Series(cols(tp), cols(np.diff(tp)), A, up, np.where(np.isfinite(Y), Y, 0.0),
-                  np.isfinite(Y).astype(float))
+                  np.isfinite(Y).astype(float), ap, owned)
 
 
 @dataclass
@@ -175,6 +198,7 @@ class Estimate:
     iterations: int
     success: bool
     seconds: float
+    inputs: np.ndarray | None = None  # the estimated input samples, every record's ``ap`` in a row (free input)
 
 
 @dataclass(frozen=True)
@@ -196,6 +220,47 @@ class RecordMap:
 
 
 THREADS = 2  # intervals evaluated side by side
+#: the KKT system [[H, C'], [C, 0]] of the covariance is solved as [[H + rho C'C, C'], [C, 0]] (the same
+#: solution for a right-hand side without a constraint part, rho scaling C'C to H): its first block is positive
+#: definite where the records identify the estimates, even where H is singular (states no channel sees). Scaled
+#: symmetrically to unit row sums and shifted by -KKT_SHIFT in its constraint block, it is quasi-definite, and a
+#: sparse LDL in AMD order factorises it without pivoting; iterative refinement removes the shift. CasADi's QR
+#: filled in past 4 GB on a 13641-row KKT, and its MUMPS prints on stdout.
+KKT_SHIFT, KKT_RESIDUAL, KKT_REFINE = 1e-12, 1e-10, 20
+
+
+def _median_diagonal(M: ca.DM) -> float:
+    """The median of the nonzero magnitudes on M's diagonal (1 where there are none)."""
+    d = np.abs(np.asarray(ca.diag(M)).ravel())
+    return float(np.median(d[d > 0])) if np.any(d > 0) else 1.0
+
+
+def _kkt_solve(H: ca.DM, C: ca.DM, rhs: np.ndarray) -> np.ndarray:
+    """The variables' part of [[H, C'], [C, 0]]^-1 [rhs; 0]: H [nw x nw] the Hessian, C the constraints'
+    Jacobian."""
+    nw, m = H.shape[0], C.shape[0]
+    CC = ca.mtimes(C.T, C)
+    A = ca.blockcat([[H + (_median_diagonal(H) / _median_diagonal(CC)) * CC, C.T], [C, ca.DM(m, m)]])
+    d = 1.0 / np.sqrt(np.maximum(np.asarray(ca.mtimes(ca.fabs(A), ca.DM.ones(nw + m, 1))).ravel(), 1e-300))
+    D = ca.DM(ca.Sparsity.diag(nw + m), d)
+    A = ca.mtimes(ca.mtimes(D, A), D)
+    R = A + ca.DM(ca.Sparsity.diag(nw + m), np.concatenate([np.zeros(nw), np.full(m, -KKT_SHIFT)]))
+    ldl = ca.Linsol("fit_kkt", "ldl", R.sparsity(), {"preordering": True})
+    ldl.sfact(R)
+    ldl.nfact(R)
+    b = np.vstack([rhs, np.zeros((m, rhs.shape[1]))]) * d[:, None]
+    X = np.zeros_like(b)
+    for _ in range(KKT_REFINE):
+        res = b - np.asarray(ca.mtimes(A, ca.DM(X)))
+        if np.max(np.abs(res)) < KKT_RESIDUAL * np.max(np.abs(b)):
+            break
+        X = X + np.asarray(ldl.solve(R, ca.DM(res)))
+        interrupts.check()  # a CasADi call or its conversion to numpy can swallow an interrupt
+    else:
+        raise NumericalFailure("the fit's covariance: the KKT system did not solve to a residual of "
+                               f"{KKT_RESIDUAL:g} in {KKT_REFINE} refinements; the estimates are too poorly "
+                               "determined for intervals (fix the parameters the records cannot identify)")
+    return (X * d[:, None])[:nw]
 
 
 def _map(f: ca.Function, m: int) -> ca.Function:
@@ -211,21 +276,30 @@ class LeastSquares:
     into the global sparse Jacobian and Hessian by constant index maps (``blocks.scatter``), the way the
     phased starts' NLPs are built. The data of each interval (times, inputs, measurements, the record's map
     from theta) and the channel weights 1/sigma are columns of the NLP's parameter matrix.
+
+    ``input_scale`` [the input's unit]: the input is estimated (errors in variables). Every record's input
+    samples (``Series.ap``) follow the nodes in the decision vector as their corrections to the measured ones
+    in units of ``input_scale`` (the input's noise level: the input's residuals are then of size 1), an
+    interval's K+1 samples are variables of its blocks, and the weight of the input's residuals is the last of
+    the channel weights.
     """
 
     def __init__(self, series: list, maps: list, n_theta: int, block: ca.Function, channels: tuple,
-                 x_scale: np.ndarray, hessian: str = "gauss-newton", compile_blocks: bool = True):
+                 x_scale: np.ndarray, hessian: str = "gauss-newton", compile_blocks: bool = True,
+                 input_scale: float | None = None):
         self.compile_blocks = compile_blocks
         self.series, self.maps, self.channels, self.n_theta = series, maps, channels, n_theta
         self.x_scale = np.asarray(x_scale, dtype=float)
-        self.block, self.hessian = block, hessian
+        self.block, self.hessian, self.input_scale = block, hessian, input_scale
+        free = input_scale is not None
         n, nc = n_theta, len(channels)
         K = series[0].t.shape[0]
         nu = series[0].u.shape[0]
         nV = len(VECTOR)
+        nf = K + 1 if free else 0
         # rows of an interval's parameter column
-        sizes = {"W": nc, "xs": 6, "base": nV, "select": nV * n, "hold": 1, "t": K, "dt": K, "a": K + 1,
-                 "u": nu * K, "y": nc * K, "mask": nc * K}
+        sizes = {"W": nc, "Wa": 1 if free else 0, "xs": 6, "base": nV, "select": nV * n, "hold": 1, "t": K,
+                 "dt": K, "a": K + 1, "u": nu * K, "y": nc * K, "mask": nc * K, "amask": nf}
         self.rows, at = {}, 0
         for k, size in sizes.items():
             self.rows[k] = (at, at + size)
@@ -233,20 +307,23 @@ class LeastSquares:
         self.p_rows = at
         q = ca.SX.sym("q", at)
         part = {k: q[a:b] for k, (a, b) in self.rows.items()}
-        v = ca.SX.sym("v", n + 12)
+        v = ca.SX.sym("v", n + 12 + nf)
         theta, xs = v[:n], part["xs"]
-        x, xn = v[n:n + 6] * xs, v[n + 6:] * xs
+        x, xn = v[n:n + 6] * xs, v[n + 6:n + 12] * xs
+        a = part["a"] + v[n + 12:] * input_scale if free else part["a"]
         raw = part["base"] + ca.reshape(part["select"], nV, n) @ theta
         values = {name: raw[i] for i, name in enumerate(VECTOR)}
         values["S_k0"] = part["hold"] * holding_tension(values) + (1 - part["hold"]) * raw[VECTOR.index("S_k0")]
         P = physical_vector(values)
-        xf, Y = block(x, part["t"], part["dt"], part["a"], ca.reshape(part["u"], nu, K), P)
+        xf, Y = block(x, part["t"], part["dt"], a, ca.reshape(part["u"], nu, K), P)
         e = ca.vec((Y - ca.reshape(part["y"], nc, K)) * ca.reshape(part["mask"], nc, K)
                    * ca.repmat(part["W"], 1, K))
-        vi = v[:n + 6]
+        if free:
+            e = ca.vertcat(e, (a - part["a"]) * part["Wa"] * part["amask"])
+        vx = v[:n + 6]
         gap = ca.Function("fit_gap", [v, q], [(xf - xn) / xs])
-        init = ca.Function("fit_init", [vi, q], [(x - initial_state(P)) / xs])
-        res = ca.Function("fit_res", [vi, q], [e])
+        init = ca.Function("fit_init", [vx, q], [(x - initial_state(P)) / xs])
+        res = ca.Function("fit_res", [ca.vertcat(vx, v[n + 12:]) if free else vx, q], [e])
         self._build(series, gap, init, res, n)
 
     def _fast(self, f: ca.Function) -> ca.Function:
@@ -257,19 +334,24 @@ class LeastSquares:
     def _columns(self, sigma_inv) -> np.ndarray:
         """The parameter matrix (p_rows x intervals) for channel weights ``sigma_inv``."""
         cols = []
+        free = self.input_scale is not None
         for s, m in zip(self.series, self.maps):
             fixed = np.concatenate([np.asarray(sigma_inv, dtype=float), self.x_scale, m.base,
                                     m.select.ravel(order="F"), [1.0 if m.holding else 0.0]])
+            K = s.t.shape[0]
             for b in range(s.nb):
                 cols.append(np.concatenate([fixed, s.t[:, b], s.dt[:, b], s.a[:, b],
-                                            s.u[:, b * s.t.shape[0]:(b + 1) * s.t.shape[0]].ravel(order="F"),
-                                            s.y[:, b * s.t.shape[0]:(b + 1) * s.t.shape[0]].ravel(order="F"),
-                                            s.mask[:, b * s.t.shape[0]:(b + 1) * s.t.shape[0]].ravel(order="F")]))
+                                            s.u[:, b * K:(b + 1) * K].ravel(order="F"),
+                                            s.y[:, b * K:(b + 1) * K].ravel(order="F"),
+                                            s.mask[:, b * K:(b + 1) * K].ravel(order="F")]
+                                           + ([s.amask[:, b]] if free else [])))
         return np.array(cols).T
 
     def _build(self, series, gap, init, res, n):
         nb_total = sum(s.nb for s in series)
-        nw = n + 6 * nb_total
+        free = self.input_scale is not None
+        self.n_inputs = sum(s.ap.size for s in series) if free else 0
+        nw = n + 6 * nb_total + self.n_inputs
         self.nw = nw
         w = ca.MX.sym("w", nw)
         p = ca.MX.sym("p", self.p_rows * nb_total)
@@ -278,17 +360,19 @@ class LeastSquares:
         node = lambda b: list(range(n + 6 * b, n + 6 * b + 6))  # noqa: E731
         # instances: (function, var indices, parameter column, has a multiplier block)
         init_idx, init_col, gap_idx, gap_col, res_idx, res_col = [], [], [], [], [], []
-        b0 = 0
+        b0, a0 = 0, n + 6 * nb_total
         for s in series:
             init_idx.append(list(range(n)) + node(b0))
             init_col.append(b0)
             for b in range(b0, b0 + s.nb):
-                res_idx.append(list(range(n)) + node(b))
+                inp = (a0 + s.windows[:, b - b0]).tolist() if free else []
+                res_idx.append(list(range(n)) + node(b) + inp)
                 res_col.append(b)
                 if b < b0 + s.nb - 1:
-                    gap_idx.append(list(range(n)) + node(b) + node(b + 1))
+                    gap_idx.append(list(range(n)) + node(b) + node(b + 1) + inp)
                     gap_col.append(b)
             b0 += s.nb
+            a0 += s.ap.size if free else 0
         cons = [(init, np.array(init_idx).T, init_col), (gap, np.array(gap_idx).T, gap_col)] if gap_idx else [
             (init, np.array(init_idx).T, init_col)]
         ng = sum(6 * idx.shape[1] for _, idx, _ in cons)
@@ -354,59 +438,102 @@ class LeastSquares:
         t0 = time.perf_counter()
         self.solver = interrupts.interruptible(ca.nlpsol, "fit", "ipopt", {"x": w, "p": p, "f": f, "g": g}, opts)
         self.build_seconds = time.perf_counter() - t0
+        self._jac_g, self._hess_lag, self.n_g = opts["jac_g"], opts["hess_lag"], ng
         self.n_nodes = [s.nb for s in series]
         self.n_meas = max(sum(float(s.mask.sum()) for s in series), 1.0)
-        # single shooting from the initial state: the states of a guess, the outputs and the Jacobian in theta
+        # single shooting from the initial state: the states of a guess, the outputs and the Jacobian in theta,
+        # with the input samples (every record's ``ap`` in a row) an argument: the measured or estimated ones
         theta, W = ca.MX.sym("theta", n), ca.MX.sym("W", len(self.channels))
-        chained, predicted, starts = [], [], []
+        self.a_measured = np.concatenate([s.ap for s in series])
+        A = ca.MX.sym("a", self.a_measured.size)
+        chained, predicted, starts, at = [], [], [], 0
         for s, m in zip(series, self.maps):
             P = m.vector(theta)
             x0 = initial_state(P)
-            xs, ys = self.block.mapaccum(s.nb)(x0, s.t, s.dt, s.a, s.u, ca.repmat(P, 1, s.nb))
+            As = ca.reshape(A[(at + s.windows.ravel(order="F")).tolist()], s.windows.shape[0], s.nb)
+            at += s.ap.size
+            xs, ys = self.block.mapaccum(s.nb)(x0, s.t, s.dt, As, s.u, ca.repmat(P, 1, s.nb))
             starts.append(ca.horzcat(x0, xs[:, :-1]))
             predicted.append(ys)
             chained.append(ca.vec((ys - s.y) * s.mask * ca.repmat(W, 1, ys.shape[1])))
         r = ca.vertcat(*chained)
         Jr = interrupts.interruptible(ca.jacobian, r, theta)
-        self.shooting = ca.Function("shooting", [theta, W], [r, Jr])
-        self.predict = ca.Function("predict", [theta], predicted)
-        self.nodes = ca.Function("nodes", [theta], [ca.horzcat(*starts)])
+        self.shooting = ca.Function("shooting", [theta, W, A], [r, Jr])
+        self.predict = ca.Function("predict", [theta, A], predicted)
+        self.nodes = ca.Function("nodes", [theta, A], [ca.horzcat(*starts)])
         #: whether any measured channel depends on each estimated scalar at all (structurally)
         col = Jr.sparsity().colind()
         self.depends = [bool(col[i + 1] > col[i]) for i in range(n)]
 
-    def solve(self, theta0, lo, hi, sigma_inv, nodes=None) -> tuple[Estimate, np.ndarray]:
-        """Solve from ``theta0`` (scaled) within [lo, hi], nodes from single shooting unless given; returns
-        (estimate, node states [6 x intervals])."""
+    def solve(self, theta0, lo, hi, sigma_inv, warm=None) -> tuple[Estimate, np.ndarray]:
+        """Solve from ``theta0`` (scaled) within [lo, hi]; ``sigma_inv``: the channels' weights, then the input's
+        where it is estimated. ``warm``: the last solve's other variables (nodes, inputs), else the nodes from
+        single shooting and the measured inputs. Returns (estimate, its other variables)."""
         theta0 = np.asarray(theta0, dtype=float)
-        S0 = np.asarray(self.nodes(theta0) if nodes is None else nodes) / self.x_scale[:, None]
-        inf = np.full(S0.size, np.inf)
+        if warm is None:
+            S0 = np.asarray(self.nodes(theta0, self.a_measured)) / self.x_scale[:, None]
+            warm = np.concatenate([S0.T.ravel(), np.zeros(self.n_inputs)])
+        inf = np.full(warm.size, np.inf)
         interrupts.check()
         t0, began = time.perf_counter(), time.monotonic()
-        # the objective per measured sample (weights over sqrt(samples)): a plain sum of squares of that size has
-        # a gradient of rounding size ~1e-3 at the optimum, more than Ipopt's absolute tolerances
-        per = 1.0 / math.sqrt(self.n_meas)
-        sol = self.solver(x0=np.concatenate([theta0, S0.T.ravel()]),
-                          p=self._columns(np.asarray(sigma_inv) * per).ravel(order="F"),
+        sol = self.solver(x0=np.concatenate([theta0, warm]), p=self._parameters(sigma_inv),
                           lbx=np.concatenate([lo, -inf]), ubx=np.concatenate([hi, inf]), lbg=0, ubg=0)
         seconds = time.perf_counter() - t0
         interrupts.since(began)  # CasADi took an interrupt inside Ipopt for an exception: it is the user's
         st = self.solver.stats()
         x = np.asarray(sol["x"]).ravel()
-        nodes = x[self.n_theta:].reshape(-1, 6).T * self.x_scale[:, None]
+        inputs = self.a_measured + x[self.nw - self.n_inputs:] * self.input_scale if self.n_inputs else None
         return Estimate(x[:self.n_theta], st["return_status"], int(st["iter_count"]), bool(st["success"]),
-                        seconds), nodes
+                        seconds, inputs), x[self.n_theta:]
 
-    def residuals(self, theta, sigma_inv) -> tuple[np.ndarray, np.ndarray]:
-        """(weighted residuals, their Jacobian in the scaled parameters), by single shooting from the initial
-        state; padding and missing samples give 0."""
-        r, J = self.shooting(theta, sigma_inv)
+    def _parameters(self, sigma_inv) -> np.ndarray:
+        """The NLP's parameter vector for the weights ``sigma_inv``: the objective per measured sample (weights
+        over sqrt(samples)), since a plain sum of squares of that size has a gradient of rounding size ~1e-3 at
+        the optimum, more than Ipopt's absolute tolerances."""
+        per = 1.0 / math.sqrt(self.n_meas)
+        return self._columns(np.asarray(sigma_inv, dtype=float) * per).ravel(order="F")
+
+    def covariance(self, theta, warm, sigma_inv, fixed) -> np.ndarray:
+        """The Gauss-Newton covariance of the scaled parameters at the solution (theta, warm) for the weights
+        ``sigma_inv`` (the noise levels'), the nodes and estimated inputs eliminated under the continuity
+        constraints: the parameters' block of the inverse of the sparse KKT matrix. ``fixed``: parameters held
+        at their guess (rows and columns of NaN)."""
+        x = np.concatenate([theta, warm])
+        P = self._parameters(sigma_inv)
+        _, C = self._jac_g(x, P)
+        H = self._hess_lag(x, P, 1.0, np.zeros(self.n_g))
+        H = H + H.T - ca.diag(ca.diag(H))
+        n = self.n_theta
+        held = [k for k in range(n) if fixed[k]]
+        if held:
+            C = ca.vertcat(C, ca.DM(ca.Sparsity.triplet(len(held), self.nw, list(range(len(held))), held),
+                                    np.ones(len(held))))
+        rhs = np.zeros((self.nw, n))
+        rhs[:n, :n] = np.eye(n)
+        X = _kkt_solve(H, C, rhs)[:n, :]
+        cov = X / self.n_meas  # the objective's weights carry 1/sqrt(samples)
+        cov[held, :] = np.nan
+        cov[:, held] = np.nan
+        return cov
+
+    def residuals(self, theta, sigma_inv, inputs=None) -> tuple[np.ndarray, np.ndarray]:
+        """(weighted residuals of the channels, their Jacobian in the scaled parameters), by single shooting
+        from the initial state on the measured inputs or ``inputs``; padding and missing samples give 0."""
+        A = self.a_measured if inputs is None else inputs
+        r, J = self.shooting(theta, np.asarray(sigma_inv)[:len(self.channels)], A)
         r, J = np.asarray(r).ravel(), np.asarray(J)
         interrupts.check()  # a CasADi call or its conversion to numpy can swallow an interrupt
         return r, J
 
-    def outputs(self, theta) -> list:
-        """Per record, the model's channels [n_ch x samples] at the grid's samples, by single shooting."""
-        out = [np.asarray(y) for y in self.predict.call([ca.DM(theta)])]
+    def outputs(self, theta, inputs=None) -> list:
+        """Per record, the model's channels [n_ch x samples] at the grid's samples, by single shooting on the
+        measured inputs or ``inputs``."""
+        A = self.a_measured if inputs is None else inputs
+        out = [np.asarray(y) for y in self.predict.call([ca.DM(theta), ca.DM(A)])]
         interrupts.check()  # a CasADi call or its conversion to numpy can swallow an interrupt
         return out
+
+    def split(self, inputs) -> list:
+        """Every record's part of an input vector (``Series.ap`` each)."""
+        at = np.cumsum([0] + [s.ap.size for s in self.series])
+        return [np.asarray(inputs)[a:b] for a, b in zip(at[:-1], at[1:])]

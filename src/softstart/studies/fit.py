@@ -57,6 +57,9 @@ STATIONARY = 1e-2        # a solution's Gauss-Newton step is below this many sta
 #: stiffness guessed 2 or 3 times too stiff, the first solve stopped in a local minimum (tests/test_fit_inputs.py)
 STARTS, STARTS_SEED = 6, 0
 STEP_RESOLUTION = 1.0   # RK4 step times the fastest mode's |eigenvalue| at most
+#: a measured input whose samples scatter (``scatter``) by less than this share of its largest value is taken as
+#: exact; above it (or with fit.noise given for it) the input is estimated as a signal (errors in variables)
+EXACT_INPUT = 1e-4
 #: what pins each parameter down: the channel that sees it first, and the words for the instrument
 INSTRUMENTS = {"rope_tension_N": "a load cell in the rope (rope_tension_N)",
                "boom_force_N": "a load pin in the boom (boom_force_N)",
@@ -195,20 +198,23 @@ def _check_channels(problem, records: list) -> tuple:
         raise ProblemError(problem.source, "fit.records", "records with at least one measured channel beside the "
                            f"input {what}")
     for c in s.noise:
-        if c not in channels:
-            raise ProblemError(problem.source, f"fit.noise.{c}", "a channel that a record measures (and not the "
-                               f"input): one of {', '.join(channels)}", c)
+        if c not in channels and c != (what if kind == "channel" else None):
+            raise ProblemError(problem.source, f"fit.noise.{c}", "a channel that a record measures, or the "
+                               f"measured input: one of {', '.join(channels + ((what,) if kind == 'channel' else ()))}",
+                               c)
     if "motor_pressure_Pa" in channels and problem.params.motor_displacement_m3_rev is None:
         raise ProblemError(problem.source, "drive.motor_displacement_m3_rev", "the motor displacement, for the "
                            "measured channel motor_pressure_Pa")
     return channels
 
 
-def _series(layout: _Layout, drive: Drive, channels: tuple, h: float, K: int) -> tuple[list, list]:
+def _series(layout: _Layout, drive: Drive, channels: tuple, h: float, K: int, samples_only: bool) -> tuple[list, list]:
+    """Every record on its grid (``samples_only``: its samples, the RK4 steps between them in the block), cut
+    into intervals of K; and where each record's samples lie on its grid."""
     series, where = [], []
     for r in layout.records:
         t = r.t - r.t[0]  # the start begins at the record's first sample
-        grid, idx = _grid(t, h)
+        grid, idx = (t, np.arange(t.size)) if samples_only else _grid(t, h)
         a = (np.interp(grid, t, _input(r, drive.channel)) if drive.channel else np.zeros(grid.size))
         if drive.law is not None and drive.law.n_u:
             segs = drive.law.segments()
@@ -263,7 +269,10 @@ class FitResult(Results):
     @property
     def input_label(self) -> str:
         kind, what = self.given.calibration.input
-        return {"channel": f"the measured {what}", "law": f"the law {what}", "profile": f"the profile {what}"}[kind]
+        if kind == "channel":
+            return f"the measured {what}, " + ("estimated as a signal (its own residuals and noise)"
+                                               if self.solver["input"] == "estimated" else "taken as exact")
+        return {"law": f"the law {what}", "profile": f"the profile {what}"}[kind]
 
     def timings(self) -> dict:
         return {"build_s": self.solver["build_s"], "solve_s": self.solver["solve_s"]}
@@ -373,7 +382,7 @@ class FitResult(Results):
                  f"({self.solver['hessian']} Hessian): {s['status']}, {s['iterations']} iterations. Intervals: "
                  "estimate +- 1.96 standard errors of the Gauss-Newton covariance"
                  + (", scaled by the residual variance of the channels whose noise was estimated." if any(
-                     e for _, e in self.sigma.values()) else "."), "",
+                     e for _, e in self.sigma.values()) and self.solver["input"] != "estimated" else "."), "",
                  "| parameter | unit | guess | estimate | standard error | 95 % interval | |",
                  "|---|---|---|---|---|---|---|"]
         for k, label in enumerate(self.labels()):
@@ -384,12 +393,16 @@ class FitResult(Results):
             else:
                 lines.append(f"| {label} | {e['unit']} | {e['guess']:.6g} | {e['estimate']:.6g} | - | - | "
                              "not identifiable |")
-        lines += ["", "## Noise and residuals", "", "Noise sd: given, or estimated from the residuals; scatter: the "
-                  "samples' own noise from their second differences, with no model.", "",
+        lines += ["", "## Noise and residuals", "", "Noise sd: given, or estimated "
+                  + ("as the scatter (the input is estimated, and absorbs part of the residuals)"
+                     if self.solver["input"] == "estimated" else "from the residuals")
+                  + "; scatter: the samples' own noise from their second differences, with no model.", "",
                   "| channel | noise sd | | scatter | " + " | ".join(f"RMS {r.name}" for r in self.records) + " |",
                   "|---|---|---|---|" + "---|" * len(self.records)]
         for c, (sd, est) in self.sigma.items():
-            lines.append(f"| {c} | {sd:.4g} | {'estimated' if est else 'given'} | {self.spread[c]:.4g} | " + " | ".join(
+            how = ("given" if not est else "estimated") if c in self.channels else (
+                "input: " + ("from its scatter" if est else "given"))
+            lines.append(f"| {c} | {sd:.4g} | {how} | {self.spread[c]:.4g} | " + " | ".join(
                 "-" if c not in self.residual_rms[r.name] else f"{self.residual_rms[r.name][c]:.4g}"
                 for r in self.records) + " |")
         starts = self.solver.get("starts", [])
@@ -474,13 +487,19 @@ class Calibration:
                 raise ProblemError(problem.source, "boom", "boom.m_n_kg and boom.c_n_N_per_m (not the geometry) to "
                                    "fit the boom's reduced mass or stiffness")
         drive = _drive(problem, s)
+        self.input, self.input_sigma, self.input_spread = self._measured_input(recs)
+        free = self.input_sigma is not None
         # RK4 steps short against the fastest mode of every record's guess
         fastest = max(fastest_mode(b.params, closed_loop=drive.law is not None) for b in layout.bases)
         self.h = min(STEP_MAX_S, STEP_RESOLUTION / fastest)
         median = float(np.median(np.concatenate([np.diff(r.t) for r in recs])))
-        self.K = max(1, int(round(BLOCK_S / min(median, self.h))))
-        self.series, self.where = _series(layout, drive, self.channels, self.h, self.K)
-        block = block_function(drive, self.channels, self.K)
+        # an estimated input has a variable at every sample and none between: the RK4 steps between two
+        # samples are the block's (``substeps``), not points of the grid
+        gap = max(float(np.max(np.diff(r.t))) for r in recs)
+        substeps = max(1, math.ceil(gap / self.h * (1 - 1e-9))) if free else 1
+        self.K = max(1, int(round(BLOCK_S / (median if free else min(median, self.h)))))
+        self.series, self.where = _series(layout, drive, self.channels, self.h, self.K, samples_only=free)
+        block = block_function(drive, self.channels, self.K, substeps)
         n = len(layout.unknowns)
         self.theta0 = np.ones(n)
         maps = layout.maps()
@@ -490,7 +509,8 @@ class Calibration:
             xs, _ = block.mapaccum(srs.nb)(initial_state(P), srs.t, srs.dt, srs.a, srs.u, ca.repmat(P, 1, srs.nb))
             x_scale = np.maximum(x_scale, np.abs(np.asarray(xs)).max(axis=1))
         self.ls = LeastSquares(self.series, maps, n, block, self.channels,
-                               np.maximum(x_scale, 1e-6 * x_scale.max()), self.hessian, compiled)
+                               np.maximum(x_scale, 1e-6 * x_scale.max()), self.hessian, compiled,
+                               self.input_sigma)
         self.lo = np.array([u.lo / u.scale for u in layout.unknowns])
         self.hi = np.array([u.hi / u.scale for u in layout.unknowns])
         self.spread = np.array([scatter(recs, c) for c in self.channels])
@@ -505,6 +525,31 @@ class Calibration:
                 self.lo[k] = self.hi[k] = 1.0
         self.build_seconds = time.perf_counter() - t0
 
+    def _measured_input(self, recs) -> tuple:
+        """(the measured input's channel or None, its noise level where it is estimated as a signal or None, the
+        scatter of its samples): estimated where fit.noise gives its noise or its samples scatter by more than
+        EXACT_INPUT of its largest value."""
+        kind, what = self.settings.input
+        if kind != "channel":
+            return None, None, None
+        spread = scatter(recs, what)
+        big = max(float(np.nanmax(np.abs(r.channels[what]))) for r in recs)
+        given = self.settings.noise.get(what)
+        if given is None and not spread > EXACT_INPUT * big:
+            return what, None, spread
+        return what, float(spread if given is None else given), spread
+
+    def _weights(self, sigma) -> np.ndarray:
+        """1/sigma of the channels, then the estimated input's."""
+        return 1.0 / np.concatenate([sigma] + ([[self.input_sigma]] if self.input_sigma is not None else []))
+
+    def _input_cost(self, est) -> float:
+        """The estimated input's weighted sum of squared residuals (0 for an exact input)."""
+        if est.inputs is None:
+            return 0.0
+        e = (est.inputs - self.ls.a_measured) / self.input_sigma
+        return float(e @ e)
+
     def solve(self) -> FitResult:
         """Solve, re-estimate the noise levels the file does not give and solve again while they move by more
         than ``SIGMA_RTOL``; then the covariance, residuals and fitted problem."""
@@ -517,15 +562,15 @@ class Calibration:
         starts = []
         for stage in range(MAX_SOLVES if estimated.any() else 1):
             weights = sigma
-            est, nodes = ls.solve(theta, self.lo, self.hi, 1.0 / weights, nodes)
+            est, nodes = ls.solve(theta, self.lo, self.hi, self._weights(weights), nodes)
             stages.update()
             total_iter += est.iterations
             seconds += est.seconds
             if stage == 0:
                 starts.append(self._start(theta, est, weights))
-                if self._unexplained(est.theta, counts):
+                if self._unexplained(est, counts):
                     for theta_s in self._starts():
-                        est_s, nodes_s = ls.solve(theta_s, self.lo, self.hi, 1.0 / weights, None)
+                        est_s, nodes_s = ls.solve(theta_s, self.lo, self.hi, self._weights(weights), None)
                         total_iter += est_s.iterations
                         seconds += est_s.seconds
                         starts.append(self._start(theta_s, est_s, weights))
@@ -534,16 +579,20 @@ class Calibration:
                 best = min(range(len(starts)), key=lambda k: starts[k]["cost"] if starts[k]["converged"] else math.inf)
                 for k, x in enumerate(starts):
                     x["chosen"] = k == best
-            r, J = ls.residuals(est.theta, 1.0 / weights)  # the weighted residuals and Jacobian at the estimate
+            # the weighted residuals and Jacobian at the estimate (and its estimated input)
+            r, J = ls.residuals(est.theta, 1.0 / weights, est.inputs)
             step = _gauss_newton_step(r, J, est.theta, self.identifiable, self.lo, self.hi)
             if not (est.success or est.status == "Solved_To_Acceptable_Level") and not step < STATIONARY:
                 raise NumericalFailure(f"{self.problem.source}: the fit failed: Ipopt stopped with {est.status} "
                                        f"after {est.iterations} iterations; give guesses (the problem file's values) "
                                        "closer to the crane, bounds that hold the truth, or fit.hessian: exact")
             theta = est.theta
-            if not estimated.any():
+            # with an estimated input, the channels' levels stay their samples' scatter: the input absorbs part
+            # of the residuals (the drum speed's were 7 % below its noise on tests/test_fit_measured_input.py's
+            # records), which would narrow the intervals
+            if not estimated.any() or est.inputs is not None:
                 break
-            raw, _ = ls.residuals(theta, np.ones(len(channels)))
+            raw, _ = ls.residuals(theta, np.ones(len(channels)), est.inputs)
             dof = np.maximum(counts - free * counts / counts.sum(), 1.0)
             new = np.where(estimated, np.sqrt(np.maximum(_by_channel(raw, series, len(channels)) / dof, 1e-300)),
                            sigma)
@@ -555,17 +604,22 @@ class Calibration:
         # levels (given, or the residuals'), so that it holds when the last solve's weights are a little off
         n = theta.size
         ids = np.flatnonzero(self.identifiable)
-        Jf = J[:, ids]
-        A_inv = np.linalg.pinv(Jf.T @ Jf)
-        Jb = Jf * np.tile(sigma / weights, r.size // len(channels))[:, None]
         cov_z = np.full((n, n), np.nan)
-        cov_z[np.ix_(ids, ids)] = A_inv @ (Jb.T @ Jb) @ A_inv
+        if est.inputs is not None:
+            # an estimated input: its samples eliminated with the nodes, at the noise levels found
+            cov_z = ls.covariance(theta, nodes, self._weights(sigma), [not k for k in self.identifiable])
+        else:
+            Jf = J[:, ids]
+            A_inv = np.linalg.pinv(Jf.T @ Jf)
+            Jb = Jf * np.tile(sigma / weights, r.size // len(channels))[:, None]
+            cov_z[np.ix_(ids, ids)] = A_inv @ (Jb.T @ Jb) @ A_inv
         covariance = cov_z * np.outer(layout.scale, layout.scale)  # NaN rows and columns stay where they are
         estimate = theta * layout.scale
         rw = r * np.tile(weights / sigma, r.size // len(channels))
         red = float(rw @ rw) / max(float(counts.sum()) - free, 1.0)
         fitted, rms, samples = [], {}, {}
-        for rec, idx, y in zip(self.records, self.where, ls.outputs(theta)):
+        inputs = ls.split(est.inputs) if est.inputs is not None else [None] * len(self.records)
+        for rec, idx, y, a in zip(self.records, self.where, ls.outputs(theta, est.inputs), inputs):
             y = np.asarray(y)[:, idx]
             model = {c: y[j] for j, c in enumerate(channels)}
             fitted.append(model)
@@ -575,12 +629,24 @@ class Calibration:
                     ok = np.isfinite(rec.channels[c])
                     rms[rec.name][c] = float(np.sqrt(np.mean((rec.channels[c][ok] - model[c][ok]) ** 2)))
                     samples[rec.name][c] = int(ok.sum())
+            if a is not None:  # the estimated input against its samples
+                ok = np.isfinite(rec.channels[self.input])
+                rms[rec.name][self.input] = float(np.sqrt(np.mean((rec.channels[self.input][ok]
+                                                                   - a[:idx.size][ok]) ** 2)))
+                samples[rec.name][self.input] = int(ok.sum())
+        noise = {c: (float(sd), bool(e)) for c, sd, e in zip(channels, sigma, estimated)}
+        spread = {c: float(v) for c, v in zip(channels, self.spread)}
+        if est.inputs is not None:
+            noise[self.input] = (self.input_sigma, self.input not in self.settings.noise)
+            spread[self.input] = self.input_spread
         stages.close()
         return FitResult(_fitted(self.problem, layout, estimate), self.problem, tuple(self.records),
                          tuple(layout.unknowns), estimate, covariance, self.identifiable,
-                         {c: (float(sd), bool(e)) for c, sd, e in zip(channels, sigma, estimated)},
-                         {c: float(v) for c, v in zip(channels, self.spread)}, rms, samples, tuple(fitted), channels,
+                         noise, spread, rms, samples, tuple(fitted), channels,
                          {"status": est.status, "iterations": total_iter, "hessian": self.hessian,
+                          # a measured input estimated as a signal or taken as exact; else "law" or "profile"
+                          "input": ("estimated" if est.inputs is not None else "exact") if self.input
+                          else self.settings.input[0],
                           "gauss_newton_step_in_standard_errors": step, "stationary": bool(step < STATIONARY),
                           "solve_s": seconds, "build_s": self.build_seconds,
                           "shooting_intervals": int(sum(ls.n_nodes)), "samples_per_interval": self.K,
@@ -589,15 +655,15 @@ class Calibration:
     def _start(self, theta0, est, weights) -> dict:
         """One start of the fit, for ``fit.json``: its first values (SI), the cost it reached (the weighted sum
         of squared residuals), whether Ipopt converged."""
-        r, _ = self.ls.residuals(est.theta, 1.0 / weights)
+        r, _ = self.ls.residuals(est.theta, 1.0 / weights, est.inputs)
         return {"from": {u.key: float(v * u.scale) for u, v in zip(self.layout.unknowns, theta0)},
-                "cost": float(r @ r), "converged": bool(est.success or est.status == "Solved_To_Acceptable_Level"),
+                "cost": float(r @ r) + self._input_cost(est), "converged": bool(est.success or est.status == "Solved_To_Acceptable_Level"),
                 "iterations": int(est.iterations)}
 
-    def _unexplained(self, theta, counts) -> bool:
-        """Whether a channel's residual RMS at ``theta`` exceeds LACK_OF_FIT times its samples' noise (``counts``:
-        each channel's samples)."""
-        raw, _ = self.ls.residuals(theta, np.ones(len(self.channels)))
+    def _unexplained(self, est, counts) -> bool:
+        """Whether a channel's residual RMS at the estimate ``est`` exceeds LACK_OF_FIT times its samples' noise
+        (``counts``: each channel's samples)."""
+        raw, _ = self.ls.residuals(est.theta, np.ones(len(self.channels)), est.inputs)
         rms = np.sqrt(_by_channel(raw, self.series, len(self.channels)) / np.maximum(counts, 1.0))
         return bool(np.any(rms > LACK_OF_FIT * self.spread))
 

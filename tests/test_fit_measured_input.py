@@ -1,0 +1,76 @@
+"""A measured input with noise of its own (issue 32): estimated as a signal, errors in variables.
+
+The records come from ``tests/replay.py`` (an independent model): a valve ramp over 1 s, the drum torque
+measured as the input with Gaussian noise of 0.5 % of its top, beside the drum speed, the rope tension and the
+boom force. Taken as exact, such an input put the estimates tens of standard errors from the truth (the drum
+speed integrates its noise); estimated, the intervals hold the truth as often as they promise.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import PAPER
+from replay import crane, table_command
+from test_fit import TRUTH, fit_problem
+
+from softstart.studies.fit import Calibration
+
+INPUT_NOISE = 0.005  # of the ramp's top torque
+
+
+def _ramp():
+    k = crane(PAPER)
+    hold, top = k["r"] * k["S_k0"], 0.9 * k["Mp"] * k["iw"] * k["eta"]
+    cmd, _ = table_command([0.0, 1.0], [hold, top], None)
+    return (lambda t: cmd(t) if t <= 1.0 else top), top
+
+
+def _problem(tmp_path, seed, t_end=2.0):
+    ramp, top = _ramp()
+    noise = {"drive_torque_Nm": INPUT_NOISE * top, "drum_speed_rad_s": 0.02, "rope_tension_N": 150.0,
+             "boom_force_N": 150.0}
+    return fit_problem(tmp_path, seed, channels=noise, fit_input="drive_torque_Nm", command=ramp, t_end=t_end)
+
+
+def _standardised(tmp_path, seeds) -> dict:
+    z = {k: [] for k in TRUTH}
+    for seed in seeds:
+        (tmp_path / str(seed)).mkdir()
+        s = _problem(tmp_path / str(seed), seed).fit().summary()
+        assert s["solver"]["input"] == "estimated" and not s["warnings"], s["warnings"]
+        for k, e in s["parameters"].items():
+            z[k].append((e["estimate"] - TRUTH[k]) / e["standard_error"])
+    return z
+
+
+def test_intervals_cover_the_truth_with_a_measured_noisy_input(tmp_path):
+    """Five noise seeds (0-4): the 25 intervals pooled hold the truth at least 85 % of the time, and the
+    standardised errors have a mean square within chi-square's 99.8 % range for 25 values (0.36 to 2.1), so
+    that intervals too wide fail as well as too narrow. (Per parameter, 4 in 5 as ``test_fit`` asks fails by
+    chance alone for one of five parameters in about 11 % of seed sets; here boom.b_n_N_s_per_m misses twice,
+    at 2.07 and 2.21 standard errors. The per-parameter rate is the slow test's, over 20 seeds.)"""
+    z = _standardised(tmp_path, range(5))
+    hits = sum(abs(v) <= 1.959964 for zs in z.values() for v in zs)
+    assert hits >= math.ceil(0.85 * 25), z
+    assert 0.36 <= np.mean([v * v for zs in z.values() for v in zs]) <= 2.1, z
+
+
+@pytest.mark.slow
+def test_intervals_cover_the_truth_with_a_measured_noisy_input_over_twenty_seeds(tmp_path):
+    """Twenty noise seeds (0-19): each parameter's 95 % interval holds the truth in at least 85 % of the fits."""
+    z = _standardised(tmp_path, range(20))
+    assert all(sum(abs(v) <= 1.959964 for v in zs) >= 17 for zs in z.values()), z
+
+
+def test_the_kkt_covariance_is_the_single_shooting_one_for_an_exact_input(tmp_path):
+    """The covariance an estimated input gets (the parameters' block of the sparse KKT inverse, nodes
+    eliminated under the continuity constraints) is, for an exact input, (J'J)^-1 of the single-shooting
+    Jacobian: the same matrix by two routes."""
+    cal = Calibration(fit_problem(tmp_path, 3, t_end=1.0))
+    w = cal._weights(cal.sigma)
+    est, warm = cal.ls.solve(cal.theta0, cal.lo, cal.hi, w)
+    _, J = cal.ls.residuals(est.theta, w)
+    single = np.linalg.inv(J.T @ J)
+    kkt = cal.ls.covariance(est.theta, warm, w, [False] * est.theta.size)
+    assert np.max(np.abs(kkt - single) / np.sqrt(np.outer(np.diag(single), np.diag(single)))) < 1e-6
