@@ -89,6 +89,33 @@ def test_robust_profile_delivers_robust_csv_in_every_scenario(name):
                got, f"robust scenario {i} {sc['values']}")
 
 
+@pytest.mark.parametrize("name", ["paper_robust", "slack_robust"])
+def test_the_grid_check_replays_at_its_worst_point(name):
+    """summary.json's check between the scenarios: the robust profile played at the grid's worst point through
+    the scipy model gives the claimed worst weighted overload (within 0.5 %), on the paper's model and on the
+    model options."""
+    folder = ROOT / "results" / name / "robust"
+    summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    s, g = summary["robust"], summary["robust"]["grid"]
+    prof = read_csv(folder / "profile.csv")
+    k = crane(ROOT / summary["problem"]["source"], g["worst_point"])
+    cmd, breaks = table_command(prof["t_s"], k["r"] * k["S_k0"] + prof["drum_torque_increment_Nm"],
+                                s["handover"]["command_rate_after_T_Nm_s"])
+    got = play(k, prof["t_s"][-1] + k["start"]["settle_window_s"], command=cmd, breaks=breaks)
+    weighted = max(s["settings"]["weights"].get(n, 0.0) * got[n] for n in s["weighted_loads"])
+    assert abs(weighted / g["worst_weighted"] - 1.0) < 0.005, (name, weighted, g["worst_weighted"])
+
+
+def test_the_robust_profile_beats_the_nominal_one_on_the_grid():
+    """On the paper's model, the robust profile's worst rope and boom overloads on the 7 x 7 grid lie below the
+    nominal optimal profile's (issue 30). (On the model options the rope's does not: see
+    results/slack_robust/robust/robust.md, whose grid points do not join its scenarios.)"""
+    g = json.loads((ROOT / "results" / "paper_robust" / "robust" / "summary.json").read_text())["robust"]["grid"]
+    assert g["shape"] == [7, 7]
+    for load in ("rope_tension_N", "boom_force_N"):
+        assert g["worst_overload"]["robust"][load] < g["worst_overload"]["optimal"][load], load
+
+
 def test_the_robust_profile_beats_the_nominal_profile_on_the_worst_scenario():
     tab = read_csv(ROOT / "results" / "paper_robust" / "robust" / "robust.csv")
     worst = {name: np.max(np.maximum(tab[f"{name}_rope_overload"], tab[f"{name}_boom_overload"]))

@@ -5,12 +5,15 @@ r*S_k0 (``TorqueProfile(increment=True)``) and verified by CVODES over
 [0, T + settle window] for every scenario. The report gives the worst case
 of each and the robust profile's penalty on the nominal problem.
 
-On the paper's model the profile is then checked between its scenarios: on a
-grid of ``GRID`` values per varied key over the scenarios' box, played by
-``simulation.Batch``. While the worst weighted overload on the grid exceeds
-the scenarios' by more than ``GRID_TOL``, the worst grid points (up to
-``GRID_ADD``) join the scenarios (weight 1) and the robust start is solved
-again, at most ``GRID_ROUNDS`` times. ``robust.md`` reports the grid beside the scenarios.
+The profile is then checked between its scenarios: on a grid of ``GRID``
+values per varied key over the scenarios' box, played by ``simulation.Batch``
+on the paper's model and by the hybrid simulator, one point at a time, on the
+model options. On the paper's model, while the worst weighted overload on the
+grid exceeds the scenarios' by more than ``GRID_TOL``, the worst grid points
+(up to ``GRID_ADD``) join the scenarios (weight 1) and the robust start is
+solved again, at most ``GRID_ROUNDS`` times; on the model options the grid is
+a check only, since the robust multi-phase start takes minutes a solve.
+``robust.md`` reports the grid beside the scenarios.
 """
 
 from __future__ import annotations
@@ -28,9 +31,9 @@ from ..reports import SHORT, csv_text, profile_csv
 from ..results import Results, header
 from ..settings import phi_2
 from ..scenarios import Scenario, box_grid
-from ..simulation import Batch, Trajectory
+from ..simulation import Batch, IntegrationFailed, Trajectory
 from ..drives import LAWS
-from ..starts import VERIFY_TOL, VerifiedStart, batch_settings, make_law, play_scenarios, robust_start
+from ..starts import VERIFY_TOL, VerifiedStart, batch_settings, make_law, play, play_scenarios, robust_start
 
 #: the check between the scenarios: values per varied key (a 7 x 7 grid over two keys); the excess of a grid
 #: point's weighted overload over the scenarios' worst that makes it a scenario; the most points added a round
@@ -183,7 +186,9 @@ class RobustResult(Results):
                       + ", ".join(f"{g['worst_overload']['optimal'][n]:.4f}" for n in three)
                       + f" for the nominal optimal one; the worst weighted on the grid is {g['worst_weighted']:.4f}, "
                       f"{g['excess_percent']:+.2f} % against the scenarios' (tolerance {100 * GRID_TOL:g} %). "
-                      + (f"{added} grid point{'s' if added > 1 else ''} joined the scenarios (the last {added} "
+                      + ("A check only: on the model options grid points do not join the scenarios (the robust "
+                         "multi-phase start takes minutes a solve)." if g.get("check_only") else
+                         f"{added} grid point{'s' if added > 1 else ''} joined the scenarios (the last {added} "
                          "below)." if added else "No grid point had to join the scenarios.")
                       + (f" {g['note']}." if g.get("note") else "")]
         lines += ["", "## Every scenario", "",
@@ -261,9 +266,8 @@ def grid_check(problem, sol, nominal, trajectories) -> tuple[dict, list]:
     shape, cases = box_grid(problem)
     base = problem.with_overrides({"scenarios": None})
     ps = [base.with_overrides(case).params for case in cases]
-    st = batch_settings(problem, T)
-    rob, _ = Batch(sol.profile(), st).overloads(ps)
-    nom, _ = Batch(nominal.solution.profile().increment_of(problem.params), st).overloads(ps)
+    rob = _grid_overloads(problem, sol.profile(), ps, cases, T)
+    nom = _grid_overloads(problem, nominal.solution.profile().increment_of(problem.params), ps, cases, T)
     weights = problem.start.weights
     weighted = np.max([weights.get(n, 0.0) * rob[n] for n in sol.structure.weighted], axis=0)
     worst = int(np.nanargmax(weighted))
@@ -278,12 +282,25 @@ def grid_check(problem, sol, nominal, trajectories) -> tuple[dict, list]:
              if weighted[i] > (1.0 + GRID_TOL) * scenario_worst])
 
 
+def _grid_overloads(problem, law, ps, cases, T: float) -> dict:
+    """{load: overload at each grid point} of ``law`` on the systems ``ps`` (the grid's ``cases``): by
+    ``simulation.Batch`` on the paper's model, one hybrid simulation a point on the model options."""
+    if not problem.params.hybrid:
+        return Batch(law, batch_settings(problem, T)).overloads(ps)[0]
+    trs = []
+    for p, case in zip(ps, cases):
+        try:
+            trs.append(play(problem, law, T, p))
+        except IntegrationFailed as e:
+            raise NumericalFailure(f"{problem.source}: scenarios: the grid check at {case}: {e}") from None
+    return {n: np.array([tr.overload(n) for tr in trs]) for n in LOADS}
+
+
 def robust(problem, T: float | None = None, compiled: bool = True, check_grid: bool = True) -> RobustResult:
     """The verified robust start of the problem's scenarios (at ``T`` [s], else ``start.T_s``), checked on the
-    box grid between them on the paper's model (the worst grid points join the scenarios; ``check_grid=False``:
+    box grid between them (on the paper's model the worst grid points join the scenarios; ``check_grid=False``:
     the scenarios' start alone)."""
     added, nominal, rates, grid = [], None, None, {}
-    check_grid = check_grid and not problem.params.hybrid
     for round_ in range(GRID_ROUNDS + 1):  # each round from the last's nominal start and shared rates
         try:
             nominal, sol, trs, notes, within = robust_start(problem, T, compiled, nominal, rates)
@@ -301,6 +318,9 @@ def robust(problem, T: float | None = None, compiled: bool = True, check_grid: b
         if not check_grid:
             break
         grid, worst = grid_check(problem, sol, nominal, trs)
+        if problem.params.hybrid:  # a check only: the robust multi-phase start takes minutes a solve
+            grid["check_only"] = True
+            break
         if not worst or round_ == GRID_ROUNDS:
             break
         base = problem.with_overrides({"scenarios": None})
