@@ -62,13 +62,16 @@ def fit_problem(tmp_path, seed, channels=SYNTHETIC_NOISE, guess=OFF_BY_3, truth=
     return load(f)
 
 
-def _standardised(tmp_path, seeds) -> dict:
-    """{key: [(estimate - truth)/standard error of each fit]} over noise seeds."""
+def standardised(tmp_path, seeds, make=lambda path, seed: fit_problem(path, seed, t_end=1.0), check=None) -> dict:
+    """{key: [(estimate - truth)/standard error of each fit]} over noise seeds, each fit of ``make(folder,
+    seed)``'s problem; ``check(summary)`` asserts what every fit must say."""
     z = {k: [] for k in TRUTH}
     for seed in seeds:
         (tmp_path / str(seed)).mkdir()
-        s = fit_problem(tmp_path / str(seed), seed, t_end=1.0).fit().summary()["parameters"]
-        for k, e in s.items():
+        s = make(tmp_path / str(seed), seed).fit().summary()
+        if check is not None:
+            check(s)
+        for k, e in s["parameters"].items():
             z[k].append((e["estimate"] - TRUTH[k]) / e["standard_error"])
     return z
 
@@ -80,7 +83,7 @@ def test_intervals_cover_the_truth(tmp_path):
     truth at least 85 % of the time, each parameter's at least 4 times in 5, and the standardised errors have
     a mean square of 1 within the chi-square distribution's 99.8 % range for 25 values (0.36 to 2.1), so that
     intervals too wide fail as well as too narrow."""
-    z = _standardised(tmp_path, range(5))
+    z = standardised(tmp_path, range(5))
     hits = {k: sum(abs(v) <= 1.959964 for v in zs) for k, zs in z.items()}
     assert sum(hits.values()) >= math.ceil(0.85 * 25) and min(hits.values()) >= 4, z
     assert 0.36 <= np.mean([v * v for zs in z.values() for v in zs]) <= 2.1, z
@@ -89,7 +92,7 @@ def test_intervals_cover_the_truth(tmp_path):
 @pytest.mark.slow
 def test_intervals_cover_the_truth_over_twenty_seeds(tmp_path):
     """Twenty noise seeds (0-19): each parameter's 95 % interval holds the truth in at least 85 % of the fits."""
-    z = _standardised(tmp_path, range(20))
+    z = standardised(tmp_path, range(20))
     assert all(sum(abs(v) <= 1.959964 for v in zs) >= 17 for zs in z.values()), z
 
 

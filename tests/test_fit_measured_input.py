@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from conftest import PAPER
 from replay import crane, table_command
-from test_fit import TRUTH, fit_problem
+from test_fit import TRUTH, fit_problem, standardised
 
 from softstart.studies.fit import Calibration
 
@@ -33,15 +33,12 @@ def _problem(tmp_path, seed, t_end=2.0):
     return fit_problem(tmp_path, seed, channels=noise, fit_input="drive_torque_Nm", command=ramp, t_end=t_end)
 
 
+def _estimated(summary: dict) -> None:
+    assert summary["solver"]["input"] == "estimated" and not summary["warnings"], summary["warnings"]
+
+
 def _standardised(tmp_path, seeds) -> dict:
-    z = {k: [] for k in TRUTH}
-    for seed in seeds:
-        (tmp_path / str(seed)).mkdir()
-        s = _problem(tmp_path / str(seed), seed).fit().summary()
-        assert s["solver"]["input"] == "estimated" and not s["warnings"], s["warnings"]
-        for k, e in s["parameters"].items():
-            z[k].append((e["estimate"] - TRUTH[k]) / e["standard_error"])
-    return z
+    return standardised(tmp_path, seeds, _problem, _estimated)
 
 
 def test_intervals_cover_the_truth_with_a_measured_noisy_input(tmp_path):
