@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.stats import chi2
 from conftest import PAPER
 from replay import crane, table_command
 from test_fit import TRUTH, fit_problem, standardised
@@ -42,15 +43,15 @@ def _standardised(tmp_path, seeds) -> dict:
 
 
 def test_intervals_cover_the_truth_with_a_measured_noisy_input(tmp_path):
-    """Five noise seeds (0-4): the 25 intervals pooled hold the truth at least 85 % of the time, and the
-    standardised errors have a mean square within chi-square's 99.8 % range for 25 values (0.36 to 2.1), so
-    that intervals too wide fail as well as too narrow. (Per parameter, 4 in 5 as ``test_fit`` asks fails by
-    chance alone for one of five parameters in about 11 % of seed sets; here boom.b_n_N_s_per_m misses twice,
-    at 2.07 and 2.21 standard errors. The per-parameter rate is the slow test's, over 20 seeds.)"""
-    z = _standardised(tmp_path, range(5))
-    hits = sum(abs(v) <= 1.959964 for zs in z.values() for v in zs)
-    assert hits >= math.ceil(0.85 * 25), z
-    assert 0.36 <= np.mean([v * v for zs in z.values() for v in zs]) <= 2.1, z
+    """Three noise seeds (0-2; suite budget: 5 s a seed on an empty cache): the 15 intervals pooled hold the
+    truth at least 85 % of the time, and the standardised errors have a mean square within chi-square's 99.8 %
+    range for 15 values (0.23 to 2.51), so that intervals too wide fail as well as too narrow. The rate per
+    parameter is the slow test's, over 20 seeds."""
+    z = _standardised(tmp_path, range(3))
+    values = [v for zs in z.values() for v in zs]
+    assert sum(abs(v) <= 1.959964 for v in values) >= math.ceil(0.85 * len(values)), z
+    lo, hi = chi2.ppf([0.001, 0.999], len(values)) / len(values)
+    assert lo <= np.mean(np.square(values)) <= hi, z
 
 
 @pytest.mark.slow
