@@ -71,15 +71,22 @@ def test_run_exports_deliver_their_claims(name):
         _check(amp["overload"], got, f"{name}/amplifier settings")
 
 
-# suite budget: the slack robust start replays in the slow suite; paper_robust keeps the check in the default one
-@pytest.mark.parametrize("name", ["paper_robust", pytest.param("slack_robust", marks=pytest.mark.slow)])
-def test_robust_profile_delivers_robust_csv_in_every_scenario(name):
+# suite budget: the default suite replays paper_robust's nominal scenario and those of its worst rope, boom and
+# torque; every scenario of both robust results replays in the slow suite
+@pytest.mark.parametrize("name, rows", [("paper_robust", "worst"),
+                                        pytest.param("paper_robust", "all", marks=pytest.mark.slow),
+                                        pytest.param("slack_robust", "all", marks=pytest.mark.slow)])
+def test_robust_profile_delivers_robust_csv_in_every_scenario(name, rows):
     folder = ROOT / "results" / name / "robust"
     s = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     prof, claims = read_csv(folder / "profile.csv"), read_csv(folder / "robust.csv")
     rate = s["robust"]["handover"]["command_rate_after_T_Nm_s"]
     window = crane(ROOT / s["problem"]["source"])["start"]["settle_window_s"]
-    for i, sc in enumerate(s["robust"]["scenarios"]):
+    scenarios = s["robust"]["scenarios"]
+    chosen = range(len(scenarios)) if rows == "all" else sorted(
+        {0} | {int(np.argmax(claims[f"robust_{short}_overload"])) for short in ("rope", "boom", "torque")})
+    for i in chosen:
+        sc = scenarios[i]
         k = crane(ROOT / s["problem"]["source"], sc["values"])
         hold = k["r"] * k["S_k0"]
         cmd, breaks = table_command(prof["t_s"], hold + prof["drum_torque_increment_Nm"], rate)
