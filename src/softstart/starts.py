@@ -663,12 +663,19 @@ def _robust_phased(problem, nominal, ps, weights, T):
 def play_scenarios(problem, law, T: float) -> list[Trajectory]:
     """``law`` simulated on every scenario of ``problem`` over [0, T + settle window]; a failure names its
     scenario."""
+    return play_each(problem, law, T, [(f"scenario {k} ({sc.label})", sc.params)
+                                       for k, sc in enumerate(problem.scenarios)])
+
+
+def play_each(problem, law, T: float, systems: list) -> list[Trajectory]:
+    """``law`` simulated on each system of ``systems`` [(label, params)] over [0, T + settle window]; a failure
+    is the user's error of the ``scenarios`` section, with its label."""
     out = []
-    for k, sc in enumerate(problem.scenarios):
+    for label, params in systems:
         try:
-            out.append(play(problem, law, T, sc.params))
+            out.append(play(problem, law, T, params))
         except IntegrationFailed as e:
-            raise NumericalFailure(f"{problem.source}: scenarios: scenario {k} ({sc.label}): {e}") from None
+            raise NumericalFailure(f"{problem.source}: scenarios: {label}: {e}") from None
     return out
 
 

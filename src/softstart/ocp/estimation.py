@@ -149,12 +149,10 @@ class Series:
 
     t: np.ndarray        # K x nb sample times [s] (padding: the last time)
     dt: np.ndarray       # K x nb time to the next sample [s] (padding: 0)
-    a: np.ndarray        # (K+1) x nb input samples
+    ap: np.ndarray       # K*nb+1 input samples in a row (padding: the last)
     u: np.ndarray        # n_u x (K*nb) law vectors (at least one row)
     y: np.ndarray        # n_ch x (K*nb) measured values (missing: 0)
     mask: np.ndarray     # n_ch x (K*nb): 1 where a sample was measured
-    ap: np.ndarray       # K*nb+1 input samples in a row (padding: the last)
-    amask: np.ndarray    # (K+1) x nb: 1 where the interval's residual holds the input's measured sample
 
     @property
     def nb(self) -> int:
@@ -166,11 +164,25 @@ class Series:
         K = self.t.shape[0]
         return np.arange(K + 1)[:, None] + K * np.arange(self.nb)[None, :]
 
+    @property
+    def a(self) -> np.ndarray:
+        """(K+1) x nb input samples of each interval."""
+        return self.ap[self.windows]
+
+    @property
+    def amask(self) -> np.ndarray:
+        """(K+1) x nb: 1 where the interval holds an input sample's residual (an estimated input's): each
+        sample's belongs to the interval it opens, the last one to the last interval; the padding's hold it at
+        the last sample."""
+        owned = np.zeros(self.windows.shape)
+        owned[:-1, :] = 1.0
+        owned[-1, -1] = 1.0
+        return owned
+
 
 def lay_out(t, a, u, y: dict, K: int, channels: tuple) -> Series:
     """Cut a grid (times t, input a, law vectors u [n_u x n], measured y {channel: values, NaN missing}) into
-    shooting intervals of K samples. Each input sample's residual (an estimated input's) belongs to the interval
-    it opens, the last one to the last interval; the padding's hold it at the last sample."""
+    shooting intervals of K samples."""
     n = t.size
     nb = max(1, math.ceil(n / K))
     total = nb * K + 1
@@ -181,12 +193,8 @@ def lay_out(t, a, u, y: dict, K: int, channels: tuple) -> Series:
     up = np.concatenate([u, np.repeat(u[:, -1:], pad, axis=1)], axis=1)[:, :nb * K]
     Y = np.array([np.concatenate([y.get(c, np.full(n, np.nan)), np.full(pad, np.nan)])[:nb * K] for c in channels])
     cols = lambda v: v[:nb * K].reshape(nb, K).T  # noqa: E731
-    A = np.stack([ap[b * K:(b + 1) * K + 1] for b in range(nb)], axis=1)
-    owned = np.zeros((K + 1, nb))
-    owned[:K, :] = 1.0
-    owned[K, -1] = 1.0
-    return Series(cols(tp), cols(np.diff(tp)), A, up, np.where(np.isfinite(Y), Y, 0.0),
-                  np.isfinite(Y).astype(float), ap, owned)
+    return Series(cols(tp), cols(np.diff(tp)), ap, up, np.where(np.isfinite(Y), Y, 0.0),
+                  np.isfinite(Y).astype(float))
 
 
 @dataclass

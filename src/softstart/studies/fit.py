@@ -657,7 +657,8 @@ class Calibration:
         of squared residuals), whether Ipopt converged."""
         r, _ = self.ls.residuals(est.theta, 1.0 / weights, est.inputs)
         return {"from": {u.key: float(v * u.scale) for u, v in zip(self.layout.unknowns, theta0)},
-                "cost": float(r @ r) + self._input_cost(est), "converged": bool(est.success or est.status == "Solved_To_Acceptable_Level"),
+                "cost": float(r @ r) + self._input_cost(est),
+                "converged": bool(est.success or est.status == "Solved_To_Acceptable_Level"),
                 "iterations": int(est.iterations)}
 
     def _unexplained(self, est, counts) -> bool:

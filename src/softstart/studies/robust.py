@@ -31,9 +31,10 @@ from ..reports import SHORT, csv_text, profile_csv
 from ..results import Results, header
 from ..settings import phi_2
 from ..scenarios import Scenario, box_grid
-from ..simulation import Batch, IntegrationFailed, Trajectory
+from ..simulation import Batch, Trajectory
 from ..drives import LAWS
-from ..starts import VERIFY_TOL, VerifiedStart, batch_settings, make_law, play, play_scenarios, robust_start
+from ..starts import (VERIFY_TOL, VerifiedStart, batch_settings, make_law, play_each, play_scenarios,
+                      robust_start)
 
 #: the check between the scenarios: values per varied key (a 7 x 7 grid over two keys); the excess of a grid
 #: point's weighted overload over the scenarios' worst that makes it a scenario; the most points added a round
@@ -287,12 +288,7 @@ def _grid_overloads(problem, law, ps, cases, T: float) -> dict:
     ``simulation.Batch`` on the paper's model, one hybrid simulation a point on the model options."""
     if not problem.params.hybrid:
         return Batch(law, batch_settings(problem, T)).overloads(ps)[0]
-    trs = []
-    for p, case in zip(ps, cases):
-        try:
-            trs.append(play(problem, law, T, p))
-        except IntegrationFailed as e:
-            raise NumericalFailure(f"{problem.source}: scenarios: the grid check at {case}: {e}") from None
+    trs = play_each(problem, law, T, [(f"the grid check at {case}", p) for p, case in zip(ps, cases)])
     return {n: np.array([tr.overload(n) for tr in trs]) for n in LOADS}
 
 
