@@ -119,9 +119,10 @@ def _at_rest(k: dict) -> tuple:
 
 
 def _advance(k: dict, y, taut: bool, log: int, t: float, t_stop: float, torque, peak: dict, dt: float,
-             rtol: float = 1e-9, atol: float = 1e-11, max_step: float = 2e-3) -> tuple:
+             rtol: float = 1e-9, atol: float = 1e-11, max_step: float = 2e-3, samples=None) -> tuple:
     """Carry the state y (rope taut, log mode) from t to t_stop under the drum torque torque(t, beta_dot), restarting
-    at every mode switch; the peaks of the loads, sampled every dt, go into ``peak``. Returns (y, taut, log)."""
+    at every mode switch; the peaks of the loads, sampled every dt, go into ``peak``. ``samples``: (times, list):
+    the states at those times in (t, t_stop] go into the list as (times, states, taut). Returns (y, taut, log)."""
     ca = math.cos(k["alpha"])
     sticky = k["f_st"] is not None
 
@@ -162,6 +163,10 @@ def _advance(k: dict, y, taut: bool, log: int, t: float, t_stop: float, torque, 
         peak["rope_tension_N"] = max(peak["rope_tension_N"], float(S.max()))
         peak["boom_force_N"] = max(peak["boom_force_N"], float((k["c_n"] * Y[1]).max()))
         peak["drive_torque_Nm"] = max(peak["drive_torque_Nm"], float(M.max()))
+        if samples is not None:
+            ts = samples[0][(samples[0] > t) & (samples[0] <= t1)]
+            if ts.size:
+                samples[1].append((ts, sol.sol(ts), taut))
         t, y = t1, sol.y[:, -1].copy()
         if sol.status == 1:
             which = next(name for (name, _), te in zip(events, sol.t_events) if te.size)
@@ -232,6 +237,30 @@ def measured_start(k: dict, t_end: float, rate_Hz: float, noise: dict, seed: int
              "boom_force_N": k["c_n"] * Y[1],
              "rope_tension_N": k["c"] * (Y[0] * k["r"] - Y[2] / ca) + k["b"] * (Y[3] * k["r"] - Y[5] / ca),
              "drive_torque_Nm": np.array([torque(ti, bd) for ti, bd in zip(t, Y[3])])}
+    rng = np.random.default_rng(seed)
+    return {"t_s": t, **{c: clean[c] + rng.normal(0.0, sd, t.size) for c, sd in noise.items()}}
+
+
+def measured_hybrid_start(k: dict, t_end: float, rate_Hz: float, noise: dict, seed: int, command=None) -> dict:
+    """``measured_start`` on the model options (a slack unilateral rope, a log held by static friction): LSODA
+    restarted at every mode switch (``_advance``), rtol 1e-10; the rope's tension zero while it is slack."""
+    def torque(t, bd):
+        M = characteristic(k, bd)
+        return M if command is None else min(command(t), M)
+
+    y, taut, log = _at_rest(k)
+    t = np.arange(int(round(t_end * rate_Hz)) + 1) / rate_Hz
+    peak = {"rope_tension_N": -np.inf, "boom_force_N": -np.inf, "drive_torque_Nm": -np.inf}
+    pieces = [(t[:1], y[:, None], taut)]
+    _advance(k, y, taut, log, 0.0, float(t[-1]), torque, peak, 1e-3, rtol=1e-10, atol=1e-12, max_step=1e-3,
+             samples=(t, pieces))
+    ts = np.concatenate([p[0] for p in pieces])
+    Y = np.hstack([p[1] for p in pieces])
+    taut = np.concatenate([np.full(p[0].size, p[2]) for p in pieces])
+    assert np.array_equal(ts, t)
+    S = np.array([_rope(k, Y[:, i], bool(taut[i]))[0] for i in range(t.size)])
+    clean = {"drum_speed_rad_s": Y[3], "log_speed_m_s": Y[5], "log_position_m": Y[2], "boom_force_N": k["c_n"] * Y[1],
+             "rope_tension_N": S, "drive_torque_Nm": np.array([torque(ti, bd) for ti, bd in zip(t, Y[3])])}
     rng = np.random.default_rng(seed)
     return {"t_s": t, **{c: clean[c] + rng.normal(0.0, sd, t.size) for c, sd in noise.items()}}
 

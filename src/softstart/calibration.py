@@ -35,6 +35,8 @@ from .records import CHANNELS, QUANTITY, START_CHANNELS, TIME, UNITS
 INPUT_CHANNELS = ("drive_torque_Nm", "motor_pressure_Pa")
 #: problem-file key path -> Parameters attribute, for the parameters a fit may estimate or set per record
 FITTABLE = {path: attr for attr, (_, path, _, _) in SYMBOLS.items() if attr in VECTOR and attr != "S_k0"}
+#: the model options a fit estimates too (the slack start and breakaway): key -> ``Parameters`` attribute
+FITTABLE.update({"initial.slack_m": "slack", "log.f_static": "f_static"})
 KEYS = ("records", "input", "per_record", "parameters", "noise", "initial_tension", "hessian", "columns", "trim")
 MAX_RECORDS = 50
 
@@ -178,6 +180,12 @@ def parse_fit(file, raw, problem, schema) -> FitSettings | None:
             raise ProblemError(file, f"{where}.per_record", "true or false", own)
         attr = FITTABLE[key]
         guess = getattr(problem.params, attr)
+        if guess is None:
+            raise ProblemError(file, key, f"a starting guess in the problem file to estimate {key} (a log held by "
+                               "static friction)")
+        if key == "initial.slack_m" and not lo > 0:
+            raise ProblemError(file, f"{where}.lo", "a positive lower bound: a fit of initial.slack_m models a rope "
+                               "with slack (no slack: leave it out)", lo)
         if not lo <= guess <= hi:
             raise ProblemError(file, key, f"a starting guess inside the bounds [{lo:g}, {hi:g}] of {where}", guess)
         estimated.append(Estimated(key, attr, lo, hi, own))
@@ -199,10 +207,6 @@ def parse_fit(file, raw, problem, schema) -> FitSettings | None:
     hess = raw.get("hessian", "gauss-newton")
     if hess not in ("gauss-newton", "exact"):
         raise ProblemError(file, "fit.hessian", "gauss-newton or exact", hess)
-    if problem.params.hybrid:
-        raise ProblemError(file, "fit", "the paper's model (a linear rope, no slack, no static friction): the fit "
-                           "does not yet model the switching of rope.model unilateral, initial.slack_m or "
-                           "log.f_static")
     return FitSettings(records, inp, per_record, tuple(estimated), sigmas, init, hess,
                        _columns(file, raw.get("columns")), _trim(file, raw.get("trim"), inp))
 

@@ -37,19 +37,24 @@ import numpy as np
 from .. import interrupts
 from ..drives.base import CASADI, DriveLaw
 from ..errors import NumericalFailure
-from ..model import ode
+from ..model import ode, stretch
 from ..parameters import DERIVED, VECTOR, Physics, SymbolicParameters
 from .blocks import scatter
 from .compiled import compiled_all
 
+#: the model options' entries of a hybrid fit's vector, after ``VECTOR + DERIVED`` (then F_static [N], derived):
+#: the rope's slack [m] and the static resistance coefficient
+HYBRID = ("slack", "f_static")
+N_P = len(VECTOR) + len(DERIVED)
 STEP_MAX_S = 1e-3      # longest RK4 step between two samples [s]
 BLOCK_S = 0.005         # target length of a shooting interval [s]
 IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 300,
          "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6, "ipopt.acceptable_iter": 5}
 
 
-def output(name: str, p, q, M, displacement):
-    """Channel ``name`` of the model at state q and drum torque M [N*m]."""
+def output(name: str, p, q, M, displacement, taut=None):
+    """Channel ``name`` of the model at state q and drum torque M [N*m]; ``taut``: the rope's flag (``FLAGS``) of a
+    hybrid mode (0: slack, no tension)."""
     if name == "drive_torque_Nm":
         return M
     if name == "motor_pressure_Pa":
@@ -57,7 +62,8 @@ def output(name: str, p, q, M, displacement):
     if name == "drum_speed_rad_s":
         return q[3]
     if name == "rope_tension_N":
-        return p.c * (q[0] * p.r - q[2] / p.cos_alpha) + p.b * (q[3] * p.r - q[5] / p.cos_alpha)
+        S = p.c * (q[0] * p.r - q[2] / p.cos_alpha) + p.b * (q[3] * p.r - q[5] / p.cos_alpha)
+        return S if taut is None else taut * S
     if name == "boom_force_N":
         return p.c_n * q[1]
     if name == "log_speed_m_s":
@@ -80,17 +86,84 @@ def holding_tension(values: dict):
     return _Values(values).S_st
 
 
-def physical_vector(values: dict):
-    """``VECTOR + DERIVED`` of the entries ``values`` (attribute -> number or expression), S_k0 included."""
+def physical_vector(values: dict, hybrid: bool = False):
+    """``VECTOR + DERIVED`` of the entries ``values`` (attribute -> number or expression), S_k0 included; with
+    ``hybrid``, then the model options' ``HYBRID`` entries and F_static [N] (eq. 13 with f_static for f0)."""
     v = _Values(values)
-    return ca.vertcat(*[values[n] for n in VECTOR], *[getattr(v, n) for n in DERIVED])
+    out = [values[n] for n in VECTOR] + [getattr(v, n) for n in DERIVED]
+    if hybrid:
+        out += [values["slack"], values["f_static"], _Values({**values, "f0": values["f_static"]}).F0]
+    return ca.vertcat(*out)
 
 
-def initial_state(P):
-    """[beta, u, x, beta_dot, u_dot, x_dot] at rest with the rope at S_k0 (eq. 21, corrected), of the vector P."""
+def symbolic(P, hybrid: bool = False) -> SymbolicParameters:
+    """The entries of a fit's vector P by name; a hybrid one's with slack [m], f_static and F_static [N]."""
+    p = SymbolicParameters(P)
+    if hybrid:
+        p.slack, p.f_static, p.F_static = P[N_P], P[N_P + 1], P[N_P + 2]
+    return p
+
+
+def initial_state(P, slack: bool = False):
+    """[beta, u, x, beta_dot, u_dot, x_dot] at rest with the rope at S_k0 (eq. 21, corrected), of the vector P;
+    with ``slack`` (a hybrid vector), the rope's stretch at -slack and nothing loaded."""
+    if slack:
+        p = symbolic(P, True)
+        return ca.vertcat(-p.slack / p.r, 0, 0, 0, 0, 0)
     p = SymbolicParameters(P)
     S0 = p.S_k0
     return ca.vertcat(S0 / (p.c * p.r), S0 * p.cos_theta / p.c_n, 0, 0, 0, 0)
+
+
+# -- the model options: modes as flags, switching functions as one vector (``simulation.switching``'s) -----------
+
+#: a mode (rope, log) as the flags of a hybrid interval: the rope taut (1) or slack (0), the log moving (1) or
+#: stuck (0), the sense of its motion (1 forward, -1 backward)
+FLAGS = {(rope, log): (1.0 if rope == "taut" else 0.0, 0.0 if log == "stuck" else 1.0,
+                       -1.0 if log == "backward" else 1.0)
+         for rope in ("taut", "slack") for log in ("stuck", "forward", "backward")}
+#: ``simulation.switching.guards`` as one vector: a switch where the mode's become positive
+GUARDS = ("tension_lost", "stretched", "pulls", "breakaway", "breakaway_back", "stops", "stops_back")
+
+
+def guard_vector(p, q, taut):
+    """The ``GUARDS`` at state q of a mode whose rope is ``taut`` (1) or slack (0) [N, N, N, N, N, m/s, m/s]."""
+    delta, delta_dot = stretch(p, q)
+    S_taut = p.c * delta + p.b * delta_dot
+    S, gravity = taut * S_taut, p.F_res - p.F0
+    return ca.vertcat(-S_taut, p.c * delta, S_taut, S / p.cos_alpha - p.F_static - gravity,
+                      gravity - p.F_static - S / p.cos_alpha, -q[5], q[5])
+
+
+def switch_rules(mode, unilateral: bool) -> list:
+    """(indices into ``GUARDS`` whose minimum switches, target mode) that hold in ``mode``, as
+    ``simulation.switching.guards`` has them; a target log ``stop`` is decided at rest."""
+    rope, log = mode
+    out = []
+    if unilateral:
+        out.append(((0,), ("slack", log)) if rope == "taut" else ((1, 2), ("taut", log)))
+    if log == "stuck":
+        out += [((3,), (rope, "forward")), ((4,), (rope, "backward"))]
+    else:
+        out.append(((5,) if log == "forward" else (6,), (rope, "stop")))
+    return out
+
+
+def hybrid_rhs(p, q, M, flags):
+    """dq/dt in the mode of ``flags`` (``FLAGS``) for drum torque M [N*m]: ``model.rhs`` with the mode as numbers."""
+    taut, moving, sign = flags[0], flags[1], flags[2]
+    delta, delta_dot = stretch(p, q)
+    S = taut * (p.c * delta + p.b * delta_dot)
+    gravity = p.F_res - p.F0
+    return ca.vertcat(q[3], q[4], moving * q[5], (M - S * p.r) / p.J,
+                      (taut * p.c * delta * p.cos_theta - p.c_n * q[1] - p.b_n * q[4]) / p.m_n,
+                      moving * (S / p.cos_alpha - gravity - sign * p.F0) / p.m)
+
+
+def hybrid_rows(K: int) -> int:
+    """Rows of a hybrid interval's mode data: the flags before and after each sample's switch (3 x K each), where
+    the switch is (K, one-hot), and the weights of the ``GUARDS`` in its event condition."""
+    return 7 * K + len(GUARDS)
 
 
 @dataclass(frozen=True)
@@ -114,33 +187,66 @@ class Drive:
         return a
 
 
-def block_function(drive: Drive, channels: tuple, K: int, substeps: int = 1) -> ca.Function:
+def _rk4(f, x, h, tau0, span, substeps):
+    """``substeps`` RK4 steps of length h from x, over the share [tau0, tau0 + span] of a sample interval
+    (f(tau, q): the right-hand side at share tau)."""
+    for s in range(substeps):
+        s0, d = tau0 + span * s / substeps, span / substeps
+        k1 = f(s0, x)
+        k2 = f(s0 + d / 2, x + h / 2 * k1)
+        k3 = f(s0 + d / 2, x + h / 2 * k2)
+        k4 = f(s0 + d, x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def block_function(drive: Drive, channels: tuple, K: int, substeps: int = 1, hybrid: bool = False) -> ca.Function:
     """(x0, t[K], dt[K], a[K+1], u[n_u x K], P) -> (x after K samples, outputs [n_ch x K] at the K samples):
-    ``substeps`` RK4 steps from each sample to the next, the input linear between them."""
-    nP = len(VECTOR) + len(DERIVED)
+    ``substeps`` RK4 steps from each sample to the next, the input linear between them.
+
+    ``hybrid``: the model options' modes, two more inputs and outputs. Inputs: the interval's mode data
+    (``hybrid_rows``) and phi, the share of the switching sample's interval spent before its switch. Outputs:
+    the event condition (the weighted ``GUARDS`` at the switch, or phi - 1 in an interval without one) and the
+    state at the switch. Each sample interval takes its RK4 steps in its mode up to phi, then in the mode after;
+    exact at the switch, nothing smoothed."""
+    nP = N_P + (3 if hybrid else 0)
     x0, P = ca.SX.sym("x0", 6), ca.SX.sym("P", nP)
     t, dt, a = ca.SX.sym("t", K), ca.SX.sym("dt", K), ca.SX.sym("a", K + 1)
     U = ca.SX.sym("u", max(drive.n_u, 1), K)
-    p = SymbolicParameters(P)
+    p = symbolic(P, hybrid)
+    if hybrid:
+        H, phi = ca.SX.sym("h", hybrid_rows(K)), ca.SX.sym("phi")
+        before, after = ca.reshape(H[:3 * K], 3, K), ca.reshape(H[3 * K:6 * K], 3, K)
+        at, weights = H[6 * K:7 * K], H[7 * K:]
+        xe, taut_e = ca.SX.zeros(6), 0
     x, Y = x0, []
     for j in range(K):
-        u, h = U[:, j], dt[j] / substeps
+        u = U[:, j]
 
-        def f(tau, q, j=j, u=u):  # tau: share of the sample interval
-            return ode(p, q, drive.torque(p, t[j] + tau * dt[j], q, a[j] + tau * (a[j + 1] - a[j]), u))
+        def f(tau, q, j=j, u=u, flags=None):  # tau: share of the sample interval
+            M = drive.torque(p, t[j] + tau * dt[j], q, a[j] + tau * (a[j + 1] - a[j]), u)
+            return ode(p, q, M) if flags is None else hybrid_rhs(p, q, M, flags)
 
         M = drive.torque(p, t[j], x, a[j], u)
-        Y.append(ca.vertcat(*[output(c, p, x, M, drive.displacement) for c in channels]))
-        for s in range(substeps):
-            s0, d = s / substeps, 1.0 / substeps
-            k1 = f(s0, x)
-            k2 = f(s0 + d / 2, x + h / 2 * k1)
-            k3 = f(s0 + d / 2, x + h / 2 * k2)
-            k4 = f(s0 + d, x + h * k3)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if not hybrid:
+            Y.append(ca.vertcat(*[output(c, p, x, M, drive.displacement) for c in channels]))
+            x = _rk4(f, x, dt[j] / substeps, 0, 1, substeps)
+        else:
+            Y.append(ca.vertcat(*[output(c, p, x, M, drive.displacement, before[0, j]) for c in channels]))
+            first = 1 - at[j] * (1 - phi)  # the share before the switch (1: none in this sample's interval)
+            x = _rk4(lambda tau, q, f=f, b=before[:, j]: f(tau, q, flags=b), x, first * dt[j] / substeps, 0,
+                     first, substeps)
+            xe, taut_e = xe + at[j] * x, taut_e + at[j] * before[0, j]
+            x = _rk4(lambda tau, q, f=f, b=after[:, j]: f(tau, q, flags=b), x, (1 - first) * dt[j] / substeps,
+                     first, 1 - first, substeps)
         interrupts.check()  # CasADi's argument conversions swallow an interrupt that lands in them
-    return ca.Function("block", [x0, t, dt, a, U, P], [x, ca.horzcat(*Y)],
-                       ["x0", "t", "dt", "a", "u", "P"], ["xf", "y"])
+    if not hybrid:
+        return ca.Function("block", [x0, t, dt, a, U, P], [x, ca.horzcat(*Y)],
+                           ["x0", "t", "dt", "a", "u", "P"], ["xf", "y"])
+    has = ca.sum1(at)
+    event = has * ca.dot(weights, guard_vector(p, xe, taut_e)) + (1 - has) * (phi - 1)
+    return ca.Function("hybrid_block", [x0, t, dt, a, U, P, H, phi], [x, ca.horzcat(*Y), event, xe],
+                       ["x0", "t", "dt", "a", "u", "P", "h", "phi"], ["xf", "y", "event", "xe"])
 
 
 @dataclass
@@ -153,6 +259,7 @@ class Series:
     u: np.ndarray        # n_u x (K*nb) law vectors (at least one row)
     y: np.ndarray        # n_ch x (K*nb) measured values (missing: 0)
     mask: np.ndarray     # n_ch x (K*nb): 1 where a sample was measured
+    hyb: np.ndarray | None = None  # hybrid_rows(K) x nb: each interval's modes (``hybrid_modes``)
 
     @property
     def nb(self) -> int:
@@ -214,17 +321,22 @@ class RecordMap:
     """How record i's physical entries follow from the estimated scalars theta (scaled):
     ``VECTOR`` = base + select @ theta, and S_k0 the holding tension S_st of those entries where ``holding``."""
 
-    base: np.ndarray     # len(VECTOR)
-    select: np.ndarray   # len(VECTOR) x n_theta
+    base: np.ndarray     # len(names)
+    select: np.ndarray   # len(names) x n_theta
     holding: bool
+    hybrid: bool = False  # the entries are VECTOR + HYBRID, else VECTOR
+
+    @property
+    def names(self) -> tuple:
+        return VECTOR + (HYBRID if self.hybrid else ())
 
     def vector(self, theta):
-        """``VECTOR + DERIVED`` as an expression of theta (SX, MX or numbers)."""
+        """``VECTOR + DERIVED`` (and a hybrid fit's entries) as an expression of theta (SX, MX or numbers)."""
         raw = ca.DM(self.base) + ca.DM(self.select) @ theta
-        values = {n: raw[i] for i, n in enumerate(VECTOR)}
+        values = {n: raw[i] for i, n in enumerate(self.names)}
         if self.holding:
             values["S_k0"] = holding_tension(values)
-        return physical_vector(values)
+        return physical_vector(values, self.hybrid)
 
 
 THREADS = 2  # intervals evaluated side by side
@@ -294,20 +406,23 @@ class LeastSquares:
 
     def __init__(self, series: list, maps: list, n_theta: int, block: ca.Function, channels: tuple,
                  x_scale: np.ndarray, hessian: str = "gauss-newton", compile_blocks: bool = True,
-                 input_scale: float | None = None):
+                 input_scale: float | None = None, slack: bool = False):
         self.compile_blocks = compile_blocks
         self.series, self.maps, self.channels, self.n_theta = series, maps, channels, n_theta
         self.x_scale = np.asarray(x_scale, dtype=float)
-        self.block, self.hessian, self.input_scale = block, hessian, input_scale
+        self.block, self.hessian, self.input_scale, self.slack = block, hessian, input_scale, slack
         free = input_scale is not None
+        self.hybrid = hybrid = block.n_in() == 8  # ``block_function(..., hybrid=True)``'s
         n, nc = n_theta, len(channels)
         K = series[0].t.shape[0]
         nu = series[0].u.shape[0]
-        nV = len(VECTOR)
+        names = maps[0].names
+        nV = len(names)
         nf = K + 1 if free else 0
         # rows of an interval's parameter column
         sizes = {"W": nc, "Wa": 1 if free else 0, "xs": 6, "base": nV, "select": nV * n, "hold": 1, "t": K,
-                 "dt": K, "a": K + 1, "u": nu * K, "y": nc * K, "mask": nc * K, "amask": nf}
+                 "dt": K, "a": K + 1, "u": nu * K, "y": nc * K, "mask": nc * K, "amask": nf,
+                 "hyb": hybrid_rows(K) if hybrid else 0}
         self.rows, at = {}, 0
         for k, size in sizes.items():
             self.rows[k] = (at, at + size)
@@ -315,24 +430,30 @@ class LeastSquares:
         self.p_rows = at
         q = ca.SX.sym("q", at)
         part = {k: q[a:b] for k, (a, b) in self.rows.items()}
-        v = ca.SX.sym("v", n + 12 + nf)
+        v = ca.SX.sym("v", n + 12 + nf + (1 if hybrid else 0))
         theta, xs = v[:n], part["xs"]
         x, xn = v[n:n + 6] * xs, v[n + 6:n + 12] * xs
-        a = part["a"] + v[n + 12:] * input_scale if free else part["a"]
+        a = part["a"] + v[n + 12:n + 12 + nf] * input_scale if free else part["a"]
         raw = part["base"] + ca.reshape(part["select"], nV, n) @ theta
-        values = {name: raw[i] for i, name in enumerate(VECTOR)}
+        values = {name: raw[i] for i, name in enumerate(names)}
         values["S_k0"] = part["hold"] * holding_tension(values) + (1 - part["hold"]) * raw[VECTOR.index("S_k0")]
-        P = physical_vector(values)
-        xf, Y = block(x, part["t"], part["dt"], a, ca.reshape(part["u"], nu, K), P)
+        P = physical_vector(values, hybrid)
+        if hybrid:
+            xf, Y, ev, _ = block(x, part["t"], part["dt"], a, ca.reshape(part["u"], nu, K), P, part["hyb"],
+                                 v[n + 12 + nf])
+        else:
+            xf, Y = block(x, part["t"], part["dt"], a, ca.reshape(part["u"], nu, K), P)
         e = ca.vec((Y - ca.reshape(part["y"], nc, K)) * ca.reshape(part["mask"], nc, K)
                    * ca.repmat(part["W"], 1, K))
         if free:
             e = ca.vertcat(e, (a - part["a"]) * part["Wa"] * part["amask"])
         vx = v[:n + 6]
+        own = ca.vertcat(vx, v[n + 12:]) if free or hybrid else vx  # an interval's variables but the next node
         gap = ca.Function("fit_gap", [v, q], [(xf - xn) / xs])
-        init = ca.Function("fit_init", [vx, q], [(x - initial_state(P)) / xs])
-        res = ca.Function("fit_res", [ca.vertcat(vx, v[n + 12:]) if free else vx, q], [e])
-        self._build(series, gap, init, res, n)
+        init = ca.Function("fit_init", [vx, q], [(x - initial_state(P, slack)) / xs])
+        res = ca.Function("fit_res", [own, q], [e])
+        event = ca.Function("fit_event", [own, q], [ev]) if hybrid else None
+        self._build(series, gap, init, res, n, event)
 
     def _fast(self, f: ca.Function) -> ca.Function:
         """An interval's derivative compiled to C at -O0 from the disk cache; where the cache lacks it, built now
@@ -352,20 +473,23 @@ class LeastSquares:
                                             s.u[:, b * K:(b + 1) * K].ravel(order="F"),
                                             s.y[:, b * K:(b + 1) * K].ravel(order="F"),
                                             s.mask[:, b * K:(b + 1) * K].ravel(order="F")]
-                                           + ([s.amask[:, b]] if free else [])))
+                                           + ([s.amask[:, b]] if free else [])
+                                           + ([s.hyb[:, b]] if self.hybrid else [])))
         return np.array(cols).T
 
-    def _build(self, series, gap, init, res, n):
+    def _build(self, series, gap, init, res, n, event=None):
         nb_total = sum(s.nb for s in series)
         free = self.input_scale is not None
         self.n_inputs = sum(s.ap.size for s in series) if free else 0
-        nw = n + 6 * nb_total + self.n_inputs
+        self.n_phi = nb_total if self.hybrid else 0
+        nw = n + 6 * nb_total + self.n_inputs + self.n_phi
         self.nw = nw
         w = ca.MX.sym("w", nw)
         p = ca.MX.sym("p", self.p_rows * nb_total)
         Q = ca.reshape(p, self.p_rows, nb_total)
         lam_f = ca.MX.sym("lam_f")
         node = lambda b: list(range(n + 6 * b, n + 6 * b + 6))  # noqa: E731
+        phi0 = n + 6 * nb_total + self.n_inputs
         # instances: (function, var indices, parameter column, has a multiplier block)
         init_idx, init_col, gap_idx, gap_col, res_idx, res_col = [], [], [], [], [], []
         b0, a0 = 0, n + 6 * nb_total
@@ -373,7 +497,7 @@ class LeastSquares:
             init_idx.append(list(range(n)) + node(b0))
             init_col.append(b0)
             for b in range(b0, b0 + s.nb):
-                inp = (a0 + s.windows[:, b - b0]).tolist() if free else []
+                inp = ((a0 + s.windows[:, b - b0]).tolist() if free else []) + ([phi0 + b] if self.hybrid else [])
                 res_idx.append(list(range(n)) + node(b) + inp)
                 res_col.append(b)
                 if b < b0 + s.nb - 1:
@@ -381,9 +505,12 @@ class LeastSquares:
                     gap_col.append(b)
             b0 += s.nb
             a0 += s.ap.size if free else 0
-        cons = [(init, np.array(init_idx).T, init_col), (gap, np.array(gap_idx).T, gap_col)] if gap_idx else [
-            (init, np.array(init_idx).T, init_col)]
-        ng = sum(6 * idx.shape[1] for _, idx, _ in cons)
+        cons = [(init, np.array(init_idx).T, init_col)]
+        if gap_idx:
+            cons.append((gap, np.array(gap_idx).T, gap_col))
+        if event is not None:  # every interval's event condition (phi = 1 where it has no switch)
+            cons.append((event, np.array(res_idx).T, res_col))
+        ng = sum(fun.size1_out(0) * idx.shape[1] for fun, idx, _ in cons)
         lam_g = ca.MX.sym("lam_g", ng)
         g_parts, j_vals, j_rows, j_cols, h_vals, h_rows, h_cols = [], [], [], [], [], [], []
         row0 = 0
@@ -394,6 +521,7 @@ class LeastSquares:
 
         for fun, idx, col in cons:
             nv, m = idx.shape
+            rows = fun.size1_out(0)
             V = ca.reshape(w[idx.ravel(order="F").tolist()], nv, m)
             Qb = Q[:, col]
             g_parts.append(ca.vec(_map(fun, m)(V, Qb)))
@@ -402,17 +530,17 @@ class LeastSquares:
             jr, jc = jac.sparsity_out(0).get_triplet()
             j_vals.append(ca.vec(_map(jac, m)(V, Qb).nz[:]))
             inst = np.arange(m)
-            j_rows.append((row0 + inst[:, None] * 6 + np.asarray(jr)[None, :]).ravel())
+            j_rows.append((row0 + inst[:, None] * rows + np.asarray(jr)[None, :]).ravel())
             j_cols.append(idx[np.asarray(jc, dtype=int)[None, :].repeat(m, 0), inst[:, None]].ravel())
             if self.hessian == "exact":
-                ls = ca.SX.sym("lam", 6)
+                ls = ca.SX.sym("lam", rows)
                 hess = self._fast(ca.Function("hess_" + fun.name(), [vs, qs, ls], [ca.triu(ca.hessian(ca.dot(ls, gs), vs)[0])]))
                 hr, hc = hess.sparsity_out(0).get_triplet()
-                L = ca.reshape(lam_g[row0:row0 + 6 * m], 6, m)
+                L = ca.reshape(lam_g[row0:row0 + rows * m], rows, m)
                 h_vals.append(ca.vec(_map(hess, m)(V, Qb, L).nz[:]))
                 h_rows.append(idx[np.asarray(hr, dtype=int)[None, :].repeat(m, 0), inst[:, None]].ravel())
                 h_cols.append(idx[np.asarray(hc, dtype=int)[None, :].repeat(m, 0), inst[:, None]].ravel())
-            row0 += 6 * m
+            row0 += rows * m
         # the objective: half the sum of squares of every interval's residuals
         idx = np.array(res_idx).T
         nv, m = idx.shape
@@ -446,7 +574,7 @@ class LeastSquares:
         t0 = time.perf_counter()
         self.solver = interrupts.interruptible(ca.nlpsol, "fit", "ipopt", {"x": w, "p": p, "f": f, "g": g}, opts)
         self.build_seconds = time.perf_counter() - t0
-        self._jac_g, self._hess_lag, self.n_g = opts["jac_g"], opts["hess_lag"], ng
+        self._jac_g, self._hess_lag, self._grad_f, self.n_g = opts["jac_g"], opts["hess_lag"], opts["grad_f"], ng
         self.n_nodes = [s.nb for s in series]
         self.n_meas = max(sum(float(s.mask.sum()) for s in series), 1.0)
         # single shooting from the initial state: the states of a guess, the outputs and the Jacobian in theta,
@@ -454,43 +582,75 @@ class LeastSquares:
         theta, W = ca.MX.sym("theta", n), ca.MX.sym("W", len(self.channels))
         self.a_measured = np.concatenate([s.ap for s in series])
         A = ca.MX.sym("a", self.a_measured.size)
-        chained, predicted, starts, at = [], [], [], 0
+        # a hybrid fit's modes and switching shares, every interval's in a row: arguments too
+        modes = [ca.MX.sym("h", series[0].hyb.shape[0], nb_total), ca.MX.sym("phi", 1, nb_total)] if self.hybrid else []
+        self.phi = np.ones(self.n_phi)
+        chained, predicted, starts, at, b0 = [], [], [], 0, 0
         for s, m in zip(series, self.maps):
             P = m.vector(theta)
-            x0 = initial_state(P)
+            x0 = initial_state(P, self.slack)
             As = ca.reshape(A[(at + s.windows.ravel(order="F")).tolist()], s.windows.shape[0], s.nb)
             at += s.ap.size
-            xs, ys = self.block.mapaccum(s.nb)(x0, s.t, s.dt, As, s.u, ca.repmat(P, 1, s.nb))
+            own = [M[:, b0:b0 + s.nb] for M in modes]
+            b0 += s.nb
+            xs, ys = self.block.mapaccum(s.nb)(x0, s.t, s.dt, As, s.u, ca.repmat(P, 1, s.nb), *own)[:2]
             starts.append(ca.horzcat(x0, xs[:, :-1]))
             predicted.append(ys)
             chained.append(ca.vec((ys - s.y) * s.mask * ca.repmat(W, 1, ys.shape[1])))
         r = ca.vertcat(*chained)
         Jr = interrupts.interruptible(ca.jacobian, r, theta)
-        self.shooting = ca.Function("shooting", [theta, W, A], [r, Jr])
-        self.predict = ca.Function("predict", [theta, A], predicted)
-        self.nodes = ca.Function("nodes", [theta, A], [ca.horzcat(*starts)])
+        self.shooting = ca.Function("shooting", [theta, W, A] + modes, [r, Jr])
+        self.predict = ca.Function("predict", [theta, A] + modes, predicted)
+        self.nodes = ca.Function("nodes", [theta, A] + modes, [ca.horzcat(*starts)])
         #: whether any measured channel depends on each estimated scalar at all (structurally)
         col = Jr.sparsity().colind()
         self.depends = [bool(col[i + 1] > col[i]) for i in range(n)]
 
+    def _modes(self) -> list:
+        """The hybrid shooting functions' last arguments: the intervals' modes and switching shares (none for a
+        fit of the paper's model)."""
+        if not self.hybrid:
+            return []
+        return [ca.DM(np.hstack([s.hyb for s in self.series])), ca.DM(self.phi[None, :])]
+
+    def set_modes(self, hyb: list, phi: np.ndarray) -> None:
+        """A hybrid fit's mode data (``hybrid_rows`` x nb a record) and switching shares (every interval's in a
+        row), from ``hybrid_modes``."""
+        for s, h in zip(self.series, hyb):
+            s.hyb = np.asarray(h, dtype=float)
+        self.phi = np.asarray(phi, dtype=float).copy()
+
+    def _switching(self) -> np.ndarray:
+        """Per interval, whether it holds a switch (its share phi then bounded to [0, 1])."""
+        K = self.series[0].t.shape[0]
+        return np.concatenate([s.hyb[6 * K:7 * K].sum(axis=0) > 0 for s in self.series])
+
     def solve(self, theta0, lo, hi, sigma_inv, warm=None) -> tuple[Estimate, np.ndarray]:
         """Solve from ``theta0`` (scaled) within [lo, hi]; ``sigma_inv``: the channels' weights, then the input's
-        where it is estimated. ``warm``: the last solve's other variables (nodes, inputs), else the nodes from
-        single shooting and the measured inputs. Returns (estimate, its other variables)."""
+        where it is estimated. ``warm``: the last solve's other variables (nodes, inputs, switching shares), else
+        the nodes from single shooting, the measured inputs and the shares set. Returns (estimate, its other
+        variables)."""
         theta0 = np.asarray(theta0, dtype=float)
         if warm is None:
-            S0 = np.asarray(self.nodes(theta0, self.a_measured)) / self.x_scale[:, None]
-            warm = np.concatenate([S0.T.ravel(), np.zeros(self.n_inputs)])
-        inf = np.full(warm.size, np.inf)
+            S0 = np.asarray(self.nodes(theta0, self.a_measured, *self._modes())) / self.x_scale[:, None]
+            warm = np.concatenate([S0.T.ravel(), np.zeros(self.n_inputs), self.phi])
+        lbx, ubx = np.full(warm.size, -np.inf), np.full(warm.size, np.inf)
+        if self.hybrid:  # a switch stays in its interval
+            switching = self._switching()
+            lbx[-self.n_phi:] = np.where(switching, 0.0, -np.inf)
+            ubx[-self.n_phi:] = np.where(switching, 1.0, np.inf)
         interrupts.check()
         t0, began = time.perf_counter(), time.monotonic()
         sol = self.solver(x0=np.concatenate([theta0, warm]), p=self._parameters(sigma_inv),
-                          lbx=np.concatenate([lo, -inf]), ubx=np.concatenate([hi, inf]), lbg=0, ubg=0)
+                          lbx=np.concatenate([lo, lbx]), ubx=np.concatenate([hi, ubx]), lbg=0, ubg=0)
         seconds = time.perf_counter() - t0
         interrupts.since(began)  # CasADi took an interrupt inside Ipopt for an exception: it is the user's
         st = self.solver.stats()
         x = np.asarray(sol["x"]).ravel()
-        inputs = self.a_measured + x[self.nw - self.n_inputs:] * self.input_scale if self.n_inputs else None
+        end = self.nw - self.n_phi
+        inputs = self.a_measured + x[end - self.n_inputs:end] * self.input_scale if self.n_inputs else None
+        if self.hybrid:
+            self.phi = x[end:].copy()
         return Estimate(x[:self.n_theta], st["return_status"], int(st["iter_count"]), bool(st["success"]),
                         seconds, inputs), x[self.n_theta:]
 
@@ -501,34 +661,43 @@ class LeastSquares:
         per = 1.0 / math.sqrt(self.n_meas)
         return self._columns(np.asarray(sigma_inv, dtype=float) * per).ravel(order="F")
 
-    def covariance(self, theta, warm, sigma_inv, fixed) -> np.ndarray:
-        """The Gauss-Newton covariance of the scaled parameters at the solution (theta, warm) for the weights
-        ``sigma_inv`` (the noise levels'), the nodes and estimated inputs eliminated under the continuity
-        constraints: the parameters' block of the inverse of the sparse KKT matrix. ``fixed``: parameters held
-        at their guess (rows and columns of NaN)."""
+    def _kkt(self, theta, warm, sigma_inv, fixed) -> tuple:
+        """(Gauss-Newton Hessian, constraint Jacobian with rows holding the ``fixed`` parameters, objective
+        gradient, held indices) at (theta, warm)."""
         x = np.concatenate([theta, warm])
         P = self._parameters(sigma_inv)
         _, C = self._jac_g(x, P)
         H = self._hess_lag(x, P, 1.0, np.zeros(self.n_g))
         H = H + H.T - ca.diag(ca.diag(H))
-        n = self.n_theta
-        held = [k for k in range(n) if fixed[k]]
+        held = [k for k in range(self.n_theta) if fixed[k]]
         if held:
             C = ca.vertcat(C, ca.DM(ca.Sparsity.triplet(len(held), self.nw, list(range(len(held))), held),
                                     np.ones(len(held))))
-        rhs = np.zeros((self.nw, n))
+        return H, C, np.asarray(self._grad_f(x, P)[1]).ravel(), held
+
+    def covariance(self, theta, warm, sigma_inv, fixed, step: bool = False):
+        """The Gauss-Newton covariance of the scaled parameters at the solution (theta, warm) for the weights
+        ``sigma_inv`` (the noise levels'), the nodes, estimated inputs and switching shares eliminated under the
+        constraints: the parameters' block of the inverse of the sparse KKT matrix. ``fixed``: parameters held
+        at their guess (rows and columns of NaN). ``step``: also the parameters' part of the Gauss-Newton step
+        there (scaled), the check of a solution whose single-shooting Jacobian leaves out the switching times."""
+        H, C, grad, held = self._kkt(theta, warm, sigma_inv, fixed)
+        n = self.n_theta
+        rhs = np.zeros((self.nw, n + int(step)))
         rhs[:n, :n] = np.eye(n)
+        if step:
+            rhs[:, n] = -grad
         X = _kkt_solve(H, C, rhs)[:n, :]
-        cov = X / self.n_meas  # the objective's weights carry 1/sqrt(samples)
+        cov = X[:, :n] / self.n_meas  # the objective's weights carry 1/sqrt(samples)
         cov[held, :] = np.nan
         cov[:, held] = np.nan
-        return cov
+        return (cov, X[:, n]) if step else cov
 
     def residuals(self, theta, sigma_inv, inputs=None) -> tuple[np.ndarray, np.ndarray]:
         """(weighted residuals of the channels, their Jacobian in the scaled parameters), by single shooting
         from the initial state on the measured inputs or ``inputs``; padding and missing samples give 0."""
         A = self.a_measured if inputs is None else inputs
-        r, J = self.shooting(theta, np.asarray(sigma_inv)[:len(self.channels)], A)
+        r, J = self.shooting(theta, np.asarray(sigma_inv)[:len(self.channels)], A, *self._modes())
         r, J = np.asarray(r).ravel(), np.asarray(J)
         interrupts.check()  # a CasADi call or its conversion to numpy can swallow an interrupt
         return r, J
@@ -537,7 +706,7 @@ class LeastSquares:
         """Per record, the model's channels [n_ch x samples] at the grid's samples, by single shooting on the
         measured inputs or ``inputs``."""
         A = self.a_measured if inputs is None else inputs
-        out = [np.asarray(y) for y in self.predict.call([ca.DM(theta), ca.DM(A)])]
+        out = [np.asarray(y) for y in self.predict.call([ca.DM(theta), ca.DM(A)] + self._modes())]
         interrupts.check()  # a CasADi call or its conversion to numpy can swallow an interrupt
         return out
 
@@ -545,3 +714,141 @@ class LeastSquares:
         """Every record's part of an input vector (``Series.ap`` each)."""
         at = np.cumsum([0] + [s.ap.size for s in self.series])
         return [np.asarray(inputs)[a:b] for a, b in zip(at[:-1], at[1:])]
+
+
+ROOT_SHARE = 1e-12  # width of the final bracket of a switching time, as a share of its sample interval
+
+
+@dataclass
+class ModeSequence:
+    """One record's modes on its grid, as the fit's own intervals switch them (``hybrid_modes``)."""
+
+    hyb: np.ndarray     # hybrid_rows(K) x nb: each interval's mode data
+    phi: np.ndarray     # nb: each interval's switching share (1: none)
+    nodes: np.ndarray   # 6 x nb: the state at each interval's first sample
+    events: list        # (time [s], mode before, mode after)
+
+    def same_modes(self, other: "ModeSequence") -> bool:
+        """Whether both switch the same modes in the same sample intervals, by the same conditions."""
+        return bool(np.array_equal(self.hyb, other.hyb))
+
+
+def guard_function(hybrid_block: ca.Function) -> ca.Function:
+    """(q, P, taut) -> the ``GUARDS`` at state q of a mode whose rope is ``taut``, for the vector of
+    ``hybrid_block``'s parameters."""
+    q, P, taut = ca.SX.sym("q", 6), ca.SX.sym("P", hybrid_block.size1_in(5)), ca.SX.sym("taut")
+    return ca.Function("fit_guards", [q, P, taut], [guard_vector(symbolic(P, True), q, taut)])
+
+
+def hybrid_modes(step: ca.Function, guards: ca.Function, P, x0, s: Series, inputs, unilateral: bool,
+                 scales) -> ModeSequence:
+    """Record ``s`` simulated by the fit's own RK4 intervals (``step``: ``block_function(..., K=1,
+    hybrid=True)``) from x0 under the parameters P and the input samples ``inputs`` (its ``ap``), switching
+    modes where ``switch_rules`` say: a guard's root inside a sample interval found by bisection on the share
+    before it. ``scales``: each guard's size, so that its event condition is of order one. At most one switch
+    to a sample interval and to a shooting interval."""
+    K, nb = s.t.shape
+    t, dt, n = s.t.ravel(order="F"), s.dt.ravel(order="F"), K * nb
+    before, after, at = np.zeros((3, n)), np.zeros((3, n)), np.zeros(n)
+    weights, phi, nodes, events = np.zeros((len(GUARDS), nb)), np.ones(nb), np.zeros((6, nb)), []
+    P = ca.DM(P)
+    x = np.asarray(x0, dtype=float).ravel()
+
+    def G(q, taut):
+        return np.asarray(guards(q, P, taut)).ravel()
+
+    def at_rest(q, rope):
+        g = G(q, FLAGS[(rope, "stuck")][0])
+        return "forward" if g[3] > 0 else "backward" if g[4] > 0 else "stuck"
+
+    g0 = G(x, 1.0)
+    rope = "taut" if not unilateral or (g0[1] > 0 and g0[2] > 0) else "slack"
+    mode = (rope, at_rest(x, rope))
+    none = np.zeros(len(GUARDS))
+    for j in range(n):
+        b = j // K
+        if j % K == 0:
+            nodes[:, b] = x
+            interrupts.check()
+        fb = np.array(FLAGS[mode])
+        before[:, j] = after[:, j] = fb
+        if dt[j] <= 0:  # padding
+            continue
+        args = (t[j], dt[j], inputs[j:j + 2], s.u[:, j], P)
+        rules = switch_rules(mode, unilateral)
+
+        def worst(g):
+            return max(min(g[i] for i in idx) for idx, _ in rules)
+
+        xf = np.asarray(step(x, *args, np.concatenate([fb, fb, [0.0], none]), 1.0)[0]).ravel()
+        if worst(G(xf, fb[0])) <= 0:
+            x = xf
+            continue
+
+        def state(share):
+            return np.asarray(step(x, *args, np.concatenate([fb, fb, [1.0], none]), share)[3]).ravel()
+
+        lo, hi = 0.0, 1.0
+        if worst(G(x, fb[0])) > 0:  # switched at the sample already
+            hi = 0.0
+        while hi - lo > ROOT_SHARE:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if worst(G(state(mid), fb[0])) > 0 else (mid, hi)
+        xe = state(hi)
+        g = G(xe, fb[0])
+        k = int(np.argmax([min(g[i] for i in idx) for idx, _ in rules]))
+        idx, target = rules[k]
+        which = idx[int(np.argmin([g[i] for i in idx]))]
+        if target[1] == "stop":
+            q = xe.copy()
+            q[5] = 0.0
+            target = (target[0], at_rest(q, target[0]))
+        if at[b * K:(b + 1) * K].any():
+            raise NumericalFailure(f"two mode switches within one shooting interval at t = {t[j]:.4g} s (the rope "
+                                   "or the log chatters there): the fit cannot place them")
+        w = none.copy()
+        w[which] = 1.0 / scales[which]
+        fa = np.array(FLAGS[target])
+        after[:, j], at[j], weights[:, b], phi[b] = fa, 1.0, w, hi
+        x = np.asarray(step(x, *args, np.concatenate([fb, fa, [1.0], w]), hi)[0]).ravel()
+        events.append((float(t[j] + hi * dt[j]), mode, target))
+        mode = target
+    by_interval = lambda F: np.stack([F[:, b * K:(b + 1) * K].ravel(order="F") for b in range(nb)], axis=1)  # noqa: E731
+    hyb = np.vstack([by_interval(before), by_interval(after), at.reshape(nb, K).T, weights])
+    return ModeSequence(hyb, phi, nodes, events)
+
+
+SHARE_AT_BOUND = 1e-6  # a switching share this close to 0 or 1 sits at its sample
+
+
+def shift_switches(seq: ModeSequence, phi: np.ndarray, K: int, samples: int) -> ModeSequence | None:
+    """``seq`` with every switch whose solved share ``phi`` (its intervals') ended at 0 or 1 moved into the
+    neighbouring sample interval, at the same instant (its share there just inside the bound): the active-set
+    step of a switch, after which the next solve can move it on; None where none moves. ``samples``: the
+    record's samples on its grid (padding beyond them holds no switch)."""
+    nb = seq.hyb.shape[1]
+    unpack = lambda rows: rows.reshape(K, 3, nb).transpose(1, 2, 0).reshape(3, nb * K)  # noqa: E731
+    before, after = unpack(seq.hyb[:3 * K]), unpack(seq.hyb[3 * K:6 * K])
+    at, weights, phi = seq.hyb[6 * K:7 * K].T.ravel().copy(), seq.hyb[7 * K:].copy(), np.asarray(phi).copy()
+    moved = False
+    for j in np.flatnonzero(at):
+        b = j // K
+        step = 1 if phi[b] > 1 - SHARE_AT_BOUND else -1 if phi[b] < SHARE_AT_BOUND else 0
+        k = j + step
+        if step == 0 or not 0 <= k < samples - 1 or any(at[i] for i in range((k // K) * K, (k // K + 1) * K)
+                                                         if i != j):
+            continue
+        pre, post = before[:, j].copy(), after[:, j].copy()
+        at[j], at[k] = 0.0, 1.0
+        before[:, j] = after[:, j] = pre if step > 0 else post
+        before[:, k], after[:, k] = pre, post
+        c = k // K
+        if c != b:
+            weights[:, c], weights[:, b], phi[b] = weights[:, b], 0.0, 1.0
+        phi[c] = 1e-3 if step > 0 else 1 - 1e-3
+        moved = True
+    if not moved:
+        return None
+    pack = lambda F: np.stack([F[:, i * K:(i + 1) * K].ravel(order="F") for i in range(nb)], axis=1)  # noqa: E731
+    return ModeSequence(np.vstack([pack(before), pack(after), at.reshape(nb, K).T, weights]), phi, seq.nodes,
+                        seq.events)

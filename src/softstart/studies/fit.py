@@ -29,13 +29,20 @@ from ..errors import NumericalFailure, ProblemError, read_text
 from ..modes import fastest_mode
 from ..ocp.estimation import (
     BLOCK_S,
+    FLAGS,
+    GUARDS,
+    HYBRID,
     STEP_MAX_S,
     Drive,
     LeastSquares,
+    ModeSequence,
     RecordMap,
     block_function,
+    guard_function,
+    hybrid_modes,
     initial_state,
     lay_out,
+    shift_switches,
 )
 from ..parameters import SYMBOLS, VECTOR
 from ..plots import figure, save
@@ -69,7 +76,11 @@ INSTRUMENTS = {"rope_tension_N": "a load cell in the rope (rope_tension_N)",
 SEES = {"c": ("rope_tension_N", "log_position_m"), "b": ("rope_tension_N",),
         "m_n": ("boom_force_N",), "c_n": ("boom_force_N",), "b_n": ("boom_force_N",), "theta": ("boom_force_N",),
         "m": ("log_position_m", "rope_tension_N"), "f0": ("log_position_m", "rope_tension_N"),
-        "lam": ("log_position_m", "rope_tension_N"), "alpha": ("log_position_m", "rope_tension_N")}
+        "lam": ("log_position_m", "rope_tension_N"), "alpha": ("log_position_m", "rope_tension_N"),
+        "slack": ("rope_tension_N", "drum_speed_rad_s"), "f_static": ("rope_tension_N", "log_position_m")}
+#: units of the model options' keys (``SYMBOLS`` holds the paper's)
+OPTION_UNITS = {"initial.slack_m": "m", "log.f_static": "1"}
+MODE_ROUNDS = 30  # a hybrid fit's solves with the modes of the last estimate, at most
 
 
 @dataclass(frozen=True)
@@ -94,6 +105,8 @@ class Unknown:
 def _unit(key: str) -> str:
     if key == "initial.S_k0_N":
         return "N"
+    if key in OPTION_UNITS:
+        return OPTION_UNITS[key]
     return next(u for _, path, u, _ in SYMBOLS.values() if path == key)
 
 
@@ -163,17 +176,23 @@ class _Layout:
 
     def maps(self) -> list:
         """Per record, its ``RecordMap``: the physical entries as base + select @ theta (theta scaled)."""
-        out = []
+        out, hybrid = [], self.problem.params.hybrid
+        names = VECTOR + (HYBRID if hybrid else ())
         for i, b in enumerate(self.bases):
             p = b.params
-            base = np.array([p.S_initial if n == "S_k0" else getattr(p, n) for n in VECTOR], dtype=float)
-            select = np.zeros((len(VECTOR), len(self.unknowns)))
+            f_static = p.f0 if p.f_static is None else p.f_static
+            base = np.array([p.S_initial if n == "S_k0" else f_static if n == "f_static" else getattr(p, n)
+                             for n in names], dtype=float)
+            select = np.zeros((len(names), len(self.unknowns)))
             for k, u in enumerate(self.unknowns):
                 if u.record in (None, i):
-                    j = VECTOR.index(u.attr)
+                    j = names.index(u.attr)
                     base[j], select[j, k] = 0.0, u.scale
+            if hybrid and p.f_static is None:  # the static resistance is the kinetic one: it follows f0
+                j, j0 = names.index("f_static"), names.index("f0")
+                base[j], select[j] = base[j0], select[j0]
             tension = any(u.attr == "S_k0" and u.record == i for u in self.unknowns)
-            out.append(RecordMap(base, select, holding=p.S_k0 is None and not tension))
+            out.append(RecordMap(base, select, holding=p.S_k0 is None and not tension, hybrid=hybrid))
         return out
 
 
@@ -232,6 +251,30 @@ def _series(layout: _Layout, drive: Drive, channels: tuple, h: float, K: int, sa
         series.append(lay_out(grid, a, u, y, K, channels))
         where.append(idx)
     return series, where
+
+
+TAKE_UP_NOISE = 5.0  # a load channel above this many times its samples' noise carries load
+
+
+def take_up_time(record) -> float | None:
+    """When the record's rope (else its boom) began to carry load [s from its first sample]: the first run of
+    four samples above TAKE_UP_NOISE times the channel's scatter, extrapolated back to zero along the rise to four
+    times that level; None without a load channel or a rise."""
+    for c in ("rope_tension_N", "boom_force_N"):
+        if c not in record.channels:
+            continue
+        ok = np.isfinite(record.channels[c])
+        t, y = (record.t - record.t[0])[ok], record.channels[c][ok]
+        level = TAKE_UP_NOISE * scatter([record], c)
+        above = y > level
+        run = np.flatnonzero(above[:-3] & above[1:-2] & above[2:-1] & above[3:])
+        if not run.size:
+            continue
+        i = int(run[0])
+        high = np.flatnonzero(y[i:] > 4 * level)
+        j = i + int(high[0]) if high.size else i
+        return float(t[i] if j == i else max(0.0, t[i] - y[i] * (t[j] - t[i]) / (y[j] - y[i])))
+    return None
 
 
 def scatter(records, channel: str) -> float:
@@ -499,18 +542,34 @@ class Calibration:
         substeps = max(1, math.ceil(gap / self.h * (1 - 1e-9))) if free else 1
         self.K = max(1, int(round(BLOCK_S / (median if free else min(median, self.h)))))
         self.series, self.where = _series(layout, drive, self.channels, self.h, self.K, samples_only=free)
-        block = block_function(drive, self.channels, self.K, substeps)
+        # the model options: the modes switch where the fit's own intervals say (``hybrid_modes``), exactly
+        self.hybrid = problem.params.hybrid
+        block = block_function(drive, self.channels, self.K, substeps, self.hybrid)
         n = len(layout.unknowns)
         self.theta0 = np.ones(n)
-        maps = layout.maps()
+        self.maps = maps = layout.maps()
+        self.slack = self.hybrid and (problem.params.slack > 0 or any(u.attr == "slack" for u in layout.unknowns))
         x_scale = np.full(6, 1e-12)  # node scaling from the guess's simulated states
-        for m, srs in zip(maps, self.series):
-            P = ca.DM(m.vector(ca.DM(self.theta0)))
-            xs, _ = block.mapaccum(srs.nb)(initial_state(P), srs.t, srs.dt, srs.a, srs.u, ca.repmat(P, 1, srs.nb))
-            x_scale = np.maximum(x_scale, np.abs(np.asarray(xs)).max(axis=1))
+        if self.hybrid:
+            self.step, self.guards = block_function(drive, (), 1, substeps, True), guard_function(block)
+            p0 = layout.bases[0].params
+            self.guard_scales = np.array([p0.S_st] * 5 + [p0.steady["log_speed_m_s"]] * 2)
+            self._slack_from_take_up()
+            self.sequences = self._modes(self.theta0, None)
+            for srs, seq in zip(self.series, self.sequences):
+                srs.hyb = seq.hyb
+                x_scale = np.maximum(x_scale, np.abs(seq.nodes).max(axis=1))
+        else:
+            for m, srs in zip(maps, self.series):
+                P = ca.DM(m.vector(ca.DM(self.theta0)))
+                xs, _ = block.mapaccum(srs.nb)(initial_state(P), srs.t, srs.dt, srs.a, srs.u,
+                                               ca.repmat(P, 1, srs.nb))
+                x_scale = np.maximum(x_scale, np.abs(np.asarray(xs)).max(axis=1))
         self.ls = LeastSquares(self.series, maps, n, block, self.channels,
                                np.maximum(x_scale, 1e-6 * x_scale.max()), self.hessian, compiled,
-                               self.input_sigma)
+                               self.input_sigma, self.slack)
+        if self.hybrid:
+            self.ls.set_modes([q.hyb for q in self.sequences], np.concatenate([q.phi for q in self.sequences]))
         self.lo = np.array([u.lo / u.scale for u in layout.unknowns])
         self.hi = np.array([u.hi / u.scale for u in layout.unknowns])
         self.spread = np.array([scatter(recs, c) for c in self.channels])
@@ -519,7 +578,11 @@ class Calibration:
         # derivative of an output it does not enter is a sum of exact zeros), whatever CasADi's sparsity says;
         # it stays at its guess
         _, J0 = self.ls.residuals(self.theta0, 1.0 / self.sigma)
-        self.identifiable = tuple(bool(d and np.any(J0[:, k] != 0.0)) for k, d in enumerate(self.ls.depends))
+        # the static resistance acts through the breakaway's time alone, which single shooting holds fixed
+        breaks = self.hybrid and any(a[1] == "stuck" and b[1] != "stuck" for q in self.sequences
+                                     for _, a, b in q.events)
+        self.identifiable = tuple(bool(d and np.any(J0[:, k] != 0.0)) or (breaks and u.attr == "f_static")
+                                  for k, (d, u) in enumerate(zip(self.ls.depends, layout.unknowns)))
         for k, ok in enumerate(self.identifiable):
             if not ok:
                 self.lo[k] = self.hi[k] = 1.0
@@ -538,6 +601,112 @@ class Calibration:
         if given is None and not spread > EXACT_INPUT * big:
             return what, None, spread
         return what, float(spread if given is None else given), spread
+
+    def _slack_from_take_up(self) -> None:
+        """A hybrid fit's first slack from the records: the drum's free travel (its angle times r, the rope slack)
+        up to the take-up each record shows (``take_up_time``), the median over the records it belongs to. A guess
+        of the slack a few times off puts the take-up tens of samples from the record's, and a solve moves a switch
+        by one sample interval at most."""
+        layout = self.layout
+        for k, u in enumerate(layout.unknowns):
+            if u.attr != "slack":
+                continue
+            travel = []
+            for i, (rec, m, srs) in enumerate(zip(self.records, self.maps, self.series)):
+                t_up = take_up_time(rec)
+                if u.record in (None, i) and t_up is not None:
+                    travel.append(self._free_travel(ca.DM(m.vector(ca.DM(self.theta0))), srs, t_up))
+            if travel:
+                self.theta0[k] = min(max(float(np.median(travel)), u.lo), u.hi) / u.scale
+
+    def _free_travel(self, P, srs, t_end) -> float:
+        """The rope the drum reels in [m] from rest to t_end [s] with the rope slack and the log stuck."""
+        K, nb = srs.t.shape
+        t, dt, flags = srs.t.ravel(order="F"), srs.dt.ravel(order="F"), FLAGS[("slack", "stuck")]
+        x0 = x = np.zeros(6)
+        for j in range(K * nb):
+            if dt[j] <= 0 or t[j] >= t_end:
+                break
+            share = min(1.0, (t_end - t[j]) / dt[j])
+            out = self.step(x, t[j], dt[j], srs.ap[j:j + 2], srs.u[:, j], P,
+                            np.concatenate([flags, flags, [1.0], np.zeros(len(GUARDS))]), share)
+            x = np.asarray(out[3]).ravel()
+        return float(P[VECTOR.index("r")]) * (x[0] - x0[0])
+
+    def _modes(self, theta, inputs) -> list:
+        """Every record's ``ModeSequence`` under the scaled parameters theta and the input samples ``inputs``
+        (every record's in a row; None: the measured ones)."""
+        out, at = [], 0
+        for m, srs in zip(self.maps, self.series):
+            P = ca.DM(m.vector(ca.DM(theta)))
+            A = srs.ap if inputs is None else np.asarray(inputs)[at:at + srs.ap.size]
+            at += srs.ap.size
+            out.append(hybrid_modes(self.step, self.guards, P, initial_state(P, self.slack), srs, A,
+                                    self.problem.params.rope_model == "unilateral", self.guard_scales))
+        return out
+
+    def _solve(self, theta, weights, warm):
+        """The least squares from theta (scaled) and ``warm`` (the other variables, or None); a hybrid fit's
+        solved again under the modes of its estimate until they are those it was solved with."""
+        ls = self.ls
+        if self.hybrid and warm is None:  # a new start: its own modes
+            self._set_modes(self._modes(theta, None))
+        est, other = ls.solve(theta, self.lo, self.hi, weights, warm)
+        if not self.hybrid:
+            return est, other
+        iterations, seconds = est.iterations, est.seconds
+        for _ in range(MODE_ROUNDS):
+            shifted = self._shifted()
+            if shifted is not None:  # a switch at the end of its interval: on into the next one
+                self._set_modes(shifted)
+                est, other = ls.solve(est.theta, self.lo, self.hi, weights,
+                                      np.concatenate([other[:other.size - ls.n_phi], ls.phi]))
+                iterations, seconds = iterations + est.iterations, seconds + est.seconds
+                continue
+            seqs = self._modes(est.theta, est.inputs)
+            if all(a.same_modes(b) for a, b in zip(seqs, self.sequences)):
+                est.iterations, est.seconds = iterations, seconds
+                return est, other
+            self._set_modes(seqs)
+            nodes = np.hstack([q.nodes for q in seqs]) / ls.x_scale[:, None]
+            inputs = (est.inputs - ls.a_measured) / ls.input_scale if est.inputs is not None else np.zeros(0)
+            est, other = ls.solve(est.theta, self.lo, self.hi, weights,
+                                  np.concatenate([nodes.T.ravel(), inputs, ls.phi]))
+            iterations, seconds = iterations + est.iterations, seconds + est.seconds
+        raise NumericalFailure(f"{self.problem.source}: the fit's mode switches (the rope's take-up, the log's "
+                               f"breakaway) did not settle in {MODE_ROUNDS} solves; give guesses closer to the "
+                               "crane (initial.slack_m, log.f_static) or bounds that hold the truth")
+
+    def _switching(self) -> dict:
+        """Per record, the fitted model's mode switches: time [s from the record's first sample], modes before
+        and after (rope/log)."""
+        return {r.name: [{"time_s": te, "from": "/".join(a), "to": "/".join(b)} for te, a, b in q.events]
+                for r, q in zip(self.records, self._modes(self._theta, self._inputs))}
+
+    def _shifted(self) -> list | None:
+        """The mode sequences with the switches that ended at a bound of their interval moved on
+        (``shift_switches``), or None where none did."""
+        out, at, moved = [], 0, False
+        for seq, srs in zip(self.sequences, self.series):
+            phi = self.ls.phi[at:at + srs.nb]
+            at += srs.nb
+            new = shift_switches(seq, phi, self.K, int(np.count_nonzero(srs.dt)) + 1)
+            moved = moved or new is not None
+            out.append(new if new is not None else ModeSequence(seq.hyb, phi, seq.nodes, seq.events))
+        return out if moved else None
+
+    def _kept(self):
+        """A hybrid fit's modes and switching shares as solved last (None for the paper's model)."""
+        return (self.sequences, self.ls.phi.copy()) if self.hybrid else None
+
+    def _restore(self, kept) -> None:
+        if kept is not None:
+            self._set_modes(kept[0])
+            self.ls.phi = kept[1]
+
+    def _set_modes(self, seqs) -> None:
+        self.sequences = seqs
+        self.ls.set_modes([q.hyb for q in seqs], np.concatenate([q.phi for q in seqs]))
 
     def _weights(self, sigma) -> np.ndarray:
         """1/sigma of the channels, then the estimated input's."""
@@ -562,26 +731,34 @@ class Calibration:
         starts = []
         for stage in range(MAX_SOLVES if estimated.any() else 1):
             weights = sigma
-            est, nodes = ls.solve(theta, self.lo, self.hi, self._weights(weights), nodes)
+            est, nodes = self._solve(theta, self._weights(weights), nodes)
             stages.update()
             total_iter += est.iterations
             seconds += est.seconds
             if stage == 0:
                 starts.append(self._start(theta, est, weights))
                 if self._unexplained(est, counts):
+                    kept = self._kept()
                     for theta_s in self._starts():
-                        est_s, nodes_s = ls.solve(theta_s, self.lo, self.hi, self._weights(weights), None)
+                        est_s, nodes_s = self._solve(theta_s, self._weights(weights), None)
                         total_iter += est_s.iterations
                         seconds += est_s.seconds
                         starts.append(self._start(theta_s, est_s, weights))
                         if est_s.success and starts[-1]["cost"] < min(x["cost"] for x in starts[:-1]):
-                            est, nodes = est_s, nodes_s
+                            est, nodes, kept = est_s, nodes_s, self._kept()
+                    self._restore(kept)
                 best = min(range(len(starts)), key=lambda k: starts[k]["cost"] if starts[k]["converged"] else math.inf)
                 for k, x in enumerate(starts):
                     x["chosen"] = k == best
             # the weighted residuals and Jacobian at the estimate (and its estimated input)
             r, J = ls.residuals(est.theta, 1.0 / weights, est.inputs)
-            step = _gauss_newton_step(r, J, est.theta, self.identifiable, self.lo, self.hi)
+            if self.hybrid:  # the switching times move with the parameters: the step of the whole KKT system
+                cov_w, dz = ls.covariance(est.theta, nodes, self._weights(weights),
+                                          [not k for k in self.identifiable], step=True)
+                step = _step_in_standard_errors(dz, np.sqrt(np.abs(np.diag(cov_w))), est.theta,
+                                                self.identifiable, self.lo, self.hi)
+            else:
+                step = _gauss_newton_step(r, J, est.theta, self.identifiable, self.lo, self.hi)
             if not (est.success or est.status == "Solved_To_Acceptable_Level") and not step < STATIONARY:
                 raise NumericalFailure(f"{self.problem.source}: the fit failed: Ipopt stopped with {est.status} "
                                        f"after {est.iterations} iterations; give guesses (the problem file's values) "
@@ -603,10 +780,11 @@ class Calibration:
         # the Gauss-Newton covariance, as a sandwich A^-1 B A^-1: A of the weights the fit used, B of the noise
         # levels (given, or the residuals'), so that it holds when the last solve's weights are a little off
         n = theta.size
+        self._theta, self._inputs = theta, est.inputs
         ids = np.flatnonzero(self.identifiable)
         cov_z = np.full((n, n), np.nan)
-        if est.inputs is not None:
-            # an estimated input: its samples eliminated with the nodes, at the noise levels found
+        if est.inputs is not None or self.hybrid:
+            # an estimated input or switching times: eliminated with the nodes, at the noise levels found
             cov_z = ls.covariance(theta, nodes, self._weights(sigma), [not k for k in self.identifiable])
         else:
             Jf = J[:, ids]
@@ -649,6 +827,7 @@ class Calibration:
                           else self.settings.input[0],
                           "gauss_newton_step_in_standard_errors": step, "stationary": bool(step < STATIONARY),
                           "solve_s": seconds, "build_s": self.build_seconds,
+                          **({"switching": self._switching()} if self.hybrid else {}),
                           "shooting_intervals": int(sum(ls.n_nodes)), "samples_per_interval": self.K,
                           "rk4_step_max_s": self.h, "starts": starts}, red)
 
@@ -701,9 +880,19 @@ def _gauss_newton_step(r, J, theta, identifiable, lo, hi) -> float:
         return 0.0
     Jf = J[:, ids]
     A_inv = np.linalg.pinv(Jf.T @ Jf)
-    step = -A_inv @ (Jf.T @ r)
-    se = np.sqrt(np.maximum(np.diag(A_inv), 1e-300))
-    z = theta[ids]
+    step, se = np.zeros(theta.size), np.ones(theta.size)
+    step[ids] = -A_inv @ (Jf.T @ r)
+    se[ids] = np.sqrt(np.maximum(np.diag(A_inv), 1e-300))
+    return _step_in_standard_errors(step, se, theta, identifiable, lo, hi)
+
+
+def _step_in_standard_errors(step, se, theta, identifiable, lo, hi) -> float:
+    """The largest component of a step (scaled) in standard errors ``se``, over the identifiable parameters;
+    components that would leave an active bound do not count."""
+    ids = np.flatnonzero(identifiable)
+    if not ids.size:
+        return 0.0
+    step, se, z = step[ids], np.maximum(se[ids], 1e-300), theta[ids]
     span = np.maximum(hi[ids] - lo[ids], 1e-300)
     blocked = ((z - lo[ids] <= 1e-9 * span) & (step < 0)) | ((hi[ids] - z <= 1e-9 * span) & (step > 0))
     return float(np.max(np.where(blocked, 0.0, np.abs(step) / se)))
