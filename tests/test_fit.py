@@ -96,6 +96,8 @@ def test_intervals_cover_the_truth_over_twenty_seeds(tmp_path):
     assert all(sum(abs(v) <= 1.959964 for v in zs) >= 17 for zs in z.values()), z
 
 
+@pytest.mark.slow  # suite budget (5.5 s): the hybrid fit from guesses 3 times off (test_fit_hybrid.py) and the load
+# cell alone from a guess off (test_fit_inputs.py) keep a far start in the default suite
 def test_guesses_off_by_three_reach_the_optimum_of_the_truth(tmp_path):
     far = fit_problem(tmp_path, 7, t_end=1.5).fit()
     near = fit_problem(tmp_path, 7, guess={}, t_end=1.5).fit()  # started at the truth

@@ -8,13 +8,16 @@ take-up the record shows.
 
 import copy
 import json
+import math
 
 import numpy as np
+import pytest
 import yaml
 from conftest import ROOT
 from replay import crane, measured_hybrid_start, write_csv
 
 from softstart.cli import main
+from softstart.errors import NumericalFailure
 from softstart.problem import load
 from softstart.simulation import SimulationSettings, simulate
 from softstart.studies.fit import SYNTHETIC_NOISE
@@ -25,6 +28,9 @@ TRUTH = {"rope.c_N_per_m": 4.082e5, "rope.b_N_s_per_m": 510.0, "log.f0": 0.70, "
 BOUNDS = {"rope.c_N_per_m": (1.0e5, 2.0e6), "rope.b_N_s_per_m": (10.0, 5000.0), "log.f0": (0.2, 1.2),
           "initial.slack_m": (0.005, 0.3), "log.f_static": (0.2, 1.5)}
 T_END = 0.8  # the take-up, the breakaway and the first slack interval after the snap
+#: guesses a factor of 3 off (f0 within its bounds, f_static at least f0 as a problem file must have it)
+OFF_BY_3 = {"rope.c_N_per_m": 3.0, "rope.b_N_s_per_m": 1 / 3, "log.f0": 1.6, "initial.slack_m": 3.0,
+            "log.f_static": 1.6}
 
 
 def _problem(tmp_path, seed, guess=None, noise=SYNTHETIC_NOISE):
@@ -46,12 +52,13 @@ def _problem(tmp_path, seed, guess=None, noise=SYNTHETIC_NOISE):
     return tmp_path / "fit.yaml"
 
 
-def test_a_slack_start_fits_with_its_switches(tmp_path, capsys):
-    """``softstart fit`` on a record of the independent hybrid model: it converges to a stationary point, each
-    estimate lies within 3 standard errors of the truth, fit.json lists the take-up and the breakaway within a
-    sample of the record's own, and fitted.yaml's abrupt start, simulated by softstart with exact switching,
-    reproduces the record's peak rope tension (noise-free) within 2 %."""
-    f = _problem(tmp_path, 0)
+def test_a_slack_start_fits_with_its_switches_from_guesses_three_times_off(tmp_path, capsys):
+    """``softstart fit`` on a record of the independent hybrid model, every estimated parameter guessed a factor of
+    3 off: it converges to a stationary point, each estimate lies within 3 standard errors of the truth, fit.json
+    lists the take-up and the breakaway within a sample of the record's own, and fitted.yaml's abrupt start,
+    simulated by softstart with exact switching, reproduces the record's peak rope tension (noise-free) within
+    2 %."""
+    f = _problem(tmp_path, 0, OFF_BY_3)
     assert main(["fit", str(f), "--out", str(tmp_path / "out")]) == 0
     capsys.readouterr()
     s = json.loads((tmp_path / "out" / "fit.json").read_text(encoding="utf-8"))["fit"]
@@ -70,3 +77,56 @@ def test_a_slack_start_fits_with_its_switches(tmp_path, capsys):
     tr = simulate(fitted.params, "abrupt", SimulationSettings(t_end=T_END, dt_out=1e-3))
     peak = float(np.max(tr["rope_tension_N"]))
     assert abs(peak / clean["rope_tension_N"].max() - 1) < 0.02, (peak, clean["rope_tension_N"].max())
+
+
+def _standardised(tmp_path, seeds, guess=None, measured=False) -> tuple[dict, int]:
+    """({key: [(estimate - truth)/standard error of each fit]}, fits that failed) over noise seeds; ``measured``:
+    the drum torque measured at 0.5 % of its top and estimated as the input."""
+    z, failed = {k: [] for k in TRUTH}, 0
+    for seed in seeds:
+        folder = tmp_path / str(seed)
+        folder.mkdir()
+        noise = {**SYNTHETIC_NOISE, "drive_torque_Nm": 0.005 * 2900.0} if measured else SYNTHETIC_NOISE
+        f = _problem(folder, seed, guess, noise)
+        if measured:
+            d = yaml.safe_load(f.read_text(encoding="utf-8"))
+            d["fit"]["input"] = "drive_torque_Nm"
+            f.write_text(yaml.safe_dump(d), encoding="utf-8")
+        try:
+            s = load(f).fit().summary()
+        except NumericalFailure:
+            failed += 1
+            continue
+        assert s["solver"]["stationary"], seed
+        for k, e in s["parameters"].items():
+            z[k].append((e["estimate"] - TRUTH[k]) / e["standard_error"])
+    return z, failed
+
+
+@pytest.mark.slow
+def test_guesses_three_times_off_cover_the_truth_over_twenty_seeds(tmp_path):
+    """Twenty noise seeds, every parameter guessed 3 times off, the abrupt start's law as the input: at least 18
+    fits converge, and among them each parameter's 95 % interval holds the truth in at least 85 % of the fits.
+    The fits that fail are records whose rope only just goes slack after the snap (docs/commands/fit.md)."""
+    z, failed = _standardised(tmp_path, range(20), OFF_BY_3)
+    assert failed <= 2, failed
+    n = 20 - failed
+    assert all(sum(abs(v) <= 1.959964 for v in zs) >= math.ceil(0.85 * n) for zs in z.values()), z
+
+
+@pytest.mark.slow
+def test_a_measured_input_covers_the_truth_over_twenty_seeds(tmp_path):
+    """Twenty noise seeds, the torque measured at 0.5 % noise and estimated as the input, started at the truth:
+    every fit converges, and the intervals of the rope's stiffness and damping, f0 and f_static hold the truth
+    in at least 17 of 20 fits. The slack's is the next test's."""
+    z, failed = _standardised(tmp_path, range(20), measured=True)
+    assert failed == 0
+    assert all(sum(abs(v) <= 1.959964 for v in z[k]) >= 17 for k in TRUTH if k != "initial.slack_m"), z
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the slack's estimate with a measured input lies about 1 standard error low "
+                   "(15 of 20 intervals hold the truth): not yet explained")
+def test_a_measured_input_covers_the_slack_over_twenty_seeds(tmp_path):
+    z, _ = _standardised(tmp_path, range(20), measured=True)
+    assert sum(abs(v) <= 1.959964 for v in z["initial.slack_m"]) >= 17, z

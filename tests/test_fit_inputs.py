@@ -128,12 +128,15 @@ def test_a_load_cell_alone_finds_the_minimum_of_the_truth_from_a_guess_off(tmp_p
 def test_fit_starts_lie_within_the_bounds_and_repeat():
     """The multistart's points: a Latin hypercube within each parameter's bounds (one per stratum of the
     logarithm), the same on every run; a parameter the records cannot identify stays at its guess."""
+    from types import SimpleNamespace
+
     import numpy as np
 
     from softstart.studies.fit import STARTS, Calibration
 
     class Fake:
         _starts = Calibration._starts
+        layout = SimpleNamespace(unknowns=())  # no f0 and f_static pair to order
     fake = Fake()
     fake.lo, fake.hi = np.array([0.25, 0.5, 1.0]), np.array([4.0, 2.0, 1.0])
     a, b = np.array(fake._starts()), np.array(fake._starts())

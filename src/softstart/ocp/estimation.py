@@ -23,6 +23,16 @@ that the model follows the input the drum got, not its noisy record. The
 covariance of the estimates is then the parameters' block of the inverse of
 the sparse Gauss-Newton KKT matrix over all variables (``covariance``): the
 inputs, like the nodes, are eliminated exactly.
+
+The model options (a slack unilateral rope, a log held by static friction)
+switch modes (``FLAGS``) where ``simulation.switching``'s guards say
+(``GUARDS``, ``switch_rules``). ``hybrid_modes`` runs the fit's own intervals
+from rest at an estimate and finds each switch inside its sample interval;
+``ModeSequence.layout`` gives every switch a window of shooting intervals, and
+its time tau is a decision variable free over the window, with the guard at the
+switch as a constraint (``block_function(..., hybrid=True)``). The covariance
+and the stationarity check then come from the KKT matrix, with the switching
+times eliminated like the nodes.
 """
 
 from __future__ import annotations
@@ -160,10 +170,9 @@ def hybrid_rhs(p, q, M, flags):
                       moving * (S / p.cos_alpha - gravity - sign * p.F0) / p.m)
 
 
-def hybrid_rows(K: int) -> int:
-    """Rows of a hybrid interval's mode data: the flags before and after each sample's switch (3 x K each), where
-    the switch is (K, one-hot), and the weights of the ``GUARDS`` in its event condition."""
-    return 7 * K + len(GUARDS)
+#: rows of a hybrid interval's mode data: the flags of the modes before and after its window's switch, the
+#: interval's first sample (its index in the record), the weights of the ``GUARDS`` in the switch's condition
+HYB_ROWS = 3 + 3 + 1 + len(GUARDS)
 
 
 @dataclass(frozen=True)
@@ -205,26 +214,26 @@ def block_function(drive: Drive, channels: tuple, K: int, substeps: int = 1, hyb
     ``substeps`` RK4 steps from each sample to the next, the input linear between them.
 
     ``hybrid``: the model options' modes, two more inputs and outputs. Inputs: the interval's mode data
-    (``hybrid_rows``) and phi, the share of the switching sample's interval spent before its switch. Outputs:
-    the event condition (the weighted ``GUARDS`` at the switch, or phi - 1 in an interval without one) and the
-    state at the switch. Each sample interval takes its RK4 steps in its mode up to phi, then in the mode after;
-    exact at the switch, nothing smoothed."""
+    (``HYB_ROWS``: modes A before and B after the switch of its window) and tau, that switch's time in samples of
+    the record (the switch at t_k + (tau - k)*dt_k for k = floor(tau)). Each sample interval k runs in A up to
+    the switch and in B after it: A throughout if tau lies beyond it, B if before. Outputs: the switch's
+    condition (the weighted ``GUARDS`` at the switch) if it lies in this interval, else 0, and the state at the
+    switch. Exact at the switch, nothing smoothed; tau may lie anywhere in its window."""
     nP = N_P + (3 if hybrid else 0)
     x0, P = ca.SX.sym("x0", 6), ca.SX.sym("P", nP)
     t, dt, a = ca.SX.sym("t", K), ca.SX.sym("dt", K), ca.SX.sym("a", K + 1)
     U = ca.SX.sym("u", max(drive.n_u, 1), K)
     p = symbolic(P, hybrid)
     if hybrid:
-        H, phi = ca.SX.sym("h", hybrid_rows(K)), ca.SX.sym("phi")
-        before, after = ca.reshape(H[:3 * K], 3, K), ca.reshape(H[3 * K:6 * K], 3, K)
-        at, weights = H[6 * K:7 * K], H[7 * K:]
-        xe, taut_e = ca.SX.zeros(6), 0
+        H, tau = ca.SX.sym("h", HYB_ROWS), ca.SX.sym("tau")
+        A, B, k0, weights = H[0:3], H[3:6], H[6], H[7:]
+        xe, inside = ca.SX.zeros(6), 0
     x, Y = x0, []
     for j in range(K):
         u = U[:, j]
 
-        def f(tau, q, j=j, u=u, flags=None):  # tau: share of the sample interval
-            M = drive.torque(p, t[j] + tau * dt[j], q, a[j] + tau * (a[j + 1] - a[j]), u)
+        def f(tau_, q, j=j, u=u, flags=None):  # tau_: share of the sample interval
+            M = drive.torque(p, t[j] + tau_ * dt[j], q, a[j] + tau_ * (a[j + 1] - a[j]), u)
             return ode(p, q, M) if flags is None else hybrid_rhs(p, q, M, flags)
 
         M = drive.torque(p, t[j], x, a[j], u)
@@ -232,21 +241,22 @@ def block_function(drive: Drive, channels: tuple, K: int, substeps: int = 1, hyb
             Y.append(ca.vertcat(*[output(c, p, x, M, drive.displacement) for c in channels]))
             x = _rk4(f, x, dt[j] / substeps, 0, 1, substeps)
         else:
-            Y.append(ca.vertcat(*[output(c, p, x, M, drive.displacement, before[0, j]) for c in channels]))
-            first = 1 - at[j] * (1 - phi)  # the share before the switch (1: none in this sample's interval)
-            x = _rk4(lambda tau, q, f=f, b=before[:, j]: f(tau, q, flags=b), x, first * dt[j] / substeps, 0,
-                     first, substeps)
-            xe, taut_e = xe + at[j] * x, taut_e + at[j] * before[0, j]
-            x = _rk4(lambda tau, q, f=f, b=after[:, j]: f(tau, q, flags=b), x, (1 - first) * dt[j] / substeps,
-                     first, 1 - first, substeps)
+            k = k0 + j
+            taut = ca.if_else(tau > k, A[0], B[0])  # the mode at the sample
+            Y.append(ca.vertcat(*[output(c, p, x, M, drive.displacement, taut) for c in channels]))
+            first = ca.fmin(ca.fmax(tau - k, 0), 1)  # the share before the switch
+            x = _rk4(lambda s_, q, f=f: f(s_, q, flags=A), x, first * dt[j] / substeps, 0, first, substeps)
+            here = ca.if_else(tau >= k, 1, 0) * ca.if_else(tau < k + 1, 1, 0)
+            xe, inside = xe + here * x, inside + here
+            x = _rk4(lambda s_, q, f=f: f(s_, q, flags=B), x, (1 - first) * dt[j] / substeps, first, 1 - first,
+                     substeps)
         interrupts.check()  # CasADi's argument conversions swallow an interrupt that lands in them
     if not hybrid:
         return ca.Function("block", [x0, t, dt, a, U, P], [x, ca.horzcat(*Y)],
                            ["x0", "t", "dt", "a", "u", "P"], ["xf", "y"])
-    has = ca.sum1(at)
-    event = has * ca.dot(weights, guard_vector(p, xe, taut_e)) + (1 - has) * (phi - 1)
-    return ca.Function("hybrid_block", [x0, t, dt, a, U, P, H, phi], [x, ca.horzcat(*Y), event, xe],
-                       ["x0", "t", "dt", "a", "u", "P", "h", "phi"], ["xf", "y", "event", "xe"])
+    event = inside * ca.dot(weights, guard_vector(p, xe, A[0]))
+    return ca.Function("hybrid_block", [x0, t, dt, a, U, P, H, tau], [x, ca.horzcat(*Y), event, xe],
+                       ["x0", "t", "dt", "a", "u", "P", "h", "tau"], ["xf", "y", "event", "xe"])
 
 
 @dataclass
@@ -259,7 +269,9 @@ class Series:
     u: np.ndarray        # n_u x (K*nb) law vectors (at least one row)
     y: np.ndarray        # n_ch x (K*nb) measured values (missing: 0)
     mask: np.ndarray     # n_ch x (K*nb): 1 where a sample was measured
-    hyb: np.ndarray | None = None  # hybrid_rows(K) x nb: each interval's modes (``hybrid_modes``)
+    hyb: np.ndarray | None = None   # HYB_ROWS x nb: each interval's modes (``ModeSequence.layout``)
+    slot: np.ndarray | None = None  # nb: the switch of each interval's window (index into the record's)
+    n_events: int = 0               # the record's switches
 
     @property
     def nb(self) -> int:
@@ -314,6 +326,7 @@ class Estimate:
     success: bool
     seconds: float
     inputs: np.ndarray | None = None  # the estimated input samples, every record's ``ap`` in a row (free input)
+    cost: float = math.nan            # the NLP's objective at the estimate
 
 
 @dataclass(frozen=True)
@@ -406,7 +419,7 @@ class LeastSquares:
 
     def __init__(self, series: list, maps: list, n_theta: int, block: ca.Function, channels: tuple,
                  x_scale: np.ndarray, hessian: str = "gauss-newton", compile_blocks: bool = True,
-                 input_scale: float | None = None, slack: bool = False):
+                 input_scale: float | None = None, slack: bool = False, modes: list | None = None):
         self.compile_blocks = compile_blocks
         self.series, self.maps, self.channels, self.n_theta = series, maps, channels, n_theta
         self.x_scale = np.asarray(x_scale, dtype=float)
@@ -422,7 +435,7 @@ class LeastSquares:
         # rows of an interval's parameter column
         sizes = {"W": nc, "Wa": 1 if free else 0, "xs": 6, "base": nV, "select": nV * n, "hold": 1, "t": K,
                  "dt": K, "a": K + 1, "u": nu * K, "y": nc * K, "mask": nc * K, "amask": nf,
-                 "hyb": hybrid_rows(K) if hybrid else 0}
+                 "hyb": HYB_ROWS if hybrid else 0}
         self.rows, at = {}, 0
         for k, size in sizes.items():
             self.rows[k] = (at, at + size)
@@ -453,12 +466,17 @@ class LeastSquares:
         init = ca.Function("fit_init", [vx, q], [(x - initial_state(P, slack)) / xs])
         res = ca.Function("fit_res", [own, q], [e])
         event = ca.Function("fit_event", [own, q], [ev]) if hybrid else None
+        if hybrid:
+            self.set_modes(modes)
         self._build(series, gap, init, res, n, event)
 
     def _fast(self, f: ca.Function) -> ca.Function:
         """An interval's derivative compiled to C at -O0 from the disk cache; where the cache lacks it, built now
         if ``compile_blocks``, else in the background while the virtual machine runs it (``compiled_all``)."""
-        return compiled_all([f], "-O0", now=self.compile_blocks)[0]
+        cache = self.__dict__.setdefault("_compiled", {})
+        if f.name() not in cache:  # the NLP is built again when a hybrid fit's windows move: same functions
+            cache[f.name()] = compiled_all([f], "-O0", now=self.compile_blocks)[0]
+        return cache[f.name()]
 
     def _columns(self, sigma_inv) -> np.ndarray:
         """The parameter matrix (p_rows x intervals) for channel weights ``sigma_inv``."""
@@ -478,39 +496,58 @@ class LeastSquares:
         return np.array(cols).T
 
     def _build(self, series, gap, init, res, n, event=None):
+        """The NLP over the records' intervals (again when a hybrid fit's windows change), then, once, the single
+        shooting functions."""
+        self._blocks = (gap, init, res, n, event)
+        self._build_nlp()
+        self._build_shooting()
+
+    def _build_nlp(self):
+        series, (gap, init, res, n, event) = self.series, self._blocks
         nb_total = sum(s.nb for s in series)
         free = self.input_scale is not None
         self.n_inputs = sum(s.ap.size for s in series) if free else 0
-        self.n_phi = nb_total if self.hybrid else 0
-        nw = n + 6 * nb_total + self.n_inputs + self.n_phi
+        # a hybrid fit: each record's switching times (one fixed time where a record has none), after the inputs
+        self.n_tau = sum(max(s.n_events, 1) for s in series) if self.hybrid else 0
+        nw = n + 6 * nb_total + self.n_inputs + self.n_tau
         self.nw = nw
         w = ca.MX.sym("w", nw)
         p = ca.MX.sym("p", self.p_rows * nb_total)
         Q = ca.reshape(p, self.p_rows, nb_total)
         lam_f = ca.MX.sym("lam_f")
         node = lambda b: list(range(n + 6 * b, n + 6 * b + 6))  # noqa: E731
-        phi0 = n + 6 * nb_total + self.n_inputs
-        # instances: (function, var indices, parameter column, has a multiplier block)
+        # instances: (function, var indices, parameter column, the constraint row of each instance or None: its own)
         init_idx, init_col, gap_idx, gap_col, res_idx, res_col = [], [], [], [], [], []
-        b0, a0 = 0, n + 6 * nb_total
+        ev_idx, ev_col, ev_row = [], [], []
+        b0, a0, tau0, ev0 = 0, n + 6 * nb_total, n + 6 * nb_total + self.n_inputs, 0
         for s in series:
             init_idx.append(list(range(n)) + node(b0))
             init_col.append(b0)
             for b in range(b0, b0 + s.nb):
-                inp = ((a0 + s.windows[:, b - b0]).tolist() if free else []) + ([phi0 + b] if self.hybrid else [])
+                inp = ((a0 + s.windows[:, b - b0]).tolist() if free else []) + (
+                    [tau0 + int(s.slot[b - b0])] if self.hybrid else [])
                 res_idx.append(list(range(n)) + node(b) + inp)
                 res_col.append(b)
                 if b < b0 + s.nb - 1:
                     gap_idx.append(list(range(n)) + node(b) + node(b + 1) + inp)
                     gap_col.append(b)
+                if self.hybrid and s.n_events:  # its part of its window's switching condition
+                    ev_idx.append(res_idx[-1])
+                    ev_col.append(b)
+                    ev_row.append(ev0 + int(s.slot[b - b0]))
             b0 += s.nb
             a0 += s.ap.size if free else 0
-        cons = [(init, np.array(init_idx).T, init_col)]
+            if self.hybrid:
+                tau0 += max(s.n_events, 1)
+                ev0 += s.n_events
+        cons = [(init, np.array(init_idx).T, init_col, None)]
         if gap_idx:
-            cons.append((gap, np.array(gap_idx).T, gap_col))
-        if event is not None:  # every interval's event condition (phi = 1 where it has no switch)
-            cons.append((event, np.array(res_idx).T, res_col))
-        ng = sum(fun.size1_out(0) * idx.shape[1] for fun, idx, _ in cons)
+            cons.append((gap, np.array(gap_idx).T, gap_col, None))
+        if ev_idx:  # each switch's condition: the sum of its window's intervals' parts (one holds the switch)
+            cons.append((event, np.array(ev_idx).T, ev_col, np.array(ev_row)))
+        ng = sum(fun.size1_out(0) * idx.shape[1] if target is None else int(target.max()) + 1
+                 for fun, idx, _, target in cons)
+
         lam_g = ca.MX.sym("lam_g", ng)
         g_parts, j_vals, j_rows, j_cols, h_vals, h_rows, h_cols = [], [], [], [], [], [], []
         row0 = 0
@@ -519,28 +556,33 @@ class LeastSquares:
             vs, qs = ca.SX.sym("v", nv), ca.SX.sym("q", self.p_rows)
             return vs, qs, fun(vs, qs)
 
-        for fun, idx, col in cons:
+        for fun, idx, col, target in cons:
             nv, m = idx.shape
             rows = fun.size1_out(0)
             V = ca.reshape(w[idx.ravel(order="F").tolist()], nv, m)
             Qb = Q[:, col]
-            g_parts.append(ca.vec(_map(fun, m)(V, Qb)))
+            inst = np.arange(m)
+            first = row0 + (inst * rows if target is None else target)  # each instance's first row
+            out = ca.vec(_map(fun, m)(V, Qb))
+            size = rows * m if target is None else int(target.max()) + 1
+            if target is not None:  # the instances' parts summed onto their rows
+                out = ca.mtimes(ca.DM(ca.Sparsity.triplet(size, m, target.tolist(), inst.tolist()), 1.0), out)
+            g_parts.append(out)
             vs, qs, gs = local(fun, nv)
             jac = self._fast(ca.Function("jac_" + fun.name(), [vs, qs], [ca.jacobian(gs, vs)]))
             jr, jc = jac.sparsity_out(0).get_triplet()
             j_vals.append(ca.vec(_map(jac, m)(V, Qb).nz[:]))
-            inst = np.arange(m)
-            j_rows.append((row0 + inst[:, None] * rows + np.asarray(jr)[None, :]).ravel())
+            j_rows.append((first[:, None] + np.asarray(jr)[None, :]).ravel())
             j_cols.append(idx[np.asarray(jc, dtype=int)[None, :].repeat(m, 0), inst[:, None]].ravel())
             if self.hessian == "exact":
                 ls = ca.SX.sym("lam", rows)
                 hess = self._fast(ca.Function("hess_" + fun.name(), [vs, qs, ls], [ca.triu(ca.hessian(ca.dot(ls, gs), vs)[0])]))
                 hr, hc = hess.sparsity_out(0).get_triplet()
-                L = ca.reshape(lam_g[row0:row0 + rows * m], rows, m)
+                L = ca.reshape(lam_g[(first[None, :] + np.arange(rows)[:, None]).ravel(order="F").tolist()], rows, m)
                 h_vals.append(ca.vec(_map(hess, m)(V, Qb, L).nz[:]))
                 h_rows.append(idx[np.asarray(hr, dtype=int)[None, :].repeat(m, 0), inst[:, None]].ravel())
                 h_cols.append(idx[np.asarray(hc, dtype=int)[None, :].repeat(m, 0), inst[:, None]].ravel())
-            row0 += rows * m
+            row0 += size
         # the objective: half the sum of squares of every interval's residuals
         idx = np.array(res_idx).T
         nv, m = idx.shape
@@ -577,14 +619,17 @@ class LeastSquares:
         self._jac_g, self._hess_lag, self._grad_f, self.n_g = opts["jac_g"], opts["hess_lag"], opts["grad_f"], ng
         self.n_nodes = [s.nb for s in series]
         self.n_meas = max(sum(float(s.mask.sum()) for s in series), 1.0)
-        # single shooting from the initial state: the states of a guess, the outputs and the Jacobian in theta,
-        # with the input samples (every record's ``ap`` in a row) an argument: the measured or estimated ones
+
+    def _build_shooting(self):
+        """Single shooting from the initial state: the states of a guess, the outputs and the Jacobian in theta,
+        with the input samples (every record's ``ap`` in a row) an argument, the measured or estimated ones; a
+        hybrid fit's intervals' modes and switching times too."""
+        series, n = self.series, self.n_theta
+        nb_total = sum(s.nb for s in series)
         theta, W = ca.MX.sym("theta", n), ca.MX.sym("W", len(self.channels))
         self.a_measured = np.concatenate([s.ap for s in series])
         A = ca.MX.sym("a", self.a_measured.size)
-        # a hybrid fit's modes and switching shares, every interval's in a row: arguments too
-        modes = [ca.MX.sym("h", series[0].hyb.shape[0], nb_total), ca.MX.sym("phi", 1, nb_total)] if self.hybrid else []
-        self.phi = np.ones(self.n_phi)
+        modes = [ca.MX.sym("h", HYB_ROWS, nb_total), ca.MX.sym("tau", 1, nb_total)] if self.hybrid else []
         chained, predicted, starts, at, b0 = [], [], [], 0, 0
         for s, m in zip(series, self.maps):
             P = m.vector(theta)
@@ -607,38 +652,45 @@ class LeastSquares:
         self.depends = [bool(col[i + 1] > col[i]) for i in range(n)]
 
     def _modes(self) -> list:
-        """The hybrid shooting functions' last arguments: the intervals' modes and switching shares (none for a
+        """The hybrid shooting functions' last arguments: the intervals' modes and switching times (none for a
         fit of the paper's model)."""
         if not self.hybrid:
             return []
-        return [ca.DM(np.hstack([s.hyb for s in self.series])), ca.DM(self.phi[None, :])]
+        taus = np.concatenate([self.tau[o + s.slot] for s, o in zip(self.series, self._tau_offsets())])
+        return [ca.DM(np.hstack([s.hyb for s in self.series])), ca.DM(taus[None, :])]
 
-    def set_modes(self, hyb: list, phi: np.ndarray) -> None:
-        """A hybrid fit's mode data (``hybrid_rows`` x nb a record) and switching shares (every interval's in a
-        row), from ``hybrid_modes``."""
-        for s, h in zip(self.series, hyb):
-            s.hyb = np.asarray(h, dtype=float)
-        self.phi = np.asarray(phi, dtype=float).copy()
+    def _tau_offsets(self) -> list:
+        return list(np.cumsum([0] + [max(s.n_events, 1) for s in self.series])[:-1])
 
-    def _switching(self) -> np.ndarray:
-        """Per interval, whether it holds a switch (its share phi then bounded to [0, 1])."""
+    def set_modes(self, seqs: list) -> None:
+        """A hybrid fit's modes from every record's ``ModeSequence``: its intervals' windows, modes and switching
+        times; the NLP is built again where the windows moved."""
         K = self.series[0].t.shape[0]
-        return np.concatenate([s.hyb[6 * K:7 * K].sum(axis=0) > 0 for s in self.series])
+        before = [(None if s.slot is None else s.slot.copy(), s.n_events) for s in self.series]
+        taus, lo, hi = [], [], []
+        for s, q in zip(self.series, seqs):
+            s.hyb, s.slot, tau, l_, h_ = q.layout(K, s.nb, max(1, int(round(REACH_S / np.median(s.dt[s.dt > 0])))))
+            s.n_events = len(q.events)
+            taus.append(tau)
+            lo.append(l_)
+            hi.append(h_)
+        self.tau, self.tau_lo, self.tau_hi = np.concatenate(taus), np.concatenate(lo), np.concatenate(hi)
+        if hasattr(self, "solver") and any(b[0] is None or b[1] != s.n_events or not np.array_equal(b[0], s.slot)
+                                           for b, s in zip(before, self.series)):
+            self._build_nlp()
 
     def solve(self, theta0, lo, hi, sigma_inv, warm=None) -> tuple[Estimate, np.ndarray]:
         """Solve from ``theta0`` (scaled) within [lo, hi]; ``sigma_inv``: the channels' weights, then the input's
-        where it is estimated. ``warm``: the last solve's other variables (nodes, inputs, switching shares), else
-        the nodes from single shooting, the measured inputs and the shares set. Returns (estimate, its other
+        where it is estimated. ``warm``: the last solve's other variables (nodes, inputs, switching times), else
+        the nodes from single shooting, the measured inputs and the times set. Returns (estimate, its other
         variables)."""
         theta0 = np.asarray(theta0, dtype=float)
         if warm is None:
             S0 = np.asarray(self.nodes(theta0, self.a_measured, *self._modes())) / self.x_scale[:, None]
-            warm = np.concatenate([S0.T.ravel(), np.zeros(self.n_inputs), self.phi])
+            warm = np.concatenate([S0.T.ravel(), np.zeros(self.n_inputs), self.tau if self.hybrid else []])
         lbx, ubx = np.full(warm.size, -np.inf), np.full(warm.size, np.inf)
-        if self.hybrid:  # a switch stays in its interval
-            switching = self._switching()
-            lbx[-self.n_phi:] = np.where(switching, 0.0, -np.inf)
-            ubx[-self.n_phi:] = np.where(switching, 1.0, np.inf)
+        if self.hybrid:  # a switch stays in its window
+            lbx[-self.n_tau:], ubx[-self.n_tau:] = self.tau_lo, self.tau_hi
         interrupts.check()
         t0, began = time.perf_counter(), time.monotonic()
         sol = self.solver(x0=np.concatenate([theta0, warm]), p=self._parameters(sigma_inv),
@@ -647,12 +699,12 @@ class LeastSquares:
         interrupts.since(began)  # CasADi took an interrupt inside Ipopt for an exception: it is the user's
         st = self.solver.stats()
         x = np.asarray(sol["x"]).ravel()
-        end = self.nw - self.n_phi
+        end = self.nw - self.n_tau
         inputs = self.a_measured + x[end - self.n_inputs:end] * self.input_scale if self.n_inputs else None
         if self.hybrid:
-            self.phi = x[end:].copy()
+            self.tau = x[end:].copy()
         return Estimate(x[:self.n_theta], st["return_status"], int(st["iter_count"]), bool(st["success"]),
-                        seconds, inputs), x[self.n_theta:]
+                        seconds, inputs, float(sol["f"])), x[self.n_theta:]
 
     def _parameters(self, sigma_inv) -> np.ndarray:
         """The NLP's parameter vector for the weights ``sigma_inv``: the objective per measured sample (weights
@@ -669,6 +721,9 @@ class LeastSquares:
         _, C = self._jac_g(x, P)
         H = self._hess_lag(x, P, 1.0, np.zeros(self.n_g))
         H = H + H.T - ca.diag(ca.diag(H))
+        if self.hybrid:  # a switch's condition reads every interval of its window, but only the one holding the
+            # switch has nonzero derivatives: dense rows of structural zeros would fill the factors in
+            H, C = ca.sparsify(H), ca.sparsify(C)
         held = [k for k in range(self.n_theta) if fixed[k]]
         if held:
             C = ca.vertcat(C, ca.DM(ca.Sparsity.triplet(len(held), self.nw, list(range(len(held))), held),
@@ -717,20 +772,84 @@ class LeastSquares:
 
 
 ROOT_SHARE = 1e-12  # width of the final bracket of a switching time, as a share of its sample interval
+REACH_S = 0.05      # a solve moves a switch by this much at most [s]
+
+
+@dataclass
+class Switch:
+    """A mode switch inside sample interval ``k`` of a record's grid, at share ``share`` of it."""
+
+    k: int
+    share: float
+    before: tuple        # (rope, log)
+    after: tuple
+    weights: np.ndarray  # of the ``GUARDS`` in its condition (one nonzero: 1/the guard's scale)
+
+    @property
+    def tau(self) -> float:
+        """The switch's time in samples of the record."""
+        return self.k + self.share
+
+    def same(self, other: "Switch") -> bool:
+        return self.before == other.before and self.after == other.after and np.array_equal(self.weights,
+                                                                                             other.weights)
 
 
 @dataclass
 class ModeSequence:
     """One record's modes on its grid, as the fit's own intervals switch them (``hybrid_modes``)."""
 
-    hyb: np.ndarray     # hybrid_rows(K) x nb: each interval's mode data
-    phi: np.ndarray     # nb: each interval's switching share (1: none)
-    nodes: np.ndarray   # 6 x nb: the state at each interval's first sample
-    events: list        # (time [s], mode before, mode after)
+    mode0: tuple          # the mode at rest at t = 0
+    events: list          # Switch, in time order
+    nodes: np.ndarray     # 6 x nb: the state at each shooting interval's first sample
+    times: np.ndarray     # the grid's sample times [s] that open an interval (padding excluded)
+    steps: np.ndarray     # their intervals' lengths [s]
 
-    def same_modes(self, other: "ModeSequence") -> bool:
-        """Whether both switch the same modes in the same sample intervals, by the same conditions."""
-        return bool(np.array_equal(self.hyb, other.hyb))
+    @property
+    def intervals(self) -> int:
+        return self.times.size
+
+    def switching(self) -> list:
+        """(time [s], mode before, mode after) of each switch."""
+        return [(float(self.times[e.k] + e.share * self.steps[e.k]), e.before, e.after) for e in self.events]
+
+    def holds(self, taus) -> bool:
+        """Whether switching times ``taus`` [samples] put these switches in the same sample intervals."""
+        return len(taus) == len(self.events) and all(e.k == int(math.floor(t)) for e, t in zip(self.events, taus))
+
+    def same_kinds(self, other: "ModeSequence") -> bool:
+        return len(self.events) == len(other.events) and all(a.same(b) for a, b in zip(self.events, other.events))
+
+    def layout(self, K: int, nb: int, reach: int) -> tuple:
+        """(mode data HYB_ROWS x nb, each interval's switch (its window's), the switching times [samples], their
+        lower and upper bounds): the shooting intervals shared out among the switches, each interval to the
+        nearest switch by interval (a window), a switch free in its window up to ``reach`` samples from where it
+        was found."""
+        E = len(self.events)
+        hyb, slot = np.zeros((HYB_ROWS, nb)), np.zeros(nb, dtype=int)
+        hyb[6] = np.arange(nb) * K
+        if E == 0:
+            flags = np.array(FLAGS[self.mode0])[:, None]
+            hyb[:3], hyb[3:6] = flags, flags
+            return hyb, slot, np.zeros(1), np.zeros(1), np.zeros(1)
+        blocks = [e.k // K for e in self.events]
+        for a, b, e in zip(blocks, blocks[1:], self.events[1:]):
+            if b <= a:
+                raise NumericalFailure(f"two mode switches within one shooting interval of {K} samples, at sample "
+                                       f"{e.k} (the rope or the log chatters there): the fit cannot place them")
+        starts = [0] + [(a + b + 1) // 2 for a, b in zip(blocks, blocks[1:])] + [nb]
+        lo, hi = np.zeros(E), np.zeros(E)
+        for i, e in enumerate(self.events):
+            cols = slice(starts[i], starts[i + 1])
+            hyb[:3, cols] = np.array(FLAGS[e.before])[:, None]
+            hyb[3:6, cols] = np.array(FLAGS[e.after])[:, None]
+            hyb[7:, cols] = e.weights[:, None]
+            slot[cols] = i
+            # a switch stays within ``reach`` samples of where it was found: further off, its condition can have
+            # other roots (a tension that rises through the breakaway force again after the snap)
+            lo[i] = max(starts[i] * K, e.k - reach)
+            hi[i] = min(starts[i + 1] * K, self.intervals, e.k + 1 + reach) - 1e-9
+        return hyb, slot, np.array([e.tau for e in self.events]), lo, hi
 
 
 def guard_function(hybrid_block: ca.Function) -> ca.Function:
@@ -745,17 +864,17 @@ def hybrid_modes(step: ca.Function, guards: ca.Function, P, x0, s: Series, input
     """Record ``s`` simulated by the fit's own RK4 intervals (``step``: ``block_function(..., K=1,
     hybrid=True)``) from x0 under the parameters P and the input samples ``inputs`` (its ``ap``), switching
     modes where ``switch_rules`` say: a guard's root inside a sample interval found by bisection on the share
-    before it. ``scales``: each guard's size, so that its event condition is of order one. At most one switch
-    to a sample interval and to a shooting interval."""
+    before it. ``scales``: each guard's size, so that its condition is of order one."""
     K, nb = s.t.shape
     t, dt, n = s.t.ravel(order="F"), s.dt.ravel(order="F"), K * nb
-    before, after, at = np.zeros((3, n)), np.zeros((3, n)), np.zeros(n)
-    weights, phi, nodes, events = np.zeros((len(GUARDS), nb)), np.ones(nb), np.zeros((6, nb)), []
+    nodes, events = np.zeros((6, nb)), []
     P = ca.DM(P)
     x = np.asarray(x0, dtype=float).ravel()
 
-    def G(q, taut):
-        return np.asarray(guards(q, P, taut)).ravel()
+    scales = np.asarray(scales, dtype=float)
+
+    def G(q, taut):  # the guards over their scales
+        return np.asarray(guards(q, P, taut)).ravel() / scales
 
     def at_rest(q, rope):
         g = G(q, FLAGS[(rope, "stuck")][0])
@@ -763,17 +882,15 @@ def hybrid_modes(step: ca.Function, guards: ca.Function, P, x0, s: Series, input
 
     g0 = G(x, 1.0)
     rope = "taut" if not unilateral or (g0[1] > 0 and g0[2] > 0) else "slack"
-    mode = (rope, at_rest(x, rope))
+    mode = mode0 = (rope, at_rest(x, rope))
     none = np.zeros(len(GUARDS))
     for j in range(n):
-        b = j // K
         if j % K == 0:
-            nodes[:, b] = x
+            nodes[:, j // K] = x
             interrupts.check()
-        fb = np.array(FLAGS[mode])
-        before[:, j] = after[:, j] = fb
         if dt[j] <= 0:  # padding
             continue
+        fb = np.array(FLAGS[mode])
         args = (t[j], dt[j], inputs[j:j + 2], s.u[:, j], P)
         rules = switch_rules(mode, unilateral)
 
@@ -786,7 +903,8 @@ def hybrid_modes(step: ca.Function, guards: ca.Function, P, x0, s: Series, input
             continue
 
         def state(share):
-            return np.asarray(step(x, *args, np.concatenate([fb, fb, [1.0], none]), share)[3]).ravel()
+            share = min(share, 1.0 - 1e-15)
+            return np.asarray(step(x, *args, np.concatenate([fb, fb, [0.0], none]), share)[3]).ravel()
 
         lo, hi = 0.0, 1.0
         if worst(G(x, fb[0])) > 0:  # switched at the sample already
@@ -794,6 +912,7 @@ def hybrid_modes(step: ca.Function, guards: ca.Function, P, x0, s: Series, input
         while hi - lo > ROOT_SHARE:
             mid = 0.5 * (lo + hi)
             lo, hi = (lo, mid) if worst(G(state(mid), fb[0])) > 0 else (mid, hi)
+        hi = min(hi, 1.0 - 1e-15)
         xe = state(hi)
         g = G(xe, fb[0])
         k = int(np.argmax([min(g[i] for i in idx) for idx, _ in rules]))
@@ -803,52 +922,10 @@ def hybrid_modes(step: ca.Function, guards: ca.Function, P, x0, s: Series, input
             q = xe.copy()
             q[5] = 0.0
             target = (target[0], at_rest(q, target[0]))
-        if at[b * K:(b + 1) * K].any():
-            raise NumericalFailure(f"two mode switches within one shooting interval at t = {t[j]:.4g} s (the rope "
-                                   "or the log chatters there): the fit cannot place them")
         w = none.copy()
         w[which] = 1.0 / scales[which]
-        fa = np.array(FLAGS[target])
-        after[:, j], at[j], weights[:, b], phi[b] = fa, 1.0, w, hi
-        x = np.asarray(step(x, *args, np.concatenate([fb, fa, [1.0], w]), hi)[0]).ravel()
-        events.append((float(t[j] + hi * dt[j]), mode, target))
+        x = np.asarray(step(x, *args, np.concatenate([fb, FLAGS[target], [0.0], w]), hi)[0]).ravel()
+        events.append(Switch(j, hi, mode, target, w))
         mode = target
-    by_interval = lambda F: np.stack([F[:, b * K:(b + 1) * K].ravel(order="F") for b in range(nb)], axis=1)  # noqa: E731
-    hyb = np.vstack([by_interval(before), by_interval(after), at.reshape(nb, K).T, weights])
-    return ModeSequence(hyb, phi, nodes, events)
-
-
-SHARE_AT_BOUND = 1e-6  # a switching share this close to 0 or 1 sits at its sample
-
-
-def shift_switches(seq: ModeSequence, phi: np.ndarray, K: int, samples: int) -> ModeSequence | None:
-    """``seq`` with every switch whose solved share ``phi`` (its intervals') ended at 0 or 1 moved into the
-    neighbouring sample interval, at the same instant (its share there just inside the bound): the active-set
-    step of a switch, after which the next solve can move it on; None where none moves. ``samples``: the
-    record's samples on its grid (padding beyond them holds no switch)."""
-    nb = seq.hyb.shape[1]
-    unpack = lambda rows: rows.reshape(K, 3, nb).transpose(1, 2, 0).reshape(3, nb * K)  # noqa: E731
-    before, after = unpack(seq.hyb[:3 * K]), unpack(seq.hyb[3 * K:6 * K])
-    at, weights, phi = seq.hyb[6 * K:7 * K].T.ravel().copy(), seq.hyb[7 * K:].copy(), np.asarray(phi).copy()
-    moved = False
-    for j in np.flatnonzero(at):
-        b = j // K
-        step = 1 if phi[b] > 1 - SHARE_AT_BOUND else -1 if phi[b] < SHARE_AT_BOUND else 0
-        k = j + step
-        if step == 0 or not 0 <= k < samples - 1 or any(at[i] for i in range((k // K) * K, (k // K + 1) * K)
-                                                         if i != j):
-            continue
-        pre, post = before[:, j].copy(), after[:, j].copy()
-        at[j], at[k] = 0.0, 1.0
-        before[:, j] = after[:, j] = pre if step > 0 else post
-        before[:, k], after[:, k] = pre, post
-        c = k // K
-        if c != b:
-            weights[:, c], weights[:, b], phi[b] = weights[:, b], 0.0, 1.0
-        phi[c] = 1e-3 if step > 0 else 1 - 1e-3
-        moved = True
-    if not moved:
-        return None
-    pack = lambda F: np.stack([F[:, i * K:(i + 1) * K].ravel(order="F") for i in range(nb)], axis=1)  # noqa: E731
-    return ModeSequence(np.vstack([pack(before), pack(after), at.reshape(nb, K).T, weights]), phi, seq.nodes,
-                        seq.events)
+    real = dt > 0
+    return ModeSequence(mode0, events, nodes, t[real], dt[real])

@@ -35,14 +35,12 @@ from ..ocp.estimation import (
     STEP_MAX_S,
     Drive,
     LeastSquares,
-    ModeSequence,
     RecordMap,
     block_function,
     guard_function,
     hybrid_modes,
     initial_state,
     lay_out,
-    shift_switches,
 )
 from ..parameters import SYMBOLS, VECTOR
 from ..plots import figure, save
@@ -80,7 +78,7 @@ SEES = {"c": ("rope_tension_N", "log_position_m"), "b": ("rope_tension_N",),
         "slack": ("rope_tension_N", "drum_speed_rad_s"), "f_static": ("rope_tension_N", "log_position_m")}
 #: units of the model options' keys (``SYMBOLS`` holds the paper's)
 OPTION_UNITS = {"initial.slack_m": "m", "log.f_static": "1"}
-MODE_ROUNDS = 30  # a hybrid fit's solves with the modes of the last estimate, at most
+MODE_ROUNDS = 10  # a hybrid fit's solves with the modes of the last estimate, at most
 
 
 @dataclass(frozen=True)
@@ -337,6 +335,10 @@ class FitResult(Results):
         """One plain sentence for every estimate the records cannot pin down, and what would; and for every
         channel whose residuals exceed the noise its samples show (the model misses part of it)."""
         out, measured = [], set(self.channels)
+        if self.solver.get("mode_boundary"):
+            out.append("the least squares lies on the boundary between two mode sequences (a pair of switches "
+                       "appears or vanishes there, such as a rope that just goes slack): the estimate is the better "
+                       "of the two, and its intervals take that one's switches as they are")
         for c, (sd, est) in self.sigma.items():
             rms = max(v[c] for v in self.residual_rms.values() if c in v)
             if rms > LACK_OF_FIT * self.spread[c]:
@@ -541,9 +543,12 @@ class Calibration:
         gap = max(float(np.max(np.diff(r.t))) for r in recs)
         substeps = max(1, math.ceil(gap / self.h * (1 - 1e-9))) if free else 1
         self.K = max(1, int(round(BLOCK_S / (median if free else min(median, self.h)))))
+        if problem.params.hybrid:  # a shooting interval holds one switch at most: every sample its own interval
+            self.K = 1
         self.series, self.where = _series(layout, drive, self.channels, self.h, self.K, samples_only=free)
         # the model options: the modes switch where the fit's own intervals say (``hybrid_modes``), exactly
         self.hybrid = problem.params.hybrid
+        self.boundary = False  # a hybrid fit's estimate lies between two mode sequences (``_solve``)
         block = block_function(drive, self.channels, self.K, substeps, self.hybrid)
         n = len(layout.unknowns)
         self.theta0 = np.ones(n)
@@ -556,8 +561,7 @@ class Calibration:
             self.guard_scales = np.array([p0.S_st] * 5 + [p0.steady["log_speed_m_s"]] * 2)
             self._slack_from_take_up()
             self.sequences = self._modes(self.theta0, None)
-            for srs, seq in zip(self.series, self.sequences):
-                srs.hyb = seq.hyb
+            for seq in self.sequences:
                 x_scale = np.maximum(x_scale, np.abs(seq.nodes).max(axis=1))
         else:
             for m, srs in zip(maps, self.series):
@@ -567,9 +571,7 @@ class Calibration:
                 x_scale = np.maximum(x_scale, np.abs(np.asarray(xs)).max(axis=1))
         self.ls = LeastSquares(self.series, maps, n, block, self.channels,
                                np.maximum(x_scale, 1e-6 * x_scale.max()), self.hessian, compiled,
-                               self.input_sigma, self.slack)
-        if self.hybrid:
-            self.ls.set_modes([q.hyb for q in self.sequences], np.concatenate([q.phi for q in self.sequences]))
+                               self.input_sigma, self.slack, self.sequences if self.hybrid else None)
         self.lo = np.array([u.lo / u.scale for u in layout.unknowns])
         self.hi = np.array([u.hi / u.scale for u in layout.unknowns])
         self.spread = np.array([scatter(recs, c) for c in self.channels])
@@ -580,7 +582,7 @@ class Calibration:
         _, J0 = self.ls.residuals(self.theta0, 1.0 / self.sigma)
         # the static resistance acts through the breakaway's time alone, which single shooting holds fixed
         breaks = self.hybrid and any(a[1] == "stuck" and b[1] != "stuck" for q in self.sequences
-                                     for _, a, b in q.events)
+                                     for _, a, b in q.switching())
         self.identifiable = tuple(bool(d and np.any(J0[:, k] != 0.0)) or (breaks and u.attr == "f_static")
                                   for k, (d, u) in enumerate(zip(self.ls.depends, layout.unknowns)))
         for k, ok in enumerate(self.identifiable):
@@ -627,10 +629,10 @@ class Calibration:
         for j in range(K * nb):
             if dt[j] <= 0 or t[j] >= t_end:
                 break
-            share = min(1.0, (t_end - t[j]) / dt[j])
+            share = (t_end - t[j]) / dt[j]  # xe: the state at the share (below 1) of the interval
             out = self.step(x, t[j], dt[j], srs.ap[j:j + 2], srs.u[:, j], P,
-                            np.concatenate([flags, flags, [1.0], np.zeros(len(GUARDS))]), share)
-            x = np.asarray(out[3]).ravel()
+                            np.concatenate([flags, flags, np.zeros(1 + len(GUARDS))]), min(share, 1.0))
+            x = np.asarray(out[0] if share >= 1 else out[3]).ravel()
         return float(P[VECTOR.index("r")]) * (x[0] - x0[0])
 
     def _modes(self, theta, inputs) -> list:
@@ -649,29 +651,34 @@ class Calibration:
         """The least squares from theta (scaled) and ``warm`` (the other variables, or None); a hybrid fit's
         solved again under the modes of its estimate until they are those it was solved with."""
         ls = self.ls
-        if self.hybrid and warm is None:  # a new start: its own modes
+        if not self.hybrid:
+            return ls.solve(theta, self.lo, self.hi, weights, warm)
+        if warm is None:  # a new start: its own modes
             self._set_modes(self._modes(theta, None))
         est, other = ls.solve(theta, self.lo, self.hi, weights, warm)
-        if not self.hybrid:
-            return est, other
-        iterations, seconds = est.iterations, est.seconds
+        iterations, seconds, solved = est.iterations, est.seconds, {}
         for _ in range(MODE_ROUNDS):
-            shifted = self._shifted()
-            if shifted is not None:  # a switch at the end of its interval: on into the next one
-                self._set_modes(shifted)
-                est, other = ls.solve(est.theta, self.lo, self.hi, weights,
-                                      np.concatenate([other[:other.size - ls.n_phi], ls.phi]))
-                iterations, seconds = iterations + est.iterations, seconds + est.seconds
-                continue
             seqs = self._modes(est.theta, est.inputs)
-            if all(a.same_modes(b) for a, b in zip(seqs, self.sequences)):
+            taus = np.split(ls.tau, np.cumsum([max(len(q.events), 1) for q in self.sequences])[:-1])
+            if all(new.same_kinds(old) and new.holds(tau[:len(new.events)])
+                   for new, old, tau in zip(seqs, self.sequences, taus)):
                 est.iterations, est.seconds = iterations, seconds
+                return est, other
+            solved[_signature(self.sequences)] = (est.cost, est, other, self.sequences, ls.tau.copy())
+            if _signature(seqs) in solved:
+                # the estimates go round between mode sequences: the least squares lies on their boundary (a
+                # switch pair that appears or vanishes there, a rope that just goes slack); the lower of them
+                cost, est, other, seqs, tau = min(solved.values(), key=lambda v: v[0])
+                self._set_modes(seqs)
+                ls.tau = tau
+                est.iterations, est.seconds = iterations, seconds
+                self.boundary = True
                 return est, other
             self._set_modes(seqs)
             nodes = np.hstack([q.nodes for q in seqs]) / ls.x_scale[:, None]
             inputs = (est.inputs - ls.a_measured) / ls.input_scale if est.inputs is not None else np.zeros(0)
             est, other = ls.solve(est.theta, self.lo, self.hi, weights,
-                                  np.concatenate([nodes.T.ravel(), inputs, ls.phi]))
+                                  np.concatenate([nodes.T.ravel(), inputs, ls.tau]))
             iterations, seconds = iterations + est.iterations, seconds + est.seconds
         raise NumericalFailure(f"{self.problem.source}: the fit's mode switches (the rope's take-up, the log's "
                                f"breakaway) did not settle in {MODE_ROUNDS} solves; give guesses closer to the "
@@ -680,33 +687,21 @@ class Calibration:
     def _switching(self) -> dict:
         """Per record, the fitted model's mode switches: time [s from the record's first sample], modes before
         and after (rope/log)."""
-        return {r.name: [{"time_s": te, "from": "/".join(a), "to": "/".join(b)} for te, a, b in q.events]
+        return {r.name: [{"time_s": te, "from": "/".join(a), "to": "/".join(b)} for te, a, b in q.switching()]
                 for r, q in zip(self.records, self._modes(self._theta, self._inputs))}
 
-    def _shifted(self) -> list | None:
-        """The mode sequences with the switches that ended at a bound of their interval moved on
-        (``shift_switches``), or None where none did."""
-        out, at, moved = [], 0, False
-        for seq, srs in zip(self.sequences, self.series):
-            phi = self.ls.phi[at:at + srs.nb]
-            at += srs.nb
-            new = shift_switches(seq, phi, self.K, int(np.count_nonzero(srs.dt)) + 1)
-            moved = moved or new is not None
-            out.append(new if new is not None else ModeSequence(seq.hyb, phi, seq.nodes, seq.events))
-        return out if moved else None
-
     def _kept(self):
-        """A hybrid fit's modes and switching shares as solved last (None for the paper's model)."""
-        return (self.sequences, self.ls.phi.copy()) if self.hybrid else None
+        """A hybrid fit's modes and switching times as solved last (None for the paper's model)."""
+        return (self.sequences, self.ls.tau.copy()) if self.hybrid else None
 
     def _restore(self, kept) -> None:
         if kept is not None:
             self._set_modes(kept[0])
-            self.ls.phi = kept[1]
+            self.ls.tau = kept[1]
 
     def _set_modes(self, seqs) -> None:
         self.sequences = seqs
-        self.ls.set_modes([q.hyb for q in seqs], np.concatenate([q.phi for q in seqs]))
+        self.ls.set_modes(seqs)
 
     def _weights(self, sigma) -> np.ndarray:
         """1/sigma of the channels, then the estimated input's."""
@@ -740,11 +735,17 @@ class Calibration:
                 if self._unexplained(est, counts):
                     kept = self._kept()
                     for theta_s in self._starts():
-                        est_s, nodes_s = self._solve(theta_s, self._weights(weights), None)
+                        try:
+                            est_s, nodes_s = self._solve(theta_s, self._weights(weights), None)
+                        except NumericalFailure as e:  # a hybrid start whose modes chatter: not a start
+                            starts.append({"from": self._from(theta_s), "cost": None, "converged": False,
+                                           "iterations": 0, "failed": str(e)})
+                            continue
                         total_iter += est_s.iterations
                         seconds += est_s.seconds
                         starts.append(self._start(theta_s, est_s, weights))
-                        if est_s.success and starts[-1]["cost"] < min(x["cost"] for x in starts[:-1]):
+                        if est_s.success and starts[-1]["cost"] < min(x["cost"] for x in starts[:-1]
+                                                                      if x["cost"] is not None):
                             est, nodes, kept = est_s, nodes_s, self._kept()
                     self._restore(kept)
                 best = min(range(len(starts)), key=lambda k: starts[k]["cost"] if starts[k]["converged"] else math.inf)
@@ -827,7 +828,8 @@ class Calibration:
                           else self.settings.input[0],
                           "gauss_newton_step_in_standard_errors": step, "stationary": bool(step < STATIONARY),
                           "solve_s": seconds, "build_s": self.build_seconds,
-                          **({"switching": self._switching()} if self.hybrid else {}),
+                          **({"switching": self._switching(), "mode_boundary": self.boundary} if self.hybrid
+                             else {}),
                           "shooting_intervals": int(sum(ls.n_nodes)), "samples_per_interval": self.K,
                           "rk4_step_max_s": self.h, "starts": starts}, red)
 
@@ -835,10 +837,14 @@ class Calibration:
         """One start of the fit, for ``fit.json``: its first values (SI), the cost it reached (the weighted sum
         of squared residuals), whether Ipopt converged."""
         r, _ = self.ls.residuals(est.theta, 1.0 / weights, est.inputs)
-        return {"from": {u.key: float(v * u.scale) for u, v in zip(self.layout.unknowns, theta0)},
+        return {"from": self._from(theta0),
                 "cost": float(r @ r) + self._input_cost(est),
                 "converged": bool(est.success or est.status == "Solved_To_Acceptable_Level"),
                 "iterations": int(est.iterations)}
+
+    def _from(self, theta0) -> dict:
+        """A start's first values by key (SI)."""
+        return {u.key: float(v * u.scale) for u, v in zip(self.layout.unknowns, theta0)}
 
     def _unexplained(self, est, counts) -> bool:
         """Whether a channel's residual RMS at the estimate ``est`` exceeds LACK_OF_FIT times its samples' noise
@@ -859,6 +865,14 @@ class Calibration:
             if lo == hi:
                 continue
             out[:, k] = (lo * (hi / lo) ** u[k] if lo > 0 else lo + (hi - lo) * u[k])
+        # a static resistance below the kinetic one makes a log stop and break away again at once: f_static is
+        # drawn at least as large as f0 (problem files must have it so)
+        units = self.layout.unknowns
+        for k, u_s in enumerate(units):
+            for j, u_k in enumerate(units):
+                if u_s.attr == "f_static" and u_k.attr == "f0" and u_s.record == u_k.record:
+                    out[:, k] = np.minimum(np.maximum(out[:, k] * u_s.scale, out[:, j] * u_k.scale),
+                                           u_s.hi) / u_s.scale
         return list(out)
 
 
@@ -869,6 +883,11 @@ def fit(problem, records=None, hessian: str | None = None, compiled: bool = True
     fit of the same records' shape); otherwise from the cache, or built in the background for the next process
     (``ocp.compiled``)."""
     return Calibration(problem, records, hessian, compiled).solve()
+
+
+def _signature(seqs) -> tuple:
+    """Every record's switches (sample interval, modes before and after): what a hybrid solve assumed."""
+    return tuple(tuple((e.k, e.before, e.after) for e in q.events) for q in seqs)
 
 
 def _gauss_newton_step(r, J, theta, identifiable, lo, hi) -> float:
