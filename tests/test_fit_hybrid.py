@@ -73,6 +73,8 @@ def test_a_slack_start_fits_with_its_switches_from_guesses_three_times_off(tmp_p
     assert events[0]["from"] == "slack/stuck" and events[0]["to"] == "taut/stuck"
     assert events[1]["from"] == "taut/stuck" and events[1]["to"] == "taut/forward"
     assert take_up - 1e-3 <= events[0]["time_s"] <= take_up and breakaway - 1e-3 <= events[1]["time_s"] <= breakaway
+    md = (tmp_path / "out" / "fit.md").read_text(encoding="utf-8")
+    assert f"| start | {events[0]['time_s']:.6g} | slack/stuck | taut/stuck |" in md
     fitted = load(tmp_path / "out" / "fitted.yaml")
     tr = simulate(fitted.params, "abrupt", SimulationSettings(t_end=T_END, dt_out=1e-3))
     peak = float(np.max(tr["rope_tension_N"]))

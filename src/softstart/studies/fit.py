@@ -456,6 +456,13 @@ class FitResult(Results):
             lines += ["", f"The first solve left a channel unexplained (cost {starts[0]['cost']:.6g}), so the fit was "
                       f"solved again from {len(starts) - 1} starts over the bounds; it went on from the lowest cost, "
                       f"{best['cost']:.6g} (fit.json, solver.starts)."]
+        if "switching" in self.solver:
+            lines += ["", "## Mode switches of the fitted model", "", "| record | time [s] | from | to |",
+                      "|---|---|---|---|"]
+            lines += [f"| {name} | {e['time_s']:.6g} | {e['from']} | {e['to']} |"
+                      for name, events in self.solver["switching"].items() for e in events]
+            if self.solver.get("mode_boundary"):
+                lines += ["", "The estimates went round between two mode sequences; these are the better one's."]
         lines += ["", f"Reduced chi-square: {self.reduced_chi2:.4f}.", "", "## Correlations", "",
                   "| | " + " | ".join(self.labels()) + " |", "|---|" + "---|" * len(self.labels())]
         for label, row in zip(self.labels(), s["correlation"]["matrix"]):
