@@ -116,12 +116,18 @@ def test_guesses_three_times_off_cover_the_truth_over_twenty_seeds(tmp_path):
     assert all(sum(abs(v) <= 1.959964 for v in zs) >= math.ceil(0.85 * n) for zs in z.values()), z
 
 
+@pytest.fixture(scope="module")
+def measured(tmp_path_factory) -> tuple[dict, int]:
+    """The twenty measured-input fits of the next two tests, fitted once."""
+    return _standardised(tmp_path_factory.mktemp("measured"), range(20), measured=True)
+
+
 @pytest.mark.slow
-def test_a_measured_input_covers_the_truth_over_twenty_seeds(tmp_path):
+def test_a_measured_input_covers_the_truth_over_twenty_seeds(measured):
     """Twenty noise seeds, the torque measured at 0.5 % noise and estimated as the input, started at the truth:
     every fit converges, and the intervals of the rope's stiffness and damping, f0 and f_static hold the truth
     in at least 17 of 20 fits. The slack's is the next test's."""
-    z, failed = _standardised(tmp_path, range(20), measured=True)
+    z, failed = measured
     assert failed == 0
     assert all(sum(abs(v) <= 1.959964 for v in z[k]) >= 17 for k in TRUTH if k != "initial.slack_m"), z
 
@@ -129,6 +135,6 @@ def test_a_measured_input_covers_the_truth_over_twenty_seeds(tmp_path):
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the slack's estimate with a measured input lies about 1 standard error low "
                    "(15 of 20 intervals hold the truth): not yet explained")
-def test_a_measured_input_covers_the_slack_over_twenty_seeds(tmp_path):
-    z, _ = _standardised(tmp_path, range(20), measured=True)
+def test_a_measured_input_covers_the_slack_over_twenty_seeds(measured):
+    z, _ = measured
     assert sum(abs(v) <= 1.959964 for v in z["initial.slack_m"]) >= 17, z

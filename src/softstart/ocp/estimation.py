@@ -420,7 +420,7 @@ class LeastSquares:
     def __init__(self, series: list, maps: list, n_theta: int, block: ca.Function, channels: tuple,
                  x_scale: np.ndarray, hessian: str = "gauss-newton", compile_blocks: bool = True,
                  input_scale: float | None = None, slack: bool = False, modes: list | None = None):
-        self.compile_blocks = compile_blocks
+        self.compile_blocks, self._compiled = compile_blocks, {}
         self.series, self.maps, self.channels, self.n_theta = series, maps, channels, n_theta
         self.x_scale = np.asarray(x_scale, dtype=float)
         self.block, self.hessian, self.input_scale, self.slack = block, hessian, input_scale, slack
@@ -473,10 +473,9 @@ class LeastSquares:
     def _fast(self, f: ca.Function) -> ca.Function:
         """An interval's derivative compiled to C at -O0 from the disk cache; where the cache lacks it, built now
         if ``compile_blocks``, else in the background while the virtual machine runs it (``compiled_all``)."""
-        cache = self.__dict__.setdefault("_compiled", {})
-        if f.name() not in cache:  # the NLP is built again when a hybrid fit's windows move: same functions
-            cache[f.name()] = compiled_all([f], "-O0", now=self.compile_blocks)[0]
-        return cache[f.name()]
+        if f.name() not in self._compiled:  # the NLP is built again when a hybrid fit's windows move: same functions
+            self._compiled[f.name()] = compiled_all([f], "-O0", now=self.compile_blocks)[0]
+        return self._compiled[f.name()]
 
     def _columns(self, sigma_inv) -> np.ndarray:
         """The parameter matrix (p_rows x intervals) for channel weights ``sigma_inv``."""
@@ -732,7 +731,7 @@ class LeastSquares:
 
     def covariance(self, theta, warm, sigma_inv, fixed, step: bool = False):
         """The Gauss-Newton covariance of the scaled parameters at the solution (theta, warm) for the weights
-        ``sigma_inv`` (the noise levels'), the nodes, estimated inputs and switching shares eliminated under the
+        ``sigma_inv`` (the noise levels'), the nodes, estimated inputs and switching times eliminated under the
         constraints: the parameters' block of the inverse of the sparse KKT matrix. ``fixed``: parameters held
         at their guess (rows and columns of NaN). ``step``: also the parameters' part of the Gauss-Newton step
         there (scaled), the check of a solution whose single-shooting Jacobian leaves out the switching times."""
@@ -868,10 +867,8 @@ def hybrid_modes(step: ca.Function, guards: ca.Function, P, x0, s: Series, input
     K, nb = s.t.shape
     t, dt, n = s.t.ravel(order="F"), s.dt.ravel(order="F"), K * nb
     nodes, events = np.zeros((6, nb)), []
-    P = ca.DM(P)
+    P, scales = ca.DM(P), np.asarray(scales, dtype=float)
     x = np.asarray(x0, dtype=float).ravel()
-
-    scales = np.asarray(scales, dtype=float)
 
     def G(q, taut):  # the guards over their scales
         return np.asarray(guards(q, P, taut)).ravel() / scales
@@ -903,7 +900,6 @@ def hybrid_modes(step: ca.Function, guards: ca.Function, P, x0, s: Series, input
             continue
 
         def state(share):
-            share = min(share, 1.0 - 1e-15)
             return np.asarray(step(x, *args, np.concatenate([fb, fb, [0.0], none]), share)[3]).ravel()
 
         lo, hi = 0.0, 1.0
@@ -912,7 +908,7 @@ def hybrid_modes(step: ca.Function, guards: ca.Function, P, x0, s: Series, input
         while hi - lo > ROOT_SHARE:
             mid = 0.5 * (lo + hi)
             lo, hi = (lo, mid) if worst(G(state(mid), fb[0])) > 0 else (mid, hi)
-        hi = min(hi, 1.0 - 1e-15)
+        hi = min(hi, 1.0 - 1e-15)  # inside its interval: a share of 1 is the next interval's start
         xe = state(hi)
         g = G(xe, fb[0])
         k = int(np.argmax([min(g[i] for i in idx) for idx, _ in rules]))

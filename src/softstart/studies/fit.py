@@ -462,7 +462,8 @@ class FitResult(Results):
             lines += [f"| {name} | {e['time_s']:.6g} | {e['from']} | {e['to']} |"
                       for name, events in self.solver["switching"].items() for e in events]
             if self.solver.get("mode_boundary"):
-                lines += ["", "The estimates went round between two mode sequences; these are the better one's."]
+                lines += ["", "The estimates went round between two mode sequences (solver.mode_boundary): the fit "
+                          "kept the better one, and the switches above are the fitted model's own at its estimate."]
         lines += ["", f"Reduced chi-square: {self.reduced_chi2:.4f}.", "", "## Correlations", "",
                   "| | " + " | ".join(self.labels()) + " |", "|---|" + "---|" * len(self.labels())]
         for label, row in zip(self.labels(), s["correlation"]["matrix"]):
@@ -588,8 +589,8 @@ class Calibration:
         # it stays at its guess
         _, J0 = self.ls.residuals(self.theta0, 1.0 / self.sigma)
         # the static resistance acts through the breakaway's time alone, which single shooting holds fixed
-        breaks = self.hybrid and any(a[1] == "stuck" and b[1] != "stuck" for q in self.sequences
-                                     for _, a, b in q.switching())
+        breaks = self.hybrid and any(e.before[1] == "stuck" and e.after[1] != "stuck" for q in self.sequences
+                                     for e in q.events)
         self.identifiable = tuple(bool(d and np.any(J0[:, k] != 0.0)) or (breaks and u.attr == "f_static")
                                   for k, (d, u) in enumerate(zip(self.ls.depends, layout.unknowns)))
         for k, ok in enumerate(self.identifiable):
@@ -632,7 +633,7 @@ class Calibration:
         """The rope the drum reels in [m] from rest to t_end [s] with the rope slack and the log stuck."""
         K, nb = srs.t.shape
         t, dt, flags = srs.t.ravel(order="F"), srs.dt.ravel(order="F"), FLAGS[("slack", "stuck")]
-        x0 = x = np.zeros(6)
+        x = np.zeros(6)  # the drum angle from 0: its travel
         for j in range(K * nb):
             if dt[j] <= 0 or t[j] >= t_end:
                 break
@@ -640,7 +641,7 @@ class Calibration:
             out = self.step(x, t[j], dt[j], srs.ap[j:j + 2], srs.u[:, j], P,
                             np.concatenate([flags, flags, np.zeros(1 + len(GUARDS))]), min(share, 1.0))
             x = np.asarray(out[0] if share >= 1 else out[3]).ravel()
-        return float(P[VECTOR.index("r")]) * (x[0] - x0[0])
+        return float(P[VECTOR.index("r")]) * x[0]
 
     def _modes(self, theta, inputs) -> list:
         """Every record's ``ModeSequence`` under the scaled parameters theta and the input samples ``inputs``
