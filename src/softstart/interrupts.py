@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 import time
 
@@ -130,13 +131,25 @@ def job():
     """A command line's job: SIGINT and SIGTERM raise ``Interrupted``, and ``check()`` watches for them. Yields
     the job's start (``time.monotonic()``)."""
     previous = [signal.signal(s, _handler) for s in SIGNALS]
+    hook, sys.unraisablehook = sys.unraisablehook, _unraisable(sys.unraisablehook)
     _job[0] = time.monotonic()
     try:
         yield _job[0]
     finally:
         _job[0] = None
+        sys.unraisablehook = hook
         for s, h in zip(SIGNALS, previous):
             signal.signal(s, h)
+
+
+def _unraisable(hook):
+    """``hook`` but quiet on an interrupt raised where Python cannot raise (a weakref callback of an import's
+    module lock printed "Exception ignored in ..." and a traceback): the handler recorded it, and the next
+    ``check()`` or ``since`` raises it."""
+    def quiet(unraisable):
+        if not isinstance(unraisable.exc_value, Interrupted):
+            hook(unraisable)
+    return quiet
 
 
 @contextlib.contextmanager
