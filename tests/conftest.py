@@ -90,3 +90,16 @@ from hypothesis import settings  # noqa: E402
 settings.register_profile("repeatable", derandomize=True, database=None)
 settings.register_profile("explore", derandomize=False, database=None)
 settings.load_profile("repeatable")
+
+# The files that take longest go first: ``--dist loadfile`` hands files to the workers in collection order, so a
+# long file collected last leaves one core idle at the end (test_robust's 23 s did). The order changes which
+# worker runs a file and when, never what a test does.
+FIRST = ("test_robust", "test_fit", "test_feedback", "test_optimisation", "test_cli", "test_slack_campaign",
+         "test_cranes", "test_laws", "test_report", "test_feedback_slack", "test_pareto", "test_interrupts")
+
+
+def pytest_collection_modifyitems(items):
+    def rank(item):
+        stem = item.path.stem
+        return FIRST.index(stem) if stem in FIRST else len(FIRST)
+    items.sort(key=rank)  # a stable sort: each file's tests keep their order

@@ -153,7 +153,7 @@ def test_fit_command_regenerates_committed_example(tmp_path, monkeypatch):
 
 
 def test_api_result_and_fitted_problem(tmp_path, capfd):
-    p = fit_problem(tmp_path, 2, t_end=1.0)
+    p = fit_problem(tmp_path, 2, guess={}, t_end=0.5)  # started at the truth: the far starts are tested above
     r = softstart.fit(p)
     assert capfd.readouterr().err == ""  # stderr is not a terminal here: no progress bar
     assert isinstance(r, softstart.FitResult) and r.problem.calibration is None
