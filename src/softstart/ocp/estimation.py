@@ -182,18 +182,22 @@ class Drive:
     channel: str | None = None       # drive_torque_Nm | motor_pressure_Pa
     law: DriveLaw | None = None
     displacement: float | None = None  # motor displacement [m^3/rev]
+    #: a measured channel that also tracks the measured drum speed: the torque plus J/track_s times the measured
+    #: speed less the model's [s] (the law vector: that speed as u[0] + u[1]*t over the sample interval)
+    track_s: float | None = None
 
     @property
     def n_u(self) -> int:
-        return self.law.n_u if self.law is not None else 0
+        return self.law.n_u if self.law is not None else 2 if self.track_s else 0
 
     def torque(self, p, t, q, a, u):
         """Drum torque [N*m] at time t, state q, input sample value a (the measured channel), law vector u."""
         if self.law is not None:
             return self.law.torque(p, t, q, u, CASADI)
-        if self.channel == "motor_pressure_Pa":
-            return a * self.displacement * p.i_w * p.eta / (2 * math.pi)
-        return a
+        M = a * self.displacement * p.i_w * p.eta / (2 * math.pi) if self.channel == "motor_pressure_Pa" else a
+        if self.track_s:
+            M = M + p.J / self.track_s * (u[0] + u[1] * t - q[3])
+        return M
 
 
 def _rk4(f, x, h, tau0, span, substeps):
@@ -353,6 +357,7 @@ class RecordMap:
 
 
 THREADS = 2  # intervals evaluated side by side
+ORDER_ACTIVE = 1e-9  # f_static - f0 at most this: at its bound (``LeastSquares._order``)
 #: the KKT system [[H, C'], [C, 0]] of the covariance is solved as [[H + rho C'C, C'], [C, 0]] (the same
 #: solution for a right-hand side without a constraint part, rho scaling C'C to H): its first block is positive
 #: definite where the records identify the estimates, even where H is singular (states no channel sees). Scaled
@@ -546,6 +551,8 @@ class LeastSquares:
             cons.append((event, np.array(ev_idx).T, ev_col, np.array(ev_row)))
         ng = sum(fun.size1_out(0) * idx.shape[1] if target is None else int(target.max()) + 1
                  for fun, idx, _, target in cons)
+        self.n_eq, order = ng, self._order()
+        ng += len(order)
 
         lam_g = ca.MX.sym("lam_g", ng)
         g_parts, j_vals, j_rows, j_cols, h_vals, h_rows, h_cols = [], [], [], [], [], [], []
@@ -582,6 +589,14 @@ class LeastSquares:
                 h_rows.append(idx[np.asarray(hr, dtype=int)[None, :].repeat(m, 0), inst[:, None]].ravel())
                 h_cols.append(idx[np.asarray(hc, dtype=int)[None, :].repeat(m, 0), inst[:, None]].ravel())
             row0 += size
+        # a static resistance at least the kinetic one, in every record (rows >= their constant's negative)
+        self.order_lb = np.array([-c for _, c in order])
+        for k, (d, _) in enumerate(order):
+            cols = np.flatnonzero(d)
+            g_parts.append(ca.dot(ca.DM(d[cols]), w[cols.tolist()]))
+            j_vals.append(ca.MX(ca.DM(d[cols])))
+            j_rows.append(np.full(cols.size, self.n_eq + k))
+            j_cols.append(cols)
         # the objective: half the sum of squares of every interval's residuals
         idx = np.array(res_idx).T
         nv, m = idx.shape
@@ -618,6 +633,21 @@ class LeastSquares:
         self._jac_g, self._hess_lag, self._grad_f, self.n_g = opts["jac_g"], opts["hess_lag"], opts["grad_f"], ng
         self.n_nodes = [s.nb for s in series]
         self.n_meas = max(sum(float(s.mask.sum()) for s in series), 1.0)
+
+    def _order(self) -> list:
+        """The rows (d over theta, constant c) of f_static - f0 = c + d @ theta >= 0, one per distinct pair in the
+        records where theta moves it (a hybrid fit's): below f0, a log that stops breaks away again at once."""
+        if not self.hybrid:
+            return []
+        rows = []
+        for m in self.maps:
+            j, j0 = m.names.index("f_static"), m.names.index("f0")
+            d = np.zeros(self.nw)
+            d[:self.n_theta] = m.select[j] - m.select[j0]
+            row = (d, float(m.base[j] - m.base[j0]))
+            if np.any(d) and not any(np.array_equal(d, r[0]) and row[1] == r[1] for r in rows):
+                rows.append(row)
+        return rows
 
     def _build_shooting(self):
         """Single shooting from the initial state: the states of a guess, the outputs and the Jacobian in theta,
@@ -692,8 +722,10 @@ class LeastSquares:
             lbx[-self.n_tau:], ubx[-self.n_tau:] = self.tau_lo, self.tau_hi
         interrupts.check()
         t0, began = time.perf_counter(), time.monotonic()
+        lbg, ubg = np.zeros(self.n_g), np.zeros(self.n_g)
+        lbg[self.n_eq:], ubg[self.n_eq:] = self.order_lb, np.inf
         sol = self.solver(x0=np.concatenate([theta0, warm]), p=self._parameters(sigma_inv),
-                          lbx=np.concatenate([lo, lbx]), ubx=np.concatenate([hi, ubx]), lbg=0, ubg=0)
+                          lbx=np.concatenate([lo, lbx]), ubx=np.concatenate([hi, ubx]), lbg=lbg, ubg=ubg)
         seconds = time.perf_counter() - t0
         interrupts.since(began)  # CasADi took an interrupt inside Ipopt for an exception: it is the user's
         st = self.solver.stats()
@@ -717,7 +749,10 @@ class LeastSquares:
         gradient, held indices) at (theta, warm)."""
         x = np.concatenate([theta, warm])
         P = self._parameters(sigma_inv)
-        _, C = self._jac_g(x, P)
+        g, C = self._jac_g(x, P)
+        # the order rows (``_order``) that hold with room are no constraints here; one at its bound holds
+        active = np.flatnonzero(np.asarray(g).ravel()[self.n_eq:] - self.order_lb <= ORDER_ACTIVE)
+        C = C[list(range(self.n_eq)) + (self.n_eq + active).tolist(), :]
         H = self._hess_lag(x, P, 1.0, np.zeros(self.n_g))
         H = H + H.T - ca.diag(ca.diag(H))
         if self.hybrid:  # a switch's condition reads every interval of its window, but only the one holding the

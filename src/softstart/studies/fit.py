@@ -16,7 +16,7 @@ import copy
 import csv
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import casadi as ca
@@ -79,6 +79,10 @@ SEES = {"c": ("rope_tension_N", "log_position_m"), "b": ("rope_tension_N",),
 #: units of the model options' keys (``SYMBOLS`` holds the paper's)
 OPTION_UNITS = {"initial.slack_m": "m", "log.f_static": "1"}
 MODE_ROUNDS = 10  # a hybrid fit's solves with the modes of the last estimate, at most
+#: a hybrid fit on a measured input first fits with the input taken as exact plus the drum's tracking of the
+#: measured drum speed in this time [s] (``Drive.track_s``): open loop, wrong parameters give the model switches
+#: the record does not have
+TRACK_S = 0.005
 
 
 @dataclass(frozen=True)
@@ -233,7 +237,11 @@ def _series(layout: _Layout, drive: Drive, channels: tuple, h: float, K: int, sa
         t = r.t - r.t[0]  # the start begins at the record's first sample
         grid, idx = (t, np.arange(t.size)) if samples_only else _grid(t, h)
         a = (np.interp(grid, t, _input(r, drive.channel)) if drive.channel else np.zeros(grid.size))
-        if drive.law is not None and drive.law.n_u:
+        if drive.track_s:  # the measured drum speed, linear over each interval of the grid: u[0] + u[1]*t
+            w = np.interp(grid, t, _input(r, "drum_speed_rad_s"))
+            slope = np.append(np.diff(w) / np.diff(grid), 0.0)
+            u = np.vstack([w - slope * grid, slope])
+        elif drive.law is not None and drive.law.n_u:
             segs = drive.law.segments()
             starts = np.array([s for s, _ in segs])
             k = np.clip(np.searchsorted(starts, grid, side="right") - 1, 0, len(segs) - 1)
@@ -523,12 +531,13 @@ class Calibration:
     """A fit prepared: the records read and checked, the unknowns laid out, the least-squares NLP built
     (``ls``), the first noise levels and what the records can identify; ``solve()`` gives the ``FitResult``."""
 
-    def __init__(self, problem, records=None, hessian: str | None = None, compiled: bool = True):
+    def __init__(self, problem, records=None, hessian: str | None = None, compiled: bool = True,
+                 track_s: float | None = None):
         t0 = time.perf_counter()
         s = problem.calibration
         if s is None:
             raise ProblemError(problem.source, "fit", "a fit: section (records, input, parameters) to calibrate on")
-        self.problem, self.settings, self.hessian = problem, s, hessian or s.hessian
+        self.problem, self.settings, self.hessian, self.compiled = problem, s, hessian or s.hessian, compiled
         recs = [r if isinstance(r, Record) else read_record(r, s.columns, s.trim) for r in (records or s.records)]
         if len(recs) != len(s.records) and s.per_record:
             raise ProblemError(problem.source, "fit.per_record", f"values for each of the {len(recs)} records")
@@ -540,6 +549,9 @@ class Calibration:
                 raise ProblemError(problem.source, "boom", "boom.m_n_kg and boom.c_n_N_per_m (not the geometry) to "
                                    "fit the boom's reduced mass or stiffness")
         drive = _drive(problem, s)
+        self.track_s = track_s
+        if track_s:
+            drive = replace(drive, track_s=track_s)
         self.input, self.input_sigma, self.input_spread = self._measured_input(recs)
         free = self.input_sigma is not None
         # RK4 steps short against the fastest mode of every record's guess
@@ -608,7 +620,7 @@ class Calibration:
         spread = scatter(recs, what)
         big = max(float(np.nanmax(np.abs(r.channels[what]))) for r in recs)
         given = self.settings.noise.get(what)
-        if given is None and not spread > EXACT_INPUT * big:
+        if self.track_s or given is None and not spread > EXACT_INPUT * big:
             return what, None, spread
         return what, float(spread if given is None else given), spread
 
@@ -722,14 +734,32 @@ class Calibration:
         e = (est.inputs - self.ls.a_measured) / self.input_sigma
         return float(e @ e)
 
-    def solve(self) -> FitResult:
+    def first_stage(self) -> dict | None:
+        """A hybrid fit on a measured input, with the drum speed measured in every record: the fit with that input
+        taken as exact and the drum tracking the measured drum speed (``TRACK_S``), from the guesses. Its estimate
+        (scaled) and what it took, the start of the fit proper; None where it does not apply or fails."""
+        if not (self.hybrid and self.input and all(r.has("drum_speed_rad_s") for r in self.records)):
+            return None
+        t0 = time.perf_counter()
+        c = Calibration(self.problem, self.records, self.hessian, self.compiled, track_s=TRACK_S)
+        try:
+            est, _ = c._solve(c.theta0, c._weights(c.sigma), None)
+        except NumericalFailure as e:
+            return {"theta": None, "failed": str(e), "seconds": time.perf_counter() - t0}
+        return {"theta": est.theta, "converged": bool(est.success or est.status == "Solved_To_Acceptable_Level"),
+                "iterations": int(est.iterations), "seconds": time.perf_counter() - t0}
+
+    def solve(self, first: dict | None = None) -> FitResult:
         """Solve, re-estimate the noise levels the file does not give and solve again while they move by more
-        than ``SIGMA_RTOL``; then the covariance, residuals and fitted problem."""
+        than ``SIGMA_RTOL``; then the covariance, residuals and fitted problem. ``first``: a ``first_stage``,
+        whose estimate is the first start."""
         ls, channels, series, layout = self.ls, self.channels, self.series, self.layout
         estimated = np.array([c not in self.settings.noise for c in channels])
         counts = np.array([sum(float(srs.mask[j].sum()) for srs in series) for j in range(len(channels))])
         free = int(sum(self.identifiable))
         total_iter, seconds, nodes, theta, sigma = 0, 0.0, None, self.theta0, self.sigma
+        if first is not None and first["theta"] is not None:
+            theta = first["theta"]
         stages = progress(range(MAX_SOLVES + 1), desc="fit", unit="solve")
         starts = []
         for stage in range(MAX_SOLVES if estimated.any() else 1):
@@ -890,7 +920,8 @@ def fit(problem, records=None, hessian: str | None = None, compiled: bool = True
     compiled to C now where the disk cache lacks them (the default: a fit's structure is solved again by every
     fit of the same records' shape); otherwise from the cache, or built in the background for the next process
     (``ocp.compiled``)."""
-    return Calibration(problem, records, hessian, compiled).solve()
+    c = Calibration(problem, records, hessian, compiled)
+    return c.solve(c.first_stage())
 
 
 def _signature(seqs) -> tuple:
