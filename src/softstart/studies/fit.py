@@ -324,7 +324,8 @@ class FitResult(Results):
         return {"law": f"the law {what}", "profile": f"the profile {what}"}[kind]
 
     def timings(self) -> dict:
-        return {"build_s": self.solver["build_s"], "solve_s": self.solver["solve_s"]}
+        return {"build_s": self.solver["build_s"], "solve_s": self.solver["solve_s"],
+                **({"first_stage_s": self.solver["first_stage_s"]} if "first_stage_s" in self.solver else {})}
 
     # -- numbers ------------------------------------------------------------------------------------------------
     @property
@@ -407,7 +408,7 @@ class FitResult(Results):
                          "duration_s": float(r.t[-1] - r.t[0]), "channels": list(r.channels)} for r in self.records],
             "input": self.input_label,
             "iterations": self.solver["iterations"], "status": self.solver["status"],
-            "solver": {k: v for k, v in self.solver.items() if k not in ("build_s", "solve_s")},
+            "solver": {k: v for k, v in self.solver.items() if k not in ("build_s", "solve_s", "first_stage_s")},
         }
 
     # -- files --------------------------------------------------------------------------------------------------
@@ -458,6 +459,11 @@ class FitResult(Results):
             lines.append(f"| {c} | {sd:.4g} | {how} | {self.spread[c]:.4g} | " + " | ".join(
                 "-" if c not in self.residual_rms[r.name] else f"{self.residual_rms[r.name][c]:.4g}"
                 for r in self.records) + " |")
+        first = self.solver.get("first_stage")
+        if first:
+            lines += ["", f"First stage: {first['input']} (in {first['tracking_time_s']:g} s), from the guesses: "
+                      + ("its estimate was the fit's first start" if first["converged"] else
+                         "it did not converge, and the fit started from the guesses") + " (fit.json, solver.first_stage)."]
         starts = self.solver.get("starts", [])
         if len(starts) > 1:
             best = next(x for x in starts if x["chosen"])
@@ -746,8 +752,9 @@ class Calibration:
             est, _ = c._solve(c.theta0, c._weights(c.sigma), None)
         except NumericalFailure as e:
             return {"theta": None, "failed": str(e), "seconds": time.perf_counter() - t0}
-        return {"theta": est.theta, "converged": bool(est.success or est.status == "Solved_To_Acceptable_Level"),
-                "iterations": int(est.iterations), "seconds": time.perf_counter() - t0}
+        ok = bool(est.success or est.status == "Solved_To_Acceptable_Level")
+        return {"theta": est.theta if ok else None, "converged": ok, "iterations": int(est.iterations),
+                "reached": c._from(est.theta), "seconds": time.perf_counter() - t0}
 
     def solve(self, first: dict | None = None) -> FitResult:
         """Solve, re-estimate the noise levels the file does not give and solve again while they move by more
@@ -760,6 +767,11 @@ class Calibration:
         total_iter, seconds, nodes, theta, sigma = 0, 0.0, None, self.theta0, self.sigma
         if first is not None and first["theta"] is not None:
             theta = first["theta"]
+        first_stage = None if first is None else {
+            "input": f"the measured {self.input} taken as exact, the drum tracking the measured drum speed",
+            "tracking_time_s": TRACK_S, "from": self._from(self.theta0), "converged": bool(first.get("converged")),
+            "iterations": first.get("iterations", 0), "reached": first.get("reached"),
+            **({"failed": first["failed"]} if "failed" in first else {})}
         stages = progress(range(MAX_SOLVES + 1), desc="fit", unit="solve")
         starts = []
         for stage in range(MAX_SOLVES if estimated.any() else 1):
@@ -869,7 +881,9 @@ class Calibration:
                           **({"switching": self._switching(), "mode_boundary": self.boundary} if self.hybrid
                              else {}),
                           "shooting_intervals": int(sum(ls.n_nodes)), "samples_per_interval": self.K,
-                          "rk4_step_max_s": self.h, "starts": starts}, red)
+                          "rk4_step_max_s": self.h, "starts": starts,
+                          **({"first_stage": first_stage, "first_stage_s": first["seconds"]} if first_stage else {})},
+                         red)
 
     def _start(self, theta0, est, weights) -> dict:
         """One start of the fit, for ``fit.json``: its first values (SI), the cost it reached (the weighted sum
