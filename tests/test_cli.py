@@ -96,8 +96,9 @@ def test_a_side_part_that_fails_is_a_row_and_a_warning_not_a_failure(tmp_path, m
         return real(problem, law, T)
     monkeypatch.setattr(compare_mod, "play", failing)
     problem = tmp_path / "p.yaml"
-    text = (ROOT / "problems" / "paper.yaml").read_text().replace("  N: 100 ", "  N: 40 ")  # the wiring, cheaper
-    assert "  N: 40 " in text
+    text = (ROOT / "problems" / "paper.yaml").read_text().replace("  N: 100 ", "  N: 40 ").replace(
+        "  t_end_s: 12.0 ", "  t_end_s: 4.0 ")  # the wiring, cheaper
+    assert "  N: 40 " in text and "  t_end_s: 4.0 " in text
     problem.write_text(text + "laws:\n  linear:\n  amplifier:\n")
     out = tmp_path / "out"
     assert main(["run", str(problem), "--out", str(out)]) == 0

@@ -111,11 +111,11 @@ def _standardised(tmp_path, seeds, guess=None, measured=False) -> tuple[dict, in
 
 @pytest.mark.slow
 def test_guesses_three_times_off_cover_the_truth_over_twenty_seeds(tmp_path):
-    """Twenty noise seeds, every parameter guessed 3 times off, the abrupt start's law as the input: at least 18
-    fits converge, and among them each parameter's 95 % interval holds the truth in at least 85 % of the fits.
-    The fits that fail are records whose rope only just goes slack after the snap (docs/commands/fit.md)."""
+    """Twenty noise seeds, every parameter guessed 3 times off, the abrupt start's law as the input: every fit
+    converges, and each parameter's 95 % interval holds the truth in at least 85 % of the fits. (Seed 13 takes
+    minutes: its rope only just goes slack after the snap, docs/commands/fit.md.)"""
     z, failed = _standardised(tmp_path, range(20), OFF_BY_3)
-    assert failed <= 2, failed
+    assert failed == 0, failed
     n = 20 - failed
     assert all(sum(abs(v) <= 1.959964 for v in zs) >= math.ceil(0.85 * n) for zs in z.values()), z
 
@@ -144,3 +144,52 @@ def test_a_measured_input_covers_the_truth_over_twenty_seeds(measured):
 def test_a_measured_input_covers_the_slack_over_twenty_seeds(measured):
     z, _ = measured
     assert sum(abs(v) <= 1.959964 for v in z["initial.slack_m"]) >= 17, z
+
+
+#: guesses of the drawn cranes' fits, a factor of 2 off (f_static's and f0's alike, so that f_static >= f0 holds)
+DRAWN_GUESS = {"rope.c_N_per_m": 2.0, "rope.b_N_s_per_m": 0.5, "log.f0": 1.3, "initial.slack_m": 2.0,
+               "log.f_static": 1.3}
+DRAWN = 6
+
+
+def _drawn_fit(folder, i) -> tuple[dict, dict]:
+    """Slack crane ``i`` of the slack-start campaign (``cranes.draw_slack_start``): a 1-s record of the
+    independent hybrid model, noise on every channel scaled to the crane (1.5 % of its holding tension on the
+    rope and boom, 0.5 % of M(0) on the measured torque, the input), fitted from ``DRAWN_GUESS`` within bounds a
+    factor of 4 (f0, f_static: 3 below, 1.5 above) about the truth. (fit.json's summary, the truth.)"""
+    from cranes import draw_slack_start
+    d = draw_slack_start(i)
+    d["start"]["M"] = 8
+    (folder / "true.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
+    k = crane(folder / "true.yaml")
+    noise = {"drive_torque_Nm": 0.005 * k["Mp"] * k["iw"] * k["eta"], "drum_speed_rad_s": 0.02,
+             "rope_tension_N": 0.015 * k["S_st"], "boom_force_N": 0.015 * k["S_st"]}
+    write_csv(folder / "start.csv", measured_hybrid_start(k, 1.0, 1000.0, noise, i))
+    truth = {key: d[key.split(".")[0]][key.split(".")[1]] for key in TRUTH}
+    bounds = {key: (v / 4, v * 4) for key, v in truth.items()}
+    bounds["log.f0"] = (truth["log.f0"] / 3, truth["log.f0"] * 1.5)
+    bounds["log.f_static"] = (truth["log.f0"] / 3, truth["log.f_static"] * 1.5)
+    for key, v in truth.items():
+        d[key.split(".")[0]][key.split(".")[1]] = v * DRAWN_GUESS[key]
+    d["fit"] = {"records": ["start.csv"], "input": "drive_torque_Nm",
+                "parameters": {key: {"lo": lo, "hi": hi} for key, (lo, hi) in bounds.items()}}
+    (folder / "fit.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
+    return load(folder / "fit.yaml").fit().summary(), truth
+
+
+@pytest.mark.slow
+def test_drawn_slack_cranes_fit_from_a_measured_input(tmp_path):
+    """The first six cranes of the slack-start campaign, each fitted on its measured torque from guesses 2 times
+    off: at least four converge, stationary, with every estimate within 4 standard errors of the truth. (Of the
+    first six, crane 3's covariance does not solve and crane 4's first stage does not converge: README.)"""
+    passed = []
+    for i in range(DRAWN):
+        (tmp_path / str(i)).mkdir()
+        try:
+            s, truth = _drawn_fit(tmp_path / str(i), i)
+        except NumericalFailure:
+            continue
+        if s["solver"]["stationary"] and all(abs(e["estimate"] - truth[k]) < 4 * e["standard_error"]
+                                             for k, e in s["parameters"].items()):
+            passed.append(i)
+    assert len(passed) >= 4, passed
