@@ -17,7 +17,6 @@ from conftest import PAPER, ROOT
 from cranes import draw
 from replay import crane, measured_start, write_csv
 
-import softstart
 from softstart.cli import main
 from softstart.problem import Problem, load
 from softstart.studies.fit import SYNTHETIC_NOISE
@@ -150,21 +149,6 @@ def test_fit_command_regenerates_committed_example(tmp_path, monkeypatch):
     est = json.loads((out / "fit.json").read_text())["fit"]["parameters"]
     assert p.params.c == pytest.approx(est["rope.c_N_per_m"]["estimate"], rel=1e-11)  # fit.json: 12 digits
     assert p.params.f0 == pytest.approx(est["log.f0"]["estimate"], rel=1e-11)
-
-
-def test_api_result_and_fitted_problem(tmp_path, capfd):
-    p = fit_problem(tmp_path, 2, guess={}, t_end=0.5)  # started at the truth: the far starts are tested above
-    r = softstart.fit(p)
-    assert capfd.readouterr().err == ""  # stderr is not a terminal here: no progress bar
-    assert isinstance(r, softstart.FitResult) and r.problem.calibration is None
-    est = dict(zip(r.labels(), r.estimate))
-    assert r.problem.params.c == est["rope.c_N_per_m"] and r.problem.params.f0 == est["log.f0"]
-    figs = r.plot()
-    assert len(figs) == 2 and all(f.axes for f in figs)
-    assert sorted(r.summary()["correlation"]["parameters"]) == sorted(TRUTH)
-    out = r.write(tmp_path / "out")
-    assert sorted(f.name for f in out.iterdir()) == ["fit.json", "fit.md", "fit_start_1280kg.png",
-                                                     "fit_start_600kg.png", "fitted.yaml", "report.html"]
 
 
 def test_fit_without_a_fit_section_is_a_one_line_error(tmp_path, capsys):

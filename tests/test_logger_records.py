@@ -116,9 +116,21 @@ def test_a_column_the_mapping_names_must_be_in_the_file(tmp_path):
         read_record(path, {"t_s": ("time", 1e-3), "drum_speed_rad_s": ("n", 1.0)})
 
 
-def test_a_loggers_file_fits_to_the_numbers_of_the_clean_one(tmp_path):
-    result = softstart.Problem.from_yaml(logger_problem(tmp_path)).fit()
+def test_a_loggers_file_fits_to_the_numbers_of_the_clean_one(tmp_path, capfd):
+    """The committed example's fit on the logger's files, through the API (``softstart.fit``): the committed
+    estimates; the result's figures and files, and its fitted problem with the estimates in place."""
+    result = softstart.fit(softstart.Problem.from_yaml(logger_problem(tmp_path)))
+    assert capfd.readouterr().err == ""  # stderr is not a terminal here: no progress bar
     mine = result.summary()["parameters"]
     clean = json.loads((ROOT / "results" / "paper_fit" / "fit" / "fit.json").read_text("utf-8"))["fit"]
     for key, e in clean["parameters"].items():
         assert mine[key]["estimate"] == pytest.approx(e["estimate"], rel=1e-6), key
+    assert isinstance(result, softstart.FitResult) and result.problem.calibration is None
+    est = dict(zip(result.labels(), result.estimate))
+    assert result.problem.params.c == est["rope.c_N_per_m"] and result.problem.params.f0 == est["log.f0"]
+    figs = result.plot()
+    assert len(figs) == 2 and all(f.axes for f in figs)
+    assert sorted(result.summary()["correlation"]["parameters"]) == sorted(clean["parameters"])
+    out = result.write(tmp_path / "out")
+    assert sorted(f.name for f in out.iterdir()) == sorted(
+        ["fit.json", "fit.md", "fitted.yaml", "report.html"] + [f"fit_{r.name}.png" for r in result.records])

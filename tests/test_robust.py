@@ -173,12 +173,13 @@ def test_robust_regenerates_committed_results(tmp_path):
     _regenerate(tmp_path, ["robust", "problems/paper_robust.yaml"], "robust")
 
 
-@pytest.mark.slow  # the 400-point map; its corners regenerate in the default suite (below)
+@pytest.mark.slow  # the 400-point map; its corners regenerate in a cheaper slow test (below)
 def test_map_regenerates_committed_results(tmp_path):
     _regenerate(tmp_path, ["map", "problems/paper_robust.yaml", "--x", "log.m_kg:300:2500:20",
                            "--y", "log.f0:0.3:0.9:20"], "map")
 
 
+@pytest.mark.slow  # suite budget: the map command runs by default in test_feedback.py (a feedback law's map)
 def test_map_corners_regenerate_committed_rows(tmp_path):
     """A 2 x 2 map on the committed map's axes: its points are the committed grid's corners, and its rows are
     the committed rows within the reproducibility contract (a point's figures do not depend on the points beside
