@@ -42,6 +42,7 @@ def _standardised(tmp_path, seeds) -> dict:
     return standardised(tmp_path, seeds, _problem, _estimated)
 
 
+@pytest.mark.slow  # suite budget: the default suite's measured input, estimated, is test_fit_hybrid.py's
 def test_a_measured_noisy_input_is_estimated_and_its_fit_holds_the_truth(tmp_path):
     """One noise seed (suite budget): the input is estimated, no warning, and every estimate lies within 3
     standard errors of the truth. The coverage tests are slow: three seeds pooled below, 20 per parameter."""
@@ -49,7 +50,7 @@ def test_a_measured_noisy_input_is_estimated_and_its_fit_holds_the_truth(tmp_pat
     assert all(abs(v) < 3.0 for zs in z.values() for v in zs), z
 
 
-@pytest.mark.slow  # suite budget (11.5 s on an empty cache): the test above keeps a measured-input fit
+@pytest.mark.slow  # suite budget (11.5 s on an empty cache)
 def test_intervals_cover_the_truth_with_a_measured_noisy_input(tmp_path):
     """Three noise seeds (0-2): the 15 intervals pooled hold the truth at least 85 % of the time, and the
     standardised errors have a mean square within chi-square's 99.8 % range for 15 values (0.23 to 2.51), so
