@@ -182,8 +182,8 @@ class Drive:
     channel: str | None = None       # drive_torque_Nm | motor_pressure_Pa
     law: DriveLaw | None = None
     displacement: float | None = None  # motor displacement [m^3/rev]
-    #: a measured channel that also tracks the measured drum speed: the torque plus J/track_s times the measured
-    #: speed less the model's [s] (the law vector: that speed as u[0] + u[1]*t over the sample interval)
+    #: the time [s] in which the drum tracks the measured drum speed: the measured channel's torque plus J/track_s
+    #: times that speed less the model's (the law vector: that speed as u[0] + u[1]*t over the sample interval)
     track_s: float | None = None
 
     @property

@@ -626,7 +626,7 @@ class Calibration:
         spread = scatter(recs, what)
         big = max(float(np.nanmax(np.abs(r.channels[what]))) for r in recs)
         given = self.settings.noise.get(what)
-        if self.track_s or given is None and not spread > EXACT_INPUT * big:
+        if self.track_s or (given is None and not spread > EXACT_INPUT * big):  # a first stage's input: exact
             return what, None, spread
         return what, float(spread if given is None else given), spread
 
@@ -743,7 +743,8 @@ class Calibration:
     def first_stage(self) -> dict | None:
         """A hybrid fit on a measured input, with the drum speed measured in every record: the fit with that input
         taken as exact and the drum tracking the measured drum speed (``TRACK_S``), from the guesses. Its estimate
-        (scaled) and what it took, the start of the fit proper; None where it does not apply or fails."""
+        (scaled; None where it did not converge) and what it took, the start of the fit proper; None where it does
+        not apply."""
         if not (self.hybrid and self.input and all(r.has("drum_speed_rad_s") for r in self.records)):
             return None
         t0 = time.perf_counter()
