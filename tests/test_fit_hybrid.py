@@ -37,14 +37,14 @@ OFF_BY_3 = {"rope.c_N_per_m": 3.0, "rope.b_N_s_per_m": 1 / 3, "log.f0": 1.6, "in
 MEASURED = {**SYNTHETIC_NOISE, "drive_torque_Nm": 0.005 * 2900.0}
 
 
-def _problem(tmp_path, seed, guess=None, noise=SYNTHETIC_NOISE, fit_input="abrupt"):
+def _problem(tmp_path, seed, guess=None, noise=SYNTHETIC_NOISE, fit_input="abrupt", rate_Hz=1000.0):
     base = yaml.safe_load(SLACK.read_text(encoding="utf-8"))
     true = copy.deepcopy(base)
     for key, v in TRUTH.items():
         sec, name = key.split(".")
         true[sec][name] = v
     (tmp_path / "true.yaml").write_text(yaml.safe_dump(true), encoding="utf-8")
-    cols = measured_hybrid_start(crane(tmp_path / "true.yaml"), T_END, 1000.0, noise, seed)
+    cols = measured_hybrid_start(crane(tmp_path / "true.yaml"), T_END, rate_Hz, noise, seed)
     write_csv(tmp_path / "start.csv", cols)
     d = copy.deepcopy(base)
     for key, v in TRUTH.items():
@@ -89,15 +89,15 @@ def test_a_slack_start_fits_with_its_switches_from_guesses_three_times_off(tmp_p
     assert abs(peak / clean["rope_tension_N"].max() - 1) < 0.02, (peak, clean["rope_tension_N"].max())
 
 
-def _standardised(tmp_path, seeds, guess=None, measured=False) -> tuple[dict, int]:
+def _standardised(tmp_path, seeds, guess=None, measured=False, rate_Hz=1000.0) -> tuple[dict, int]:
     """({key: [(estimate - truth)/standard error of each fit]}, fits that failed) over noise seeds; ``measured``:
     the drum torque measured at 0.5 % of its top and estimated as the input."""
     z, failed = {k: [] for k in TRUTH}, 0
     for seed in seeds:
         folder = tmp_path / str(seed)
         folder.mkdir()
-        f = (_problem(folder, seed, guess, MEASURED, "drive_torque_Nm") if measured
-             else _problem(folder, seed, guess))
+        f = (_problem(folder, seed, guess, MEASURED, "drive_torque_Nm", rate_Hz) if measured
+             else _problem(folder, seed, guess, rate_Hz=rate_Hz))
         try:
             s = load(f).fit().summary()
         except NumericalFailure:
@@ -144,6 +144,17 @@ def test_a_measured_input_covers_the_truth_over_twenty_seeds(measured):
 def test_a_measured_input_covers_the_slack_over_twenty_seeds(measured):
     z, _ = measured
     assert sum(abs(v) <= 1.959964 for v in z["initial.slack_m"]) >= 17, z
+
+
+@pytest.mark.slow
+def test_a_measured_input_sampled_at_4_khz_covers_every_parameter(tmp_path):
+    """The same twenty fits (torque measured at 0.5 %, estimated, guesses 3 times off) on records sampled at
+    4 kHz, where the linear hold between samples loses 0.1 % of the drum's impulse in the free take-up (1 % at
+    1 kHz): every fit converges, and every parameter's interval, the slack's too, holds the truth in at least 17
+    of 20."""
+    z, failed = _standardised(tmp_path, range(20), OFF_BY_3, measured=True, rate_Hz=4000.0)
+    assert failed == 0
+    assert all(sum(abs(v) <= 1.959964 for v in zs) >= 17 for zs in z.values()), z
 
 
 #: guesses of the drawn cranes' fits, a factor of 2 off (f_static's and f0's alike, so that f_static >= f0 holds)
