@@ -332,6 +332,11 @@ class Estimate:
     inputs: np.ndarray | None = None  # the estimated input samples, every record's ``ap`` in a row (free input)
     cost: float = math.nan            # the NLP's objective at the estimate
 
+    @property
+    def converged(self) -> bool:
+        """Ipopt succeeded or stopped at its acceptable level."""
+        return bool(self.success or self.status == "Solved_To_Acceptable_Level")
+
 
 @dataclass(frozen=True)
 class RecordMap:

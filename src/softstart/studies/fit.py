@@ -740,39 +740,37 @@ class Calibration:
         e = (est.inputs - self.ls.a_measured) / self.input_sigma
         return float(e @ e)
 
-    def first_stage(self) -> dict | None:
+    def first_stage(self) -> tuple[np.ndarray | None, dict, float] | None:
         """A hybrid fit on a measured input, with the drum speed measured in every record: the fit with that input
-        taken as exact and the drum tracking the measured drum speed (``TRACK_S``), from the guesses. Its estimate
-        (scaled; None where it did not converge) and what it took, the start of the fit proper; None where it does
-        not apply."""
-        if not (self.hybrid and self.input and all(r.has("drum_speed_rad_s") for r in self.records)):
+        taken as exact and the drum tracking the measured drum speed (``TRACK_S``), from the guesses. (Its
+        estimate, scaled, or None where it did not converge; its entry of fit.json; its seconds); None where it
+        does not apply."""
+        if self.track_s or not (self.hybrid and self.input and all(r.has("drum_speed_rad_s") for r in self.records)):
             return None
         t0 = time.perf_counter()
+        entry = {"input": f"the measured {self.input} taken as exact, the drum tracking the measured drum speed",
+                 "tracking_time_s": TRACK_S, "from": self._from(self.theta0)}
         c = Calibration(self.problem, self.records, self.hessian, self.compiled, track_s=TRACK_S)
         try:
             est, _ = c._solve(c.theta0, c._weights(c.sigma), None)
         except NumericalFailure as e:
-            return {"theta": None, "failed": str(e), "seconds": time.perf_counter() - t0}
-        ok = bool(est.success or est.status == "Solved_To_Acceptable_Level")
-        return {"theta": est.theta if ok else None, "converged": ok, "iterations": int(est.iterations),
-                "reached": c._from(est.theta), "seconds": time.perf_counter() - t0}
+            entry.update(converged=False, iterations=0, reached=None, failed=str(e))
+            return None, entry, time.perf_counter() - t0
+        entry.update(converged=est.converged, iterations=int(est.iterations), reached=c._from(est.theta))
+        return est.theta if est.converged else None, entry, time.perf_counter() - t0
 
-    def solve(self, first: dict | None = None) -> FitResult:
-        """Solve, re-estimate the noise levels the file does not give and solve again while they move by more
-        than ``SIGMA_RTOL``; then the covariance, residuals and fitted problem. ``first``: a ``first_stage``,
-        whose estimate is the first start."""
+    def solve(self) -> FitResult:
+        """Solve (a hybrid fit on a measured input from its ``first_stage``), re-estimate the noise levels the file
+        does not give and solve again while they move by more than ``SIGMA_RTOL``; then the covariance, residuals
+        and fitted problem."""
+        first = self.first_stage()
         ls, channels, series, layout = self.ls, self.channels, self.series, self.layout
         estimated = np.array([c not in self.settings.noise for c in channels])
         counts = np.array([sum(float(srs.mask[j].sum()) for srs in series) for j in range(len(channels))])
         free = int(sum(self.identifiable))
         total_iter, seconds, nodes, theta, sigma = 0, 0.0, None, self.theta0, self.sigma
-        if first is not None and first["theta"] is not None:
-            theta = first["theta"]
-        first_stage = None if first is None else {
-            "input": f"the measured {self.input} taken as exact, the drum tracking the measured drum speed",
-            "tracking_time_s": TRACK_S, "from": self._from(self.theta0), "converged": bool(first.get("converged")),
-            "iterations": first.get("iterations", 0), "reached": first.get("reached"),
-            **({"failed": first["failed"]} if "failed" in first else {})}
+        if first is not None and first[0] is not None:
+            theta = first[0]
         stages = progress(range(MAX_SOLVES + 1), desc="fit", unit="solve")
         starts = []
         for stage in range(MAX_SOLVES if estimated.any() else 1):
@@ -811,7 +809,7 @@ class Calibration:
                                                 self.identifiable, self.lo, self.hi)
             else:
                 step = _gauss_newton_step(r, J, est.theta, self.identifiable, self.lo, self.hi)
-            if not (est.success or est.status == "Solved_To_Acceptable_Level") and not step < STATIONARY:
+            if not est.converged and not step < STATIONARY:
                 raise NumericalFailure(f"{self.problem.source}: the fit failed: Ipopt stopped with {est.status} "
                                        f"after {est.iterations} iterations; give guesses (the problem file's values) "
                                        "closer to the crane, bounds that hold the truth, or fit.hessian: exact")
@@ -883,8 +881,7 @@ class Calibration:
                              else {}),
                           "shooting_intervals": int(sum(ls.n_nodes)), "samples_per_interval": self.K,
                           "rk4_step_max_s": self.h, "starts": starts,
-                          **({"first_stage": first_stage, "first_stage_s": first["seconds"]} if first_stage else {})},
-                         red)
+                          **({"first_stage": first[1], "first_stage_s": first[2]} if first else {})}, red)
 
     def _start(self, theta0, est, weights) -> dict:
         """One start of the fit, for ``fit.json``: its first values (SI), the cost it reached (the weighted sum
@@ -892,7 +889,7 @@ class Calibration:
         r, _ = self.ls.residuals(est.theta, 1.0 / weights, est.inputs)
         return {"from": self._from(theta0),
                 "cost": float(r @ r) + self._input_cost(est),
-                "converged": bool(est.success or est.status == "Solved_To_Acceptable_Level"),
+                "converged": est.converged,
                 "iterations": int(est.iterations)}
 
     def _from(self, theta0) -> dict:
@@ -935,8 +932,7 @@ def fit(problem, records=None, hessian: str | None = None, compiled: bool = True
     compiled to C now where the disk cache lacks them (the default: a fit's structure is solved again by every
     fit of the same records' shape); otherwise from the cache, or built in the background for the next process
     (``ocp.compiled``)."""
-    c = Calibration(problem, records, hessian, compiled)
-    return c.solve(c.first_stage())
+    return Calibration(problem, records, hessian, compiled).solve()
 
 
 def _signature(seqs) -> tuple:
