@@ -120,38 +120,22 @@ def test_guesses_three_times_off_cover_the_truth_over_twenty_seeds(tmp_path):
     assert all(sum(abs(v) <= 1.959964 for v in zs) >= math.ceil(0.85 * n) for zs in z.values()), z
 
 
-@pytest.fixture(scope="module")
-def measured(tmp_path_factory) -> tuple[dict, int]:
-    """The twenty measured-input fits of the next two tests, from guesses 3 times off, fitted once."""
-    return _standardised(tmp_path_factory.mktemp("measured"), range(20), OFF_BY_3, measured=True)
-
-
 @pytest.mark.slow
-def test_a_measured_input_covers_the_truth_over_twenty_seeds(measured):
+def test_a_measured_input_covers_the_truth_over_twenty_seeds(tmp_path):
     """Twenty noise seeds, the torque measured at 0.5 % noise and estimated as the input, every parameter guessed 3
-    times off: every fit converges, and the intervals of the rope's stiffness and damping, f0 and f_static hold the truth
-    in at least 17 of 20 fits. The slack's is the next test's."""
-    z, failed = measured
+    times off: every fit converges, and every parameter's interval, the slack's too, holds the truth in at least 17
+    of 20 fits. (With a linear hold between the 1-kHz samples the slack's held it 15 times: the torque runs up the
+    motor's characteristic in the free take-up's first 3 ms, and the hold lost 1 % of the drum's impulse there;
+    the cubic hold, 0.3 %.)"""
+    z, failed = _standardised(tmp_path, range(20), OFF_BY_3, measured=True)
     assert failed == 0
-    assert all(sum(abs(v) <= 1.959964 for v in z[k]) >= 17 for k in TRUTH if k != "initial.slack_m"), z
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the slack's estimate with a measured input lies about 1.2 standard errors "
-                   "low (15 of 20 intervals hold the truth): the torque runs up the motor's characteristic in 3 ms "
-                   "of the free take-up, and its linear hold between the 1-kHz samples loses 1 % of the drum's "
-                   "impulse there")
-def test_a_measured_input_covers_the_slack_over_twenty_seeds(measured):
-    z, _ = measured
-    assert sum(abs(v) <= 1.959964 for v in z["initial.slack_m"]) >= 17, z
+    assert all(sum(abs(v) <= 1.959964 for v in zs) >= 17 for zs in z.values()), z
 
 
 @pytest.mark.slow
 def test_a_measured_input_sampled_at_4_khz_covers_every_parameter(tmp_path):
     """The same twenty fits (torque measured at 0.5 %, estimated, guesses 3 times off) on records sampled at
-    4 kHz, where the linear hold between samples loses 0.1 % of the drum's impulse in the free take-up (1 % at
-    1 kHz): every fit converges, and every parameter's interval, the slack's too, holds the truth in at least 17
-    of 20."""
+    4 kHz: every fit converges, and every parameter's interval holds the truth in at least 17 of 20."""
     z, failed = _standardised(tmp_path, range(20), OFF_BY_3, measured=True, rate_Hz=4000.0)
     assert failed == 0
     assert all(sum(abs(v) <= 1.959964 for v in zs) >= 17 for zs in z.values()), z

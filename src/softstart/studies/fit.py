@@ -38,6 +38,7 @@ from ..ocp.estimation import (
     RecordMap,
     block_function,
     guard_function,
+    cubic_hold,
     hybrid_modes,
     initial_state,
     lay_out,
@@ -236,7 +237,7 @@ def _series(layout: _Layout, drive: Drive, channels: tuple, h: float, K: int, sa
     for r in layout.records:
         t = r.t - r.t[0]  # the start begins at the record's first sample
         grid, idx = (t, np.arange(t.size)) if samples_only else _grid(t, h)
-        a = (np.interp(grid, t, _input(r, drive.channel)) if drive.channel else np.zeros(grid.size))
+        a = cubic_hold(grid, t, _input(r, drive.channel)) if drive.channel else np.zeros(grid.size)
         if drive.track_s:  # the measured drum speed, linear over each interval of the grid: u[0] + u[1]*t
             w = np.interp(grid, t, _input(r, "drum_speed_rad_s"))
             slope = np.append(np.diff(w) / np.diff(grid), 0.0)
@@ -592,7 +593,7 @@ class Calibration:
         else:
             for m, srs in zip(maps, self.series):
                 P = ca.DM(m.vector(ca.DM(self.theta0)))
-                xs, _ = block.mapaccum(srs.nb)(initial_state(P), srs.t, srs.dt, srs.a, srs.u,
+                xs, _ = block.mapaccum(srs.nb)(initial_state(P), srs.t, srs.dte, srs.a, srs.u,
                                                ca.repmat(P, 1, srs.nb))
                 x_scale = np.maximum(x_scale, np.abs(np.asarray(xs)).max(axis=1))
         self.ls = LeastSquares(self.series, maps, n, block, self.channels,
@@ -656,7 +657,7 @@ class Calibration:
             if dt[j] <= 0 or t[j] >= t_end:
                 break
             share = (t_end - t[j]) / dt[j]  # xe: the state at the share (below 1) of the interval
-            out = self.step(x, t[j], dt[j], srs.ap[j:j + 2], srs.u[:, j], P,
+            out = self.step(x, t[j], *srs.around(j, srs.ap), srs.u[:, j], P,
                             np.concatenate([flags, flags, np.zeros(1 + len(GUARDS))]), min(share, 1.0))
             x = np.asarray(out[0] if share >= 1 else out[3]).ravel()
         return float(P[VECTOR.index("r")]) * x[0]
