@@ -77,7 +77,7 @@ def input_studies(folder: Path) -> None:
     rec = cal.records[0]
     M = rec.channels["drive_torque_Nm"]
     print(f"abrupt start, measured torque as the input: the torque rises by {100 * (M[1] / M[0] - 1):.0f} % in the "
-          f"first 1-ms sample; its linear hold leaves the drum {rec.channels['drum_speed_rad_s'][3] - model[3]:.3f} "
+          f"first 1-ms sample; the fit's cubic hold between samples leaves the drum {rec.channels['drum_speed_rad_s'][3] - model[3]:.3f} "
           "rad/s slow after 3 ms at the true parameters (no noise)")
     law = make_law(truth, "linear", 1.0)
     steady = truth.params.r * truth.params.S_st

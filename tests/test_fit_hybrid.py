@@ -175,8 +175,8 @@ def _drawn_fit(folder, i) -> tuple[dict, dict]:
 @pytest.mark.slow
 def test_drawn_slack_cranes_fit_from_a_measured_input(tmp_path):
     """The first six cranes of the slack-start campaign, each fitted on its measured torque from guesses 2 times
-    off: at least four converge, stationary, with every estimate within 4 standard errors of the truth. (Of the
-    first six, crane 3's covariance does not solve and crane 4's first stage does not converge: README.)"""
+    off: at least five converge, stationary, with every estimate within 4 standard errors of the truth. (Crane
+    3's covariance does not solve: started at the truth too, the fit puts f_static on f0, README.)"""
     passed = []
     for i in range(DRAWN):
         (tmp_path / str(i)).mkdir()
@@ -187,4 +187,4 @@ def test_drawn_slack_cranes_fit_from_a_measured_input(tmp_path):
         if s["solver"]["stationary"] and all(abs(e["estimate"] - truth[k]) < 4 * e["standard_error"]
                                              for k, e in s["parameters"].items()):
             passed.append(i)
-    assert len(passed) >= 4, passed
+    assert len(passed) >= 5, passed
