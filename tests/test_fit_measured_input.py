@@ -13,7 +13,7 @@ import pytest
 from scipy.stats import chi2
 from conftest import PAPER
 from replay import crane, table_command
-from test_fit import TRUTH, fit_problem, standardised
+from test_fit import fit_problem, standardised
 
 from softstart.studies.fit import Calibration
 
@@ -81,3 +81,30 @@ def test_the_kkt_covariance_is_the_single_shooting_one_for_an_exact_input(tmp_pa
     single = np.linalg.inv(J.T @ J)
     kkt = cal.ls.covariance(est.theta, warm, w, [False] * est.theta.size)
     assert np.max(np.abs(kkt - single) / np.sqrt(np.outer(np.diag(single), np.diag(single)))) < 1e-6
+
+
+def test_the_hold_between_samples_has_finite_derivatives_in_a_records_padding(paper):
+    """The cubic hold's slopes where a record's last interval is padded (intervals of length 0 on both sides of a
+    sample): the block's values, its derivatives in every input, the intervals' lengths too, and its second
+    derivatives in the input samples and everything else are finite and below 1e12. (A divisor of 1e-300 there
+    made them 1e300 or NaN where the padding's samples differ, and Ipopt's multipliers and the Gauss-Newton
+    check after them failed.)"""
+    import casadi as ca
+
+    from softstart.ocp.estimation import Drive, block_function, physical_vector
+    from softstart.parameters import VECTOR
+    K = 3
+    block = block_function(Drive(channel="drive_torque_Nm"), ("rope_tension_N",), K)
+    x0, t, dt, a = ca.SX.sym("x0", 6), ca.SX.sym("t", K), ca.SX.sym("dt", K + 2), ca.SX.sym("a", K + 3)
+    P = ca.SX.sym("P", block.size1_in(5))
+    xf, y = block(x0, t, dt, a, ca.SX.zeros(1, K), P)
+    out = ca.vertcat(xf, ca.vec(y))
+    every = ca.vertcat(x0, dt, a, P)
+    J = ca.Function("J", [x0, t, dt, a, P], [out, ca.jacobian(out, every),
+                                             ca.jacobian(ca.vec(ca.jacobian(out, a)), every)])
+    P0 = physical_vector({n: paper.params.S_initial if n == "S_k0" else getattr(paper.params, n) for n in VECTOR})
+    torque = 0.9 * paper.params.r * paper.params.S_st
+    value, jac, second = J(np.zeros(6), [0.0, 1e-3, 2e-3], [1e-3, 1e-3, 0.0, 0.0, 0.0],
+                   # the padding's samples: variables of their own where the input is estimated, a little apart
+                   [torque, torque, 1.01 * torque, 1.02 * torque, 1.03 * torque, 1.04 * torque], P0)
+    assert all(np.all(np.isfinite(np.asarray(v))) and np.abs(np.asarray(v)).max() < 1e12 for v in (value, jac, second))

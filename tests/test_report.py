@@ -153,7 +153,18 @@ def _open(browser, folder: Path, width: int = 1200):
     return page, errors
 
 
-@pytest.mark.parametrize("folder", COMMITTED, ids=[str(p.relative_to(ROOT / "results")) for p in COMMITTED])
+#: the default suite opens one committed page of each kind (and the slack run's, whose page has the phases); the
+#: rest in the slow set (suite budget)
+IN_CHROMIUM = ("paper", "slack_start", "paper/pareto", "paper_feedback/tune", "paper_fit/fit", "paper_robust/map",
+               "paper_robust/robust", "slack_start/compare")
+
+
+def _page_case(folder: Path):
+    name = str(folder.relative_to(ROOT / "results"))
+    return pytest.param(folder, id=name, marks=() if name in IN_CHROMIUM else pytest.mark.slow)
+
+
+@pytest.mark.parametrize("folder", [_page_case(p) for p in COMMITTED])
 def test_report_in_chromium(browser, folder):
     """Loads with no console error and no request off the page, every image decoded with a size."""
     page, errors = _open(browser, folder)

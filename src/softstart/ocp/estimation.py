@@ -221,8 +221,11 @@ def _hermite(s, h, a0, a1, d0, d1):
 
 def _slope(dt_before, dt_after, a_before, a_after):
     """The input's slope at a sample [per second]: the secant over its two intervals (one at a record's end, where
-    the other has length 0 and its sample is the same one)."""
-    return (a_after - a_before) / ca.fmax(dt_before + dt_after, 1e-300)
+    the other has length 0 and its sample is the same one). In the padding, where both have length 0, the
+    divisor is 1 and the slope meets intervals of length 0: a finite value and finite derivatives, where a tiny
+    divisor made NaN of the derivatives in the intervals' lengths (Ipopt's multipliers)."""
+    span = dt_before + dt_after
+    return (a_after - a_before) / (span + (span == 0))
 
 
 def cubic_hold(t, ts, a) -> np.ndarray:
