@@ -147,11 +147,12 @@ DRAWN_GUESS = {"rope.c_N_per_m": 2.0, "rope.b_N_s_per_m": 0.5, "log.f0": 1.3, "i
 DRAWN = 6
 
 
-def _drawn_fit(folder, i) -> tuple[dict, dict]:
+def _drawn_fit(folder, i, guess=None) -> tuple[dict, dict]:
     """Slack crane ``i`` of the slack-start campaign (``cranes.draw_slack_start``): a 1-s record of the
     independent hybrid model, noise on every channel scaled to the crane (1.5 % of its holding tension on the
     rope and boom, 0.5 % of M(0) on the measured torque, the input), fitted from ``DRAWN_GUESS`` within bounds a
-    factor of 4 (f0, f_static: 3 below, 1.5 above) about the truth. (fit.json's summary, the truth.)"""
+    factor of 4 (f0, f_static: 3 below, 1.5 above) about the truth; ``guess``: other factors. (fit.json's
+    summary, the truth.)"""
     from cranes import draw_slack_start
     d = draw_slack_start(i)
     d["start"]["M"] = 8
@@ -165,7 +166,7 @@ def _drawn_fit(folder, i) -> tuple[dict, dict]:
     bounds["log.f0"] = (truth["log.f0"] / 3, truth["log.f0"] * 1.5)
     bounds["log.f_static"] = (truth["log.f0"] / 3, truth["log.f_static"] * 1.5)
     for key, v in truth.items():
-        d[key.split(".")[0]][key.split(".")[1]] = v * DRAWN_GUESS[key]
+        d[key.split(".")[0]][key.split(".")[1]] = v * (guess or DRAWN_GUESS)[key]
     d["fit"] = {"records": ["start.csv"], "input": "drive_torque_Nm",
                 "parameters": {key: {"lo": lo, "hi": hi} for key, (lo, hi) in bounds.items()}}
     (folder / "fit.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
@@ -176,7 +177,7 @@ def _drawn_fit(folder, i) -> tuple[dict, dict]:
 def test_drawn_slack_cranes_fit_from_a_measured_input(tmp_path):
     """The first six cranes of the slack-start campaign, each fitted on its measured torque from guesses 2 times
     off: at least five converge, stationary, with every estimate within 4 standard errors of the truth. (Crane
-    3's covariance does not solve: started at the truth too, the fit puts f_static on f0, README.)"""
+    3 ends with f_static on f0, started at the truth too: the next test.)"""
     passed = []
     for i in range(DRAWN):
         (tmp_path / str(i)).mkdir()
@@ -188,3 +189,17 @@ def test_drawn_slack_cranes_fit_from_a_measured_input(tmp_path):
                                              for k, e in s["parameters"].items()):
             passed.append(i)
     assert len(passed) >= 5, passed
+
+
+@pytest.mark.slow
+def test_a_breakaway_the_record_cannot_tell_from_f0_ends_on_f0_with_a_warning(tmp_path):
+    """Drawn slack crane 3 (take-up and breakaway 10 ms apart), fitted from the truth: the fit puts f_static on
+    f0 (0.480 against a truth of 0.545), a few 1e-4 above it where Ipopt stops. The covariance holds it there
+    (its KKT solve failed with the row free), and the fit says that the records do not separate the two."""
+    s, truth = _drawn_fit(tmp_path, 3, {k: 1.0 for k in DRAWN_GUESS})
+    assert s["solver"]["stationary"] and s["solver"]["f_static_on_f0"]
+    p = s["parameters"]
+    assert p["log.f_static"]["estimate"] - p["log.f0"]["estimate"] < 1e-3 < truth["log.f_static"] - truth["log.f0"]
+    assert any(w.startswith("log.f_static ended on log.f0") for w in s["warnings"]), s["warnings"]
+    for k in ("rope.c_N_per_m", "rope.b_N_s_per_m", "log.f0", "initial.slack_m"):
+        assert abs(p[k]["estimate"] - truth[k]) < 3 * p[k]["standard_error"], k

@@ -413,7 +413,10 @@ class RecordMap:
 
 
 THREADS = 2  # intervals evaluated side by side
-ORDER_ACTIVE = 1e-9  # f_static - f0 at most this: at its bound (``LeastSquares._order``)
+#: f_static - f0 at most this: on its bound (``LeastSquares._order``), a constraint of the covariance. Ipopt's interior
+#: point leaves a row whose multiplier is small a few 1e-4 off its bound (a drawn slack crane: 2.9e-4), where the
+#: free problem's covariance is singular and its KKT solve failed
+ORDER_ACTIVE = 1e-3
 #: the KKT system [[H, C'], [C, 0]] of the covariance is solved as [[H + rho C'C, C'], [C, 0]] (the same
 #: solution for a right-hand side without a constraint part, rho scaling C'C to H): its first block is positive
 #: definite where the records identify the estimates, even where H is singular (states no channel sees). Scaled
@@ -800,14 +803,19 @@ class LeastSquares:
         per = 1.0 / math.sqrt(self.n_meas)
         return self._columns(np.asarray(sigma_inv, dtype=float) * per).ravel(order="F")
 
+    def on_order(self, theta, warm, sigma_inv) -> np.ndarray:
+        """The order rows (``_order``) on their bound at (theta, warm): f_static within ``ORDER_ACTIVE`` of f0."""
+        g, _ = self._jac_g(np.concatenate([theta, warm]), self._parameters(sigma_inv))
+        return np.flatnonzero(np.asarray(g).ravel()[self.n_eq:] - self.order_lb <= ORDER_ACTIVE)
+
     def _kkt(self, theta, warm, sigma_inv, fixed) -> tuple:
         """(Gauss-Newton Hessian, constraint Jacobian with rows holding the ``fixed`` parameters, objective
         gradient, held indices) at (theta, warm)."""
         x = np.concatenate([theta, warm])
         P = self._parameters(sigma_inv)
-        g, C = self._jac_g(x, P)
-        # the order rows (``_order``) that hold with room are no constraints here; one at its bound holds
-        active = np.flatnonzero(np.asarray(g).ravel()[self.n_eq:] - self.order_lb <= ORDER_ACTIVE)
+        _, C = self._jac_g(x, P)
+        # the order rows that hold with room are no constraints here; one on its bound holds
+        active = self.on_order(theta, warm, sigma_inv)
         C = C[list(range(self.n_eq)) + (self.n_eq + active).tolist(), :]
         H = self._hess_lag(x, P, 1.0, np.zeros(self.n_g))
         H = H + H.T - ca.diag(ca.diag(H))

@@ -32,13 +32,14 @@ from ..ocp.estimation import (
     FLAGS,
     GUARDS,
     HYBRID,
+    ORDER_ACTIVE,
     STEP_MAX_S,
     Drive,
     LeastSquares,
     RecordMap,
     block_function,
-    guard_function,
     cubic_hold,
+    guard_function,
     hybrid_modes,
     initial_state,
     lay_out,
@@ -349,6 +350,10 @@ class FitResult(Results):
             out.append("the least squares lies on the boundary between two mode sequences (a pair of switches "
                        "appears or vanishes there, such as a rope that just goes slack): the estimate is the better "
                        "of the two, and its intervals take that one's switches as they are")
+        if self.solver.get("f_static_on_f0"):
+            out.append(f"log.f_static ended on log.f0 (within {ORDER_ACTIVE:g}): the records show no static friction "
+                       "apart from the kinetic one, and f_static's interval is f0's, held to it; a record whose log "
+                       "stays stuck longer after the take-up would separate them")
         for c, (sd, est) in self.sigma.items():
             rms = max(v[c] for v in self.residual_rms.values() if c in v)
             if rms > LACK_OF_FIT * self.spread[c]:
@@ -834,6 +839,7 @@ class Calibration:
         self._theta, self._inputs = theta, est.inputs
         ids = np.flatnonzero(self.identifiable)
         cov_z = np.full((n, n), np.nan)
+        on_f0 = bool(self.hybrid and ls.on_order(theta, nodes, self._weights(sigma)).size)
         if est.inputs is not None or self.hybrid:
             # an estimated input or switching times: eliminated with the nodes, at the noise levels found
             cov_z = ls.covariance(theta, nodes, self._weights(sigma), [not k for k in self.identifiable])
@@ -878,8 +884,8 @@ class Calibration:
                           else self.settings.input[0],
                           "gauss_newton_step_in_standard_errors": step, "stationary": bool(step < STATIONARY),
                           "solve_s": seconds, "build_s": self.build_seconds,
-                          **({"switching": self._switching(), "mode_boundary": self.boundary} if self.hybrid
-                             else {}),
+                          **({"switching": self._switching(), "mode_boundary": self.boundary,
+                              "f_static_on_f0": on_f0} if self.hybrid else {}),
                           "shooting_intervals": int(sum(ls.n_nodes)), "samples_per_interval": self.K,
                           "rk4_step_max_s": self.h, "starts": starts,
                           **({"first_stage": first[1], "first_stage_s": first[2]} if first else {})}, red)
