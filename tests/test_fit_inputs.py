@@ -4,6 +4,7 @@ identify; on records of the independent model (``tests/replay.py``), as in ``tes
 import math
 import shutil
 
+import numpy as np
 import pytest
 import yaml
 from conftest import PAPER, ROOT
@@ -125,12 +126,47 @@ def test_a_load_cell_alone_finds_the_minimum_of_the_truth_from_a_guess_off(tmp_p
     assert chosen["cost"] == min(x["cost"] for x in starts if x["converged"])
 
 
+#: the load-cell fit of three parameters; each guessed off in turn (f0 by 1.6 up: 3 times 0.7 lies past its bounds)
+LOAD_CELL_BOUNDS = {"rope.c_N_per_m": (1e5, 2e6), "rope.b_N_s_per_m": (10.0, 5000.0), "log.f0": (0.2, 1.2)}
+
+
+@pytest.mark.slow  # suite budget: seven fits, 8 s
+def test_a_load_cell_alone_reaches_the_truths_minimum_with_any_one_parameter_off(tmp_path):
+    """The rope load cell alone, the measured pressure driving the model, the stiffness, the damping and f0
+    estimated together, each one guessed 3 times off (f0: 1.6 times, and 3 times too low) while the others
+    start at the truth: every fit ends at the minimum the fit started at the truth ends at."""
+    disp = 2.0e-5  # [m^3/rev]
+    k = crane(PAPER)
+    hold, top = k["r"] * k["S_k0"], 0.9 * k["Mp"] * k["iw"] * k["eta"]
+    cmd, _ = table_command([0.0, 1.0], [hold, top], None)
+    ramp = lambda t: cmd(t) if t <= 1.0 else top  # noqa: E731
+    cols = measured_start(k, 2.0, 1000.0, {"drive_torque_Nm": 0.0, "rope_tension_N": 150.0}, 4, ramp)
+    cols["motor_pressure_Pa"] = 2 * math.pi * cols.pop("drive_torque_Nm") / (k["iw"] * k["eta"] * disp)
+    write_csv(tmp_path / "ramp.csv", cols)
+
+    def fitted(name, key=None, factor=1.0):
+        d = yaml.safe_load(PAPER.read_text())
+        d["drive"]["motor_displacement_m3_rev"] = disp
+        if key:
+            sec, attr = key.split(".")
+            d[sec][attr] = TRUTH[key] * factor
+        d["fit"] = {"records": ["ramp.csv"], "input": "motor_pressure_Pa",
+                    "parameters": {p: {"lo": lo, "hi": hi} for p, (lo, hi) in LOAD_CELL_BOUNDS.items()}}
+        (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(d), encoding="utf-8")
+        return load(tmp_path / f"{name}.yaml").fit()
+
+    truth = fitted("truth")
+    assert not truth.warnings(), truth.warnings()
+    for key in LOAD_CELL_BOUNDS:
+        for factor in (1.6 if key == "log.f0" else 3.0, 1 / 3):
+            off = fitted(f"{key}_{factor:.3f}", key, factor)
+            assert np.all(np.abs(off.estimate - truth.estimate) < 1e-3 * truth.standard_error), (key, factor)
+
+
 def test_fit_starts_lie_within_the_bounds_and_repeat():
     """The multistart's points: a Latin hypercube within each parameter's bounds (one per stratum of the
     logarithm), the same on every run; a parameter the records cannot identify stays at its guess."""
     from types import SimpleNamespace
-
-    import numpy as np
 
     from softstart.studies.fit import STARTS, Calibration
 
