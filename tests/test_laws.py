@@ -100,9 +100,11 @@ def test_optimal_no_worse_than_any_classic_law(paper):
         assert best <= min(tr.overload("rope_tension_N"), tr.overload("boom_force_N")) * (1 + 1e-9), name
 
 
-@pytest.mark.parametrize("name", ["linear", pytest.param("s-curve", marks=pytest.mark.slow), "zv",
-                                  pytest.param("zvd", marks=pytest.mark.slow), pytest.param("ei", marks=pytest.mark.slow),
-                                  "optimal"])  # a shaper, a ramp and the optimiser's law by default (suite budget)
+SLOW = pytest.mark.slow  # suite budget: a ramp, a shaper and the optimiser's law by default
+
+
+@pytest.mark.parametrize("name", ["linear", pytest.param("s-curve", marks=SLOW), "zv", pytest.param("zvd", marks=SLOW),
+                                  pytest.param("ei", marks=SLOW), "optimal"])
 def test_time_to_cap_is_bracketed(paper, name):
     """At time_to_cap_s the law meets the caps; at 0.98 of it, it does not (slow for the optimiser's laws)."""
     c = compare(paper.with_overrides({"laws": {name: None}}))

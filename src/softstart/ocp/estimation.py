@@ -214,16 +214,17 @@ def _rk4(f, x, h, tau0, span, substeps):
 
 
 def _hermite(s, h, a0, a1, d0, d1):
-    """The cubic Hermite at share s of an interval of length h [s] from value a0 (slope d0, per second) to a1 (d1)."""
+    """The cubic Hermite at share s of an interval of length h [s], from value a0 (slope d0 per second) to a1
+    (slope d1)."""
     return ((2 * s - 3) * s * s + 1) * a0 + ((s - 2) * s + 1) * s * h * d0 + (3 - 2 * s) * s * s * a1 \
         + (s - 1) * s * s * h * d1
 
 
 def _slope(dt_before, dt_after, a_before, a_after):
     """The input's slope at a sample [per second]: the secant over its two intervals (one at a record's end, where
-    the other has length 0 and its sample is the same one). In the padding, where both have length 0, the
-    divisor is 1 and the slope meets intervals of length 0: a finite value and finite derivatives, where a tiny
-    divisor made NaN of the derivatives in the intervals' lengths (Ipopt's multipliers)."""
+    the other has length 0 and its sample is the same one). In a record's padding both have length 0: the
+    divisor is then 1, so that the slope and its derivatives stay finite (it multiplies intervals of length 0).
+    A divisor of 1e-300 there gave derivatives of 1e300 and NaN."""
     span = dt_before + dt_after
     return (a_after - a_before) / (span + (span == 0))
 
