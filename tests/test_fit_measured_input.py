@@ -10,7 +10,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.stats import chi2
 from conftest import PAPER
 from replay import crane, table_command
 from test_fit import fit_problem, standardised
@@ -56,6 +55,7 @@ def test_intervals_cover_the_truth_with_a_measured_noisy_input(tmp_path):
     standardised errors have a mean square within chi-square's 99.8 % range for 15 values (0.23 to 2.51), so
     that intervals too wide fail as well as too narrow. The rate per parameter is the next test's, over 20
     seeds."""
+    from scipy.stats import chi2  # here: scipy.stats is 0.4 s of each worker's collection, for a slow test
     z = _standardised(tmp_path, range(3))
     values = [v for zs in z.values() for v in zs]
     assert sum(abs(v) <= 1.959964 for v in values) >= math.ceil(0.85 * len(values)), z
