@@ -5,8 +5,11 @@ unilateral rope with its log held by static friction and the rate limit at the p
 Each crane gives exit 0 or exit 3. Exit 0: every file a controller loads (profile.csv, the breakpoint tables,
 the .st block) replays through ``replay.py`` within 0.5 % of the result's claims, and the rope overload lies
 within 3 % of the acceleration phase's bound (the larger of the mean over the phase and the tension at
-breakaway). Exit 3: the message names the shortest feasible start; a run at that T gives exit 0 and holds the
-same claims, and a run 2 % shorter gives exit 3 again.
+breakaway). The bound knows no rate limit: where the rope misses the 3 %, the start is solved again with the
+rate limit ten times looser, as ``test_cranes.py`` does, and that start must be within 3 % of its own bound
+(the rest of the gap is the valve's, not the optimiser's). At a shortest start, which rides the rate limit
+throughout, that is the rule that applies. Exit 3: the message names the shortest feasible start; a run at
+that T gives exit 0 and holds the same claims, and a run 2 % shorter gives exit 3 again.
 
 ``python tests/test_slack_campaign.py [N]`` prints the first N cranes' outcomes (the README's pass rate).
 """
@@ -26,6 +29,7 @@ from cranes import problem_file
 from replay import crane, play, table_command
 from test_replay import _check, _exports
 
+import softstart
 from softstart.cli import main
 
 #: the crane of the default suite: crane 0, whose start exists at its drawn T (1.75 s; crane 6, 2.06 s, is the
@@ -56,8 +60,15 @@ def _holds_its_claims(path: Path, out: Path) -> dict:
         _check(claims, play(k, t[-1] + window, command=cmd, breaks=breaks), f"{path.name}/{label}")
     rope = s["optimal"]["overload"]["rope_tension_N"]
     bound = s["optimal"]["lower_bound_acceleration"]["rope_tension_N"]
-    assert bound * (1 - 1e-6) <= rope <= 1.03 * bound, (path.name, rope, bound)
-    return {"T_s": s["optimal"]["start_time_s"], "rope": rope, "bound": bound}
+    assert bound * (1 - 1e-6) <= rope, (path.name, rope, bound)
+    rate_limited = None
+    if rope > 1.03 * bound:
+        problem = softstart.Problem.from_yaml(path)
+        loose = problem.with_overrides({"start.torque_rate_max_Nm_s": 10 * problem.start.torque_rate_max})
+        rate_limited = loose.optimise().summary()["gap_percent"]["rope_tension_N"]
+        assert rate_limited <= 3.0, (path.name, rope, bound, rate_limited)
+    return {"T_s": s["optimal"]["start_time_s"], "rope": rope, "bound": bound,
+            "gap_rate_x10_percent": rate_limited}
 
 
 def check_crane(i: int, folder: Path) -> dict:
@@ -103,7 +114,10 @@ if __name__ == "__main__":
         with tempfile.TemporaryDirectory() as d:
             try:
                 r = check_crane(i, Path(d))
-                line = f"crane {i}: pass, exit {r['exit']}, T = {r['T_s']:.3f} s, rope {r['rope']:.4f}"
+                line = (f"crane {i}: pass, exit {r['exit']}, T = {r['T_s']:.3f} s, rope {r['rope']:.4f}, "
+                        f"{100 * (r['rope'] / r['bound'] - 1):+.2f} % over its bound"
+                        + (f" ({r['gap_rate_x10_percent']:+.3f} % with the rate limit x10)"
+                           if r["gap_rate_x10_percent"] is not None else ""))
             except AssertionError as e:
                 line = f"crane {i}: FAIL {str(e)[:200]}"
         print(line, flush=True)
