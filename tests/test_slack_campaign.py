@@ -96,6 +96,21 @@ def check_crane(i: int, folder: Path) -> dict:
     return dict(_holds_its_claims(folder / "at_0.yaml", folder / "out_0"), crane=i, exit=3, drawn_T_s=drawn)
 
 
+def test_the_shortest_search_falls_back_below_a_long_take_up(tmp_path, monkeypatch):
+    """Where the slack's take-up outlasts the shortest search's geometric tries (drawn crane 10: a take-up start of
+    7.9 s), the take-up start's T is tried first and the geometric tries below it follow: at 10.3 s the min-max
+    start failed and the search ended in exit 4, where one of 5 s converged (the shortest start: 4.028 s)."""
+    from softstart import starts
+    problem = softstart.Problem.from_yaml(problem_file(10, tmp_path, slack="start", laws=["abrupt"]))
+    monkeypatch.setattr(starts, "take_up_time", lambda problem: 7.9)  # crane 10's, without its simulation
+    tries = starts._shortest_tries(problem, problem.start)
+    T_take = starts.TAKE_UP_MARGIN * 7.9
+    geometric = [problem.start.T * starts.SHORTEST_GROWTH ** k for k in range(1, starts.SHORTEST_TRIES + 1)]
+    assert tries[0] == (pytest.approx(T_take), True)
+    assert [T for T, _ in tries[1:]] == pytest.approx([T for T in geometric if T < T_take])
+    assert len(tries) > 1 and not any(take for _, take in tries[1:])
+
+
 @pytest.mark.parametrize("i", DEFAULT)
 def test_drawn_slack_cranes(i, tmp_path):
     check_crane(i, tmp_path)

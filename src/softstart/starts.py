@@ -472,8 +472,7 @@ def shortest_phased_start(problem, st) -> "ocp.PhasedStart":
     if key in _SHORTEST:
         return _SHORTEST[key]
     p, failure = problem.params, None
-    Ts, from_take_up = _shortest_tries(problem, st)
-    for T in Ts:
+    for T, from_take_up in _shortest_tries(problem, st):
         try:
             sol = _phased(problem, T, take_up_first=from_take_up)(replace(st, T=T, objective="minmax"), None).sol
             short = replace(st, T=sol.T, objective="shortest")
@@ -495,15 +494,17 @@ def shortest_phased_start(problem, st) -> "ocp.PhasedStart":
     raise failure
 
 
-def _shortest_tries(problem, st) -> tuple[list, bool]:
-    """The T [s] at which ``shortest_phased`` solves a min-max start to start its search from, and whether they
-    come from ``take_up_time``."""
+def _shortest_tries(problem, st) -> list[tuple[float, bool]]:
+    """(T [s], from ``take_up_time``) of each min-max start that ``shortest_phased`` solves, in turn, to start its
+    search from. Where the slack's take-up outlasts the geometric tries, the take-up start's T comes first, and
+    the geometric tries below it follow: on a drawn slack crane (campaign crane 10) the take-up's 10.3 s failed
+    where a min-max start at 6 s converged in 7 s."""
     Ts = [st.T * SHORTEST_GROWTH ** k for k in range(1, SHORTEST_TRIES + 1)]
     if problem.params.slack > 0:
-        T_take = TAKE_UP_MARGIN * take_up_time(problem)
+        T_take = max(TAKE_UP_MARGIN * take_up_time(problem), Ts[0])
         if T_take > Ts[-1] or _long_take_up(problem, st.T):
-            return [max(T_take, Ts[0])], True
-    return Ts, False
+            return [(T_take, True)] + [(T, False) for T in Ts if T < T_take]
+    return [(T, False) for T in Ts]
 
 
 def _long_take_up(problem, T: float) -> bool:
@@ -521,7 +522,7 @@ def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailur
     try:
         shortest = shortest_phased(problem, st)
     except (ocp.StartInfeasible, ocp.SolverFailed):
-        searched = max(_shortest_tries(problem, st)[0])
+        searched = max(T for T, _ in _shortest_tries(problem, st))
         if failed:
             return NumericalFailure(f"{problem.source}: start: Ipopt failed on the multi-phase start, and found no "
                                     f"start up to T_s = {searched:.3g} s either; try more intervals (start.N), a "
