@@ -92,6 +92,22 @@ def test_a_profile_csv_drives_the_model(tmp_path):
     assert abs(e["estimate"] - TRUTH["rope.b_N_s_per_m"]) < 4 * e["standard_error"], e
 
 
+LOAD_CELL_DISPLACEMENT = 2.0e-5  # [m^3/rev] of the load-cell fits' motor
+
+
+def _load_cell_record(path):
+    """A 2-s record of the independent model at 1 kHz: the valve ramped over 1 s, the motor pressure (exact)
+    and the rope load cell (150 N of noise), for the load-cell fits."""
+    k = crane(PAPER)
+    hold, top = k["r"] * k["S_k0"], 0.9 * k["Mp"] * k["iw"] * k["eta"]
+    cmd, _ = table_command([0.0, 1.0], [hold, top], None)
+    ramp = lambda t: cmd(t) if t <= 1.0 else top  # noqa: E731
+    cols = measured_start(k, 2.0, 1000.0, {"drive_torque_Nm": 0.0, "rope_tension_N": 150.0}, 4, ramp)
+    cols["motor_pressure_Pa"] = (2 * math.pi * cols.pop("drive_torque_Nm")
+                                 / (k["iw"] * k["eta"] * LOAD_CELL_DISPLACEMENT))
+    write_csv(path, cols)
+
+
 @pytest.mark.slow  # suite budget: 8 s on an empty cache; test_fit_starts_lie_within_the_bounds stays
 @pytest.mark.parametrize("guess", [3.0, 2.0, 1 / 3])
 def test_a_load_cell_alone_finds_the_minimum_of_the_truth_from_a_guess_off(tmp_path, guess):
@@ -99,14 +115,8 @@ def test_a_load_cell_alone_finds_the_minimum_of_the_truth_from_a_guess_off(tmp_p
     too stiff or 3 times too soft: the first solve may stop in a local minimum, which leaves the load cell
     unexplained; the starts over the bounds then reach the minimum a fit started at the truth reaches, and
     fit.json lists every start with its cost."""
-    disp = 2.0e-5  # [m^3/rev]
-    k = crane(PAPER)
-    hold, top = k["r"] * k["S_k0"], 0.9 * k["Mp"] * k["iw"] * k["eta"]
-    cmd, _ = table_command([0.0, 1.0], [hold, top], None)
-    ramp = lambda t: cmd(t) if t <= 1.0 else top  # noqa: E731
-    cols = measured_start(k, 2.0, 1000.0, {"drive_torque_Nm": 0.0, "rope_tension_N": 150.0}, 4, ramp)
-    cols["motor_pressure_Pa"] = 2 * math.pi * cols.pop("drive_torque_Nm") / (k["iw"] * k["eta"] * disp)
-    write_csv(tmp_path / "ramp.csv", cols)
+    disp = LOAD_CELL_DISPLACEMENT
+    _load_cell_record(tmp_path / "ramp.csv")
     estimates = {}
     for name, factor in (("truth", 1.0), ("off", guess)):
         d = yaml.safe_load(PAPER.read_text())
@@ -135,14 +145,8 @@ def test_a_load_cell_alone_reaches_the_truths_minimum_with_any_one_parameter_off
     """The rope load cell alone, the measured pressure driving the model, the stiffness, the damping and f0
     estimated together, each one guessed 3 times off (f0: 1.6 times, and 3 times too low) while the others
     start at the truth: every fit ends at the minimum the fit started at the truth ends at."""
-    disp = 2.0e-5  # [m^3/rev]
-    k = crane(PAPER)
-    hold, top = k["r"] * k["S_k0"], 0.9 * k["Mp"] * k["iw"] * k["eta"]
-    cmd, _ = table_command([0.0, 1.0], [hold, top], None)
-    ramp = lambda t: cmd(t) if t <= 1.0 else top  # noqa: E731
-    cols = measured_start(k, 2.0, 1000.0, {"drive_torque_Nm": 0.0, "rope_tension_N": 150.0}, 4, ramp)
-    cols["motor_pressure_Pa"] = 2 * math.pi * cols.pop("drive_torque_Nm") / (k["iw"] * k["eta"] * disp)
-    write_csv(tmp_path / "ramp.csv", cols)
+    disp = LOAD_CELL_DISPLACEMENT
+    _load_cell_record(tmp_path / "ramp.csv")
 
     def fitted(name, key=None, factor=1.0):
         d = yaml.safe_load(PAPER.read_text())
