@@ -113,3 +113,12 @@ def problem_file(i: int, folder: Path, slack: bool | str = False, laws=None) -> 
             if "start.M" not in str(e):
                 raise
     raise AssertionError(f"crane {i}: no start.M up to 32 resolves its fastest mode")
+
+
+def gap_with_rate_x10(path: Path) -> float:
+    """The rope's gap to its bound [%] of crane file ``path``'s optimal start with the rate limit ten times
+    looser: the campaigns' check where a start misses the 3 % (the bound knows no rate limit)."""
+    from softstart import Problem
+    problem = Problem.from_yaml(path)
+    loose = problem.with_overrides({"start.torque_rate_max_Nm_s": 10 * problem.start.torque_rate_max})
+    return loose.optimise().summary()["gap_percent"]["rope_tension_N"]

@@ -18,7 +18,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pytest
-from cranes import ISSUE, problem_file
+from cranes import ISSUE, gap_with_rate_x10, problem_file
 from replay import crane, play, read_csv, table_command
 
 DEFAULT, SLOW = 1, 47  # each crane is a whole run: the default suite keeps one and the issue crane (issue 16)
@@ -63,9 +63,7 @@ def campaign_one(i: int, folder: str, laws=None) -> dict:
     gap = s["optimal"]["gap_percent"]["rope_tension_N"]
     rate_limited = None
     if gap > 3.0:
-        problem = Problem.from_yaml(path)
-        loose = problem.with_overrides({"start.torque_rate_max_Nm_s": 10 * problem.start.torque_rate_max})
-        rate_limited = loose.optimise().summary()["gap_percent"]["rope_tension_N"]
+        rate_limited = gap_with_rate_x10(path)
         if rate_limited > 3.0:
             faults.append(f"rope {gap:+.2f}% above the lower bound ({rate_limited:+.2f}% with the rate limit x10)")
     rows = {r["law"]: r for r in _rows(out / "comparison.csv")}

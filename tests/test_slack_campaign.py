@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from cranes import problem_file
+from cranes import gap_with_rate_x10, problem_file
 from replay import crane, play, table_command
 from test_replay import _check, _exports
 
@@ -63,9 +63,7 @@ def _holds_its_claims(path: Path, out: Path) -> dict:
     assert bound * (1 - 1e-6) <= rope, (path.name, rope, bound)
     rate_limited = None
     if rope > 1.03 * bound:
-        problem = softstart.Problem.from_yaml(path)
-        loose = problem.with_overrides({"start.torque_rate_max_Nm_s": 10 * problem.start.torque_rate_max})
-        rate_limited = loose.optimise().summary()["gap_percent"]["rope_tension_N"]
+        rate_limited = gap_with_rate_x10(path)
         assert rate_limited <= 3.0, (path.name, rope, bound, rate_limited)
     return {"T_s": s["optimal"]["start_time_s"], "rope": rope, "bound": bound,
             "gap_rate_x10_percent": rate_limited}

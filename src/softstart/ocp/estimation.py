@@ -37,6 +37,7 @@ times eliminated like the nodes.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -236,9 +237,8 @@ def cubic_hold(t, ts, a) -> np.ndarray:
     if ts.size < 2:
         return np.full(np.shape(t), a[0] if a.size else 0.0)
     h = np.diff(ts)
-    d = np.empty(ts.size)
-    d[1:-1] = (a[2:] - a[:-2]) / (h[:-1] + h[1:])
-    d[0], d[-1] = (a[1] - a[0]) / h[0], (a[-1] - a[-2]) / h[-1]
+    hp, ap = np.concatenate([[0.0], h, [0.0]]), np.concatenate([a[:1], a, a[-1:]])  # as a block's ends
+    d = _slope(hp[:-1], hp[1:], ap[:-2], ap[2:])
     j = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, ts.size - 2)
     s = (np.asarray(t, dtype=float) - ts[j]) / h[j]
     return np.asarray(_hermite(s, h[j], a[j], a[j + 1], d[j], d[j + 1]), dtype=float)
@@ -325,19 +325,22 @@ class Series:
         K = self.t.shape[0]
         return np.clip(np.arange(-1, K + 2)[:, None] + K * np.arange(self.nb)[None, :], 0, self.ap.size - 1)
 
+    @functools.cached_property
+    def _dt_padded(self) -> np.ndarray:
+        """Every sample interval [s] in a row, with one of length 0 before and after the record."""
+        return np.concatenate([[0.0], self.dt.ravel(order="F"), [0.0]])
+
     @property
     def dte(self) -> np.ndarray:
         """(K+2) x nb: each interval's K sample intervals [s], and the one before and after it (0 beyond the
         record)."""
         K = self.t.shape[0]
-        d = np.concatenate([[0.0], self.dt.ravel(order="F"), [0.0]])
-        return d[np.arange(K + 2)[:, None] + K * np.arange(self.nb)[None, :]]
+        return self._dt_padded[np.arange(K + 2)[:, None] + K * np.arange(self.nb)[None, :]]
 
     def around(self, j: int, inputs) -> tuple[np.ndarray, np.ndarray]:
         """Sample interval j of the record (its ``ap`` index) as a block of one takes it: (dt [3], a [4]) from
         ``inputs`` (an ``ap``)."""
-        d = np.concatenate([[0.0], self.dt.ravel(order="F"), [0.0]])
-        return d[j:j + 3], np.asarray(inputs)[np.clip(np.arange(j - 1, j + 3), 0, self.ap.size - 1)]
+        return self._dt_padded[j:j + 3], np.asarray(inputs)[np.clip(np.arange(j - 1, j + 3), 0, self.ap.size - 1)]
 
     @property
     def a(self) -> np.ndarray:
@@ -807,6 +810,10 @@ class LeastSquares:
     def on_order(self, theta, warm, sigma_inv) -> np.ndarray:
         """The order rows (``_order``) on their bound at (theta, warm): f_static within ``ORDER_ACTIVE`` of f0."""
         g, _ = self._jac_g(np.concatenate([theta, warm]), self._parameters(sigma_inv))
+        return self._on_order(g)
+
+    def _on_order(self, g) -> np.ndarray:
+        """``on_order`` of the constraint values g."""
         return np.flatnonzero(np.asarray(g).ravel()[self.n_eq:] - self.order_lb <= ORDER_ACTIVE)
 
     def _kkt(self, theta, warm, sigma_inv, fixed) -> tuple:
@@ -814,9 +821,9 @@ class LeastSquares:
         gradient, held indices) at (theta, warm)."""
         x = np.concatenate([theta, warm])
         P = self._parameters(sigma_inv)
-        _, C = self._jac_g(x, P)
+        g, C = self._jac_g(x, P)
         # the order rows that hold with room are no constraints here; one on its bound holds
-        active = self.on_order(theta, warm, sigma_inv)
+        active = self._on_order(g)
         C = C[list(range(self.n_eq)) + (self.n_eq + active).tolist(), :]
         H = self._hess_lag(x, P, 1.0, np.zeros(self.n_g))
         H = H + H.T - ca.diag(ca.diag(H))
