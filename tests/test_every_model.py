@@ -65,17 +65,19 @@ def test_the_slack_start_at_the_papers_rate_limit_converges_and_replays(slack):
 
 @pytest.mark.slow  # three multi-phase searches: 40 s
 def test_a_slack_start_below_its_shortest_gives_that_shortest_and_it_solves(slack):
-    """At the paper's 2000 N*m/s, T = 1.2 s is too short: the error names the shortest feasible start, a start
-    of that T solves within the rate limit, and one 2 % shorter is refused with the same shortest T."""
+    """At the paper's 2000 N*m/s, T = 1.2 s is too short: the error names the shortest feasible start and a T
+    just above it, a start of that T solves within the rate limit, and one 2 % shorter than the shortest is
+    refused with the same shortest T."""
     q = replace(slack, start=replace(slack.start, torque_rate_max=2000.0))
     with pytest.raises(Infeasible, match="the shortest feasible start is") as e:
         q.optimise(T=1.2)
-    T = float(re.search(r"shortest feasible start is ([0-9.]+) s", str(e.value)).group(1))
-    assert 1.2 < T < 1.5
+    m = re.search(r"shortest feasible start is ([0-9.]+) s, and a start of T_s = ([0-9.]+) s solves", str(e.value))
+    T_min, T = float(m.group(1)), float(m.group(2))
+    assert 1.2 < T_min <= T < 1.5
     start = q.optimise(T=T)
     assert start.within_tolerance and max(abs(start.solution.rate)) <= 2000.0 * (1 + 1e-6)
-    with pytest.raises(Infeasible, match=f"shortest feasible start is {T:.4g} s"):
-        q.optimise(T=0.98 * T)
+    with pytest.raises(Infeasible, match=f"shortest feasible start is {T_min:.4g} s"):
+        q.optimise(T=0.98 * T_min)
 
 
 def test_the_phased_start_writes_through_the_api_and_its_page_says_what_is_not_bounded(phased, tmp_path):

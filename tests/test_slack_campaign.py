@@ -8,8 +8,9 @@ within 3 % of the acceleration phase's bound (the larger of the mean over the ph
 breakaway). The bound knows no rate limit: where the rope misses the 3 %, the start is solved again with the
 rate limit ten times looser, as ``test_cranes.py`` does, and that start must be within 3 % of its own bound
 (the rest of the gap is the valve's, not the optimiser's). At a shortest start, which rides the rate limit
-throughout, that is the rule that applies. Exit 3: the message names the shortest feasible start; a run at
-that T gives exit 0 and holds the same claims, and a run 2 % shorter gives exit 3 again.
+throughout, that is the rule that applies. Exit 3: the message names the shortest feasible start and a T
+just above it that solves; a run at that T gives exit 0 and holds the same claims, and a run 2 % shorter than
+the shortest gives exit 3 again.
 
 ``python tests/test_slack_campaign.py [N]`` prints the first N cranes' outcomes (the README's pass rate).
 """
@@ -36,7 +37,8 @@ from softstart.cli import main
 #: other of the first ten that does; each takes 7 s of the 2-minute budget); the slow test runs 30
 DEFAULT = (0,)
 CAMPAIGN = 30
-SHORTEST = re.compile(r"the shortest feasible start is ([0-9.e+-]+) s(?: \(with start.M at least ([0-9]+) there\))?")
+SHORTEST = re.compile(r"the shortest feasible start is ([0-9.e+-]+) s, and a start of T_s = ([0-9.e+-]+) s solves"
+                      r"(?: \(with start.M at least ([0-9]+) there\))?")
 
 
 def _run(path: Path, out: Path) -> tuple[int, str]:
@@ -78,14 +80,14 @@ def check_crane(i: int, folder: Path) -> dict:
         return dict(_holds_its_claims(path, folder / "out"), crane=i, exit=0)
     shortest = SHORTEST.search(err)
     assert shortest, (i, err)
-    T = float(shortest.group(1))
+    T_min, T = float(shortest.group(1)), float(shortest.group(2))
     d = yaml.safe_load(path.read_text(encoding="utf-8"))
     drawn = d["start"]["T_s"]
-    assert T > drawn, (i, T, drawn)
-    if shortest.group(2):  # a longer start needs more RK4 steps per interval, as the message says
-        d["start"]["M"] = int(shortest.group(2))
+    assert drawn < T_min <= T <= 1.1 * T_min * (1 + 1e-3), (i, T_min, T, drawn)
+    if shortest.group(3):  # a longer start needs more RK4 steps per interval, as the message says
+        d["start"]["M"] = int(shortest.group(3))
     d["simulation"]["t_end_s"] = max(d["simulation"]["t_end_s"], T + d["start"]["settle_window_s"] + 1.0)
-    for T_s, want in ((T, 0), (round(0.98 * T, 4), 3)):
+    for T_s, want in ((T, 0), (round(0.98 * T_min, 4), 3)):
         d["start"]["T_s"] = T_s
         again = folder / f"at_{want}.yaml"
         again.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
@@ -94,19 +96,36 @@ def check_crane(i: int, folder: Path) -> dict:
     return dict(_holds_its_claims(folder / "at_0.yaml", folder / "out_0"), crane=i, exit=3, drawn_T_s=drawn)
 
 
-def test_the_shortest_search_falls_back_below_a_long_take_up(tmp_path, monkeypatch):
-    """Where the slack's take-up outlasts the shortest search's geometric tries (drawn crane 10: a take-up start of
-    7.9 s), the take-up start's T is tried first and the geometric tries below it follow: at 10.3 s the min-max
-    start failed and the search ended in exit 4, where one of 5 s converged (the shortest start: 4.028 s)."""
-    from softstart import starts
-    problem = softstart.Problem.from_yaml(problem_file(10, tmp_path, slack="start", laws=["abrupt"]))
-    monkeypatch.setattr(starts, "take_up_time", lambda problem: 7.9)  # crane 10's, without its simulation
-    tries = starts._shortest_tries(problem, problem.start)
-    T_take = starts.TAKE_UP_MARGIN * 7.9
-    geometric = [problem.start.T * starts.SHORTEST_GROWTH ** k for k in range(1, starts.SHORTEST_TRIES + 1)]
-    assert tries[0] == (pytest.approx(T_take), True)
-    assert [T for T, _ in tries[1:]] == pytest.approx([T for T in geometric if T < T_take])
-    assert len(tries) > 1 and not any(take for _, take in tries[1:])
+def test_the_shortest_search_tries_the_same_starts_whatever_the_files_T_and_steps(tmp_path, monkeypatch):
+    """The shortest search's min-max tries depend on the crane alone: a file at the T an exit 3 names, with
+    start.M raised, tries the same T on the same RK4 steps as the file that was too short (drawn crane 5 found
+    8.472 s where the first run had named 8.424 s, its search starting from its own T_s). The take-up start's T
+    (crane 10's: 7.9 s, without its simulation) comes last where it is longer than the others."""
+    from softstart import ocp, starts
+    monkeypatch.setattr(starts, "take_up_time", lambda problem: 7.9)
+    starts._SHORTEST.clear()
+    path = problem_file(10, tmp_path, slack="start", laws=["abrupt"])
+    first = softstart.Problem.from_yaml(path)
+    rerun = first.with_overrides({"start.T_s": 4.1, "start.M": 9})
+    calls = {}
+
+    def phased(problem, T, take_up_first=False, last_resort=True):
+        def solve(st, previous):
+            calls[key].append((T, st.T, st.M, problem.start.T, problem.start.M, take_up_first, last_resort))
+            raise ocp.SolverFailed("no", "Maximum_Iterations_Exceeded")
+        return solve
+
+    monkeypatch.setattr(starts, "_phased", phased)
+    for key, problem in (("first", first), ("rerun", rerun)):
+        calls[key] = []
+        with pytest.raises(ocp.SolverFailed):
+            starts.shortest_phased_start(problem, problem.start)
+    assert calls["first"] == calls["rerun"]
+    estimate = starts.shortest_estimate(first)
+    Ts = [k * estimate for k in starts.SHORTEST_TRIES] + [starts.TAKE_UP_MARGIN * 7.9]
+    assert [c[0] for c in calls["first"]] == pytest.approx(Ts)
+    assert not any(c[-1] for c in calls["first"])  # no last resort within the search: it would recurse
+    assert [c[-2] for c in calls["first"]] == [starts._long_take_up(first, T) for T in Ts]
 
 
 @pytest.mark.parametrize("i", DEFAULT)

@@ -36,6 +36,7 @@ from .results import KEEP, Results, header
 from .control import ControllerSettings, TensionLimit
 from .drives.feedback import FeedbackLaw
 from .simulation import IntegrationFailed, SimulationSettings, Trajectory, simulate, verify_settings
+from .settings import StartSettings
 from .simulation.closed_loop import ClosedLoopSimulator
 
 VERIFY_TOL = 0.005    # a verified peak may exceed the optimiser's by at most 0.5 %
@@ -320,11 +321,13 @@ class VerifiedPhasedStart(VerifiedStart):
         return sol.t[knots], sol.torque[knots]
 
 
-def _phased(problem, T, warm=None, take_up_first: bool = False):
+def _phased(problem, T, warm=None, take_up_first: bool = False, last_resort: bool = True):
     """``solve(st, previous)`` of the multi-phase start, for ``verified``: each solve starts from the abrupt
     start's trajectory with the phase ends of the previous solution (or shares of T), then (from a slack rope)
     from ``take_up_guess``'s; the first from ``warm`` (a ``PhasedStart`` of a neighbouring T, same phases and
-    intervals) where given, and cold if that fails. ``take_up_first``: from ``take_up_guess`` first."""
+    intervals) where given, and cold if that fails. ``take_up_first``: from ``take_up_guess`` first.
+    ``last_resort``: where every first guess fails or Ipopt calls the start infeasible, from the shortest start
+    (``_from_shortest``; not within the shortest search itself)."""
     p = problem.params
     phases = ocp.phases_of(p)
 
@@ -343,8 +346,14 @@ def _phased(problem, T, warm=None, take_up_first: bool = False):
         ends = [e * T for e in GUESS_ENDS[len(phases)]] if previous is None else list(previous.sol.phase_ends[:-1])
         try:
             return tx.solve(tx.guess(guess_tr, ends))
-        except ocp.SolverFailed as failed:  # not StartInfeasible: a start may exist, from another first guess
-            if _long_take_up(problem, T) and not take_up_first:
+        except ocp.StartInfeasible:
+            # Ipopt's verdict from one first guess, not a proof: just above the shortest start the feasible set
+            # is thin, and the shortest start's own trajectory is the guess nearest it
+            if not last_resort:
+                raise
+            return _from_shortest(problem, st, tx, T)
+        except ocp.SolverFailed as failed:  # a start may exist, from another first guess
+            if _long_take_up(problem, T) and not take_up_first and last_resort:
                 # the rate continuation and the take-up guess failed slowly near the shortest start of a long
                 # take-up (drawn crane 3: over 20 minutes at its shortest T); the shortest start is a start of
                 # T's phases and intervals
@@ -357,7 +366,8 @@ def _phased(problem, T, warm=None, take_up_first: bool = False):
             try:
                 return tx.solve(tx.guess(take_up_guess(problem)))
             except ocp.SolverFailed:
-                pass
+                if not last_resort:
+                    raise
             return _from_shortest(problem, st, tx, T)  # the last resort
 
     def solve(st, previous):
@@ -366,8 +376,9 @@ def _phased(problem, T, warm=None, take_up_first: bool = False):
 
 
 def _from_shortest(problem, st, tx, T: float):
-    """The start of ``tx`` (T [s]) from the shortest start (searched from the take-up start where its take-up is
-    long), a start of the same phases and intervals; ``ocp.StartInfeasible`` where that is longer than T."""
+    """The start of ``tx`` (T [s]) from the shortest start (``shortest_phased_start``), a start of the same
+    phases and intervals; ``ocp.StartInfeasible`` where that is longer than T. An exit 3 checks the T it names
+    this way (``_a_start_that_solves``)."""
     shortest = shortest_phased_start(problem, replace(st, objective="minmax"))
     if shortest.T > T * (1 + 1e-9):
         raise ocp.StartInfeasible(f"T = {T:g} s is shorter than the shortest start, {shortest.T:.4g} s")
@@ -445,44 +456,58 @@ def _too_short(p, st) -> str:
             f"{' and caps' if st.caps else ''}; the shortest feasible start is {shortest:.4g} s")
 
 
-#: the shortest multi-phase start is searched from a min-max start at T times SHORTEST_GROWTH**k, k = 1 to
-#: SHORTEST_TRIES: the first that converges is the first guess of the shortest start (from the abrupt start's
-#: guess, Ipopt's shortest start failed on 8 of 10 drawn slack cranes; from a converged min-max start it
-#: converged on 5 of the 6 that had one, in 23 to 133 iterations)
-SHORTEST_GROWTH, SHORTEST_TRIES = 1.4, 4
-TAKE_UP_MARGIN = 1.3  # the shortest search's first T over the take-up start's time to speed (``take_up_time``)
-LONG_TAKE_UP = 0.5    # a take-up of more than this share of T: the shortest start is the first guess (``_phased``)
+#: the shortest multi-phase start is searched from a min-max start at these multiples of ``shortest_estimate``,
+#: in turn: the first that converges is the first guess of the shortest start (from the abrupt start's guess,
+#: Ipopt's shortest start failed on 8 of 10 drawn slack cranes; from a converged min-max start it converged on 5
+#: of the 6 that had one, in 23 to 133 iterations). On the first 20 drawn slack cranes of the campaign
+#: (``tests/cranes.py``) the shortest start lay at 1.03 to 1.50 times the estimate. The last try is the take-up
+#: start's T (TAKE_UP_MARGIN times ``take_up_time``), from its trajectory: a start that exists
+SHORTEST_TRIES = (1.3, 1.6, 2.0, 2.6)
+TAKE_UP_MARGIN = 1.3  # the last try's T over the take-up start's time to speed (``take_up_time``)
+LONG_TAKE_UP = 0.5    # a take-up of more than this share of T: the take-up start is the first guess (``_phased``)
 
 
 def shortest_phased(problem, st) -> float:
-    """The shortest feasible multi-phase start [s] of ``problem`` within ``st``'s envelope, rate limit and caps,
-    searched above ``st.T``; ``ocp.StartInfeasible`` or ``ocp.SolverFailed`` if none was found."""
+    """The shortest feasible multi-phase start [s] of ``problem`` within ``st``'s envelope, rate limit and caps;
+    ``ocp.StartInfeasible`` or ``ocp.SolverFailed`` if none was found."""
     return shortest_phased_start(problem, st).T
 
 
 _SHORTEST: dict = {}  # the last shortest multi-phase starts found, by system and settings: one search a process
 
 
+def shortest_estimate(problem) -> float:
+    """A short start [s]: the slack taken up at the fastest the drum may meet the rope (``_take_up_bound``), then
+    the torque ramped to its steady value at the rate limit."""
+    p = problem.params
+    ramp = p.steady["drive_torque_Nm"] / problem.start.torque_rate_max
+    return ramp + (_take_up_bound(problem) if p.slack > 0 else 0.0)
+
+
 def shortest_phased_start(problem, st) -> "ocp.PhasedStart":
-    """The shortest feasible multi-phase start of ``problem`` within ``st``'s envelope, rate limit and caps,
-    searched above ``st.T`` (``shortest_phased``). From a slack rope whose take-up at the drum speed R/(c*r^2)
-    (``take_up_guess``) outlasts the search, the one try is TAKE_UP_MARGIN times the time that start needs, from
-    its trajectory."""
-    key = (repr(problem.params), repr(replace(st, T=0.0, objective="minmax")))  # not T_s: the search's start
+    """The shortest feasible multi-phase start of ``problem`` within ``st``'s envelope, rate limit and caps
+    (``shortest_phased``), from the first min-max start of ``_shortest_tries`` that converges.
+
+    The search depends on the problem alone, not on ``st``'s T or RK4 steps: each try is solved on the steps a
+    file of its T needs (at least the default start.M), and so is the shortest start. A run at the T an exit 3
+    names (another T_s and start.M in the same file) then finds the same shortest start."""
+    base = replace(st, T=0.0, M=StartSettings.M, objective="minmax")
+    key = (repr(problem.params), repr(base))
     if key in _SHORTEST:
         return _SHORTEST[key]
     p, failure = problem.params, None
-    for T, from_take_up in _shortest_tries(problem, st):
+    for T, from_take_up in _shortest_tries(problem):
+        at = replace(base, T=T, M=max(base.M, _steps_needed(problem, base, T)))
         try:
-            sol = _phased(problem, T, take_up_first=from_take_up)(replace(st, T=T, objective="minmax"), None).sol
-            short = replace(st, T=sol.T, objective="shortest")
+            sol = _phased(replace(problem, start=at), T, take_up_first=from_take_up, last_resort=False)(
+                at, None).sol
+            short = replace(at, objective="shortest")
             tx = ocp.PhasedTranscription(p, short, sol.T, sol.phases)
             out = tx.solve(tx.warm_from(sol))
-            need = _steps_needed(problem, st, _up(out.T))
-            if need > st.M or out.T < 0.8 * sol.T:
-                # again on the RK4 steps a run at the shortest T gets (start.M raised as the exit-3 message
-                # says, and the phases' steps for that T): the shortest T is then that of the run's own NLP
-                again = replace(st, T=out.T, M=max(st.M, need), objective="shortest")
+            need = _steps_needed(problem, base, _up(out.T))
+            if need != at.M or out.T < 0.8 * sol.T:
+                # again on the RK4 steps a file of the shortest T needs, and the phases' steps for that T
+                again = replace(base, T=out.T, M=max(base.M, need), objective="shortest")
                 tx = ocp.PhasedTranscription(p, again, out.T, out.phases)
                 out = tx.solve(tx.warm_from(out))
             if len(_SHORTEST) > 8:
@@ -494,17 +519,18 @@ def shortest_phased_start(problem, st) -> "ocp.PhasedStart":
     raise failure
 
 
-def _shortest_tries(problem, st) -> list[tuple[float, bool]]:
-    """(T [s], from ``take_up_time``) of each min-max start that ``shortest_phased`` solves, in turn, to start its
-    search from. Where the slack's take-up outlasts the geometric tries, the take-up start's T comes first, and
-    the geometric tries below it follow: on a drawn slack crane (campaign crane 10) the take-up's 10.3 s failed
-    where a min-max start at 6 s converged in 7 s."""
-    Ts = [st.T * SHORTEST_GROWTH ** k for k in range(1, SHORTEST_TRIES + 1)]
+def _shortest_tries(problem) -> list[tuple[float, bool]]:
+    """(T [s], from ``take_up_guess`` first) of each min-max start that ``shortest_phased`` solves, in turn, to
+    start its search from: SHORTEST_TRIES times ``shortest_estimate``, then (from a slack rope) the take-up
+    start's T where it is longer. A try whose take-up alone fills more than LONG_TAKE_UP of it starts from the
+    take-up start's trajectory."""
+    estimate = shortest_estimate(problem)
+    Ts = [k * estimate for k in SHORTEST_TRIES]
     if problem.params.slack > 0:
-        T_take = max(TAKE_UP_MARGIN * take_up_time(problem), Ts[0])
-        if T_take > Ts[-1] or _long_take_up(problem, st.T):
-            return [(T_take, True)] + [(T, False) for T in Ts if T < T_take]
-    return [(T, False) for T in Ts]
+        T_take = TAKE_UP_MARGIN * take_up_time(problem)
+        if T_take > Ts[-1]:
+            Ts.append(T_take)
+    return [(T, _long_take_up(problem, T)) for T in Ts]
 
 
 def _long_take_up(problem, T: float) -> bool:
@@ -522,7 +548,7 @@ def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailur
     try:
         shortest = shortest_phased(problem, st)
     except (ocp.StartInfeasible, ocp.SolverFailed):
-        searched = max(T for T, _ in _shortest_tries(problem, st))
+        searched = max(T for T, _ in _shortest_tries(problem))
         if failed:
             return NumericalFailure(f"{problem.source}: start: Ipopt failed on the multi-phase start, and found no "
                                     f"start up to T_s = {searched:.3g} s either; try more intervals (start.N), a "
@@ -530,13 +556,41 @@ def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailur
         return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}, and no start was found up to "
                           f"{searched:.3g} s; try a higher start.torque_rate_max_Nm_s or a stronger motor")
     if shortest > st.T:
-        need = _steps_needed(problem, st, _up(shortest))
-        steps = f" (with start.M at least {need} there)" if need > st.M else ""
+        T_run, M_run = _a_start_that_solves(problem, st)
+        steps = f" (with start.M at least {M_run} there)" if M_run > st.M else ""
+        if T_run is None:
+            return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}; the shortest feasible start is "
+                              f"{_up(shortest):g} s, but no min-max start up to {_up(RUN_MARGINS[-1] * shortest):g} "
+                              "s converged from it; try a longer start (start.T_s)")
         return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}; the shortest feasible start is "
-                          f"{_up(shortest):g} s{steps}")
+                          f"{_up(shortest):g} s, and a start of T_s = {T_run:g} s solves{steps}")
     return NumericalFailure(f"{problem.source}: start: Ipopt failed on the multi-phase start at T_s = {st.T:g} s, "
                             f"though a start exists from {_up(shortest):g} s; try more intervals (start.N) or "
                             "another T_s")
+
+
+#: the T [s] an exit 3 offers the user, as multiples of the shortest start: the first at which the min-max start
+#: converged from the shortest start. At the shortest T itself the feasible set is a point, and the min-max NLP
+#: has no interior there (drawn crane 10: exit 4 at its shortest 4.028 s, exit 0 at 4.05 s); and a run's own
+#: search may end in another local shortest start, up to 0.6 % longer (drawn crane 5: 8.472 s against 8.424 s)
+RUN_MARGINS = (1.01, 1.03, 1.1)
+
+
+def _a_start_that_solves(problem, st) -> tuple[float | None, int]:
+    """(T [s], start.M) of a min-max start that converged from the shortest start, as a run of that T gets it
+    (``_from_shortest``: start.M raised where the check on load asks it); (None, M) if none did."""
+    shortest = shortest_phased_start(problem, replace(st, objective="minmax"))
+    for margin in RUN_MARGINS:
+        T = _up(margin * shortest.T)
+        M = max(st.M, _steps_needed(problem, st, T))
+        run = replace(st, T=T, M=M)
+        try:
+            tx = ocp.PhasedTranscription(problem.params, run, T, shortest.phases)
+            tx.solve(tx.warm_from(shortest))
+            return T, M
+        except (ocp.StartInfeasible, ocp.SolverFailed):
+            continue
+    return None, max(st.M, _steps_needed(problem, st, _up(RUN_MARGINS[-1] * shortest.T)))
 
 
 def _steps_needed(problem, st, T: float) -> int:
@@ -546,9 +600,10 @@ def _steps_needed(problem, st, T: float) -> int:
 
 
 def _up(T: float) -> float:
-    """``T`` [s] rounded up to 4 significant digits: a start of the printed T is feasible."""
+    """``T`` [s] rounded up to 4 significant digits, the float its printed digits read as: a start of the
+    printed T is feasible."""
     scale = 10.0 ** (math.floor(math.log10(T)) - 3)
-    return math.ceil(T / scale) * scale
+    return float(f"{math.ceil(T / scale) * scale:.4g}")
 
 
 def verified_start(problem, T: float | None = None, warm=None, compiled: bool = False) -> VerifiedStart:

@@ -270,6 +270,23 @@ class HybridSimulator(Simulator):
                 side = -1
         return hi, targets[int(np.argmax(g_all(hi)))]
 
+    def refiner(self, mode, n: int):
+        """``n`` parallel integrators in ``mode`` over one interval each, in scaled time, p = [t0, h, u]: the
+        state at ``settings.refine`` + 1 evenly spaced times of each."""
+        key = ("refine", mode, n)
+        if key not in self._modes:
+            one = self._modes.get(("refine", mode, 1))
+            if one is None:
+                t, q, u, _ = self._sym
+                tau, t0, h = ca.SX.sym("tau"), ca.SX.sym("t0"), ca.SX.sym("h")
+                dae = {"x": q, "t": tau, "p": ca.vertcat(t0, h, u),
+                       "ode": h * ca.substitute(self._mode(mode)[0], t, t0 + tau * h)}
+                grid = np.linspace(0.0, 1.0, self.settings.refine + 1)
+                one = self._modes[("refine", mode, 1)] = ca.integrator("refine", "cvodes", dae, 0.0, grid,
+                                                                       self._opts())
+            self._modes[key] = one if n == 1 else one.map(n)
+        return self._modes[key]
+
     def _at(self, mode, ta, h, qa, ua):
         """The state at ta + h from qa at ta, in ``mode``."""
         q = np.array(self._stepper(mode)(x0=qa, p=np.concatenate([[ta, h], ua]))["xf"]).ravel()
@@ -323,17 +340,21 @@ class HybridTrajectory(Trajectory):
         return out
 
     def _refine(self, intervals) -> None:
-        ks = sorted(set(int(k) for k in intervals) - self._fine.keys())
+        """Re-integrate grid intervals [t_k, t_{k+1}] on a fine grid in their modes, one batched call a mode."""
+        ks = sorted(k for k in set(int(k) for k in intervals) - self._fine.keys() if 0 <= k < self.t.size - 1)
         n = self.sim.settings.refine + 1
         tau = np.linspace(0.0, 1.0, n)
-        for k in ks:
-            if k < 0 or k + 1 >= self.t.size:
-                continue
-            mode = self.modes[k]
-            h = self.t[k + 1] - self.t[k]
-            Qf = np.array([self.sim._at(mode, self.t[k], h * s, self.Q[k], self.U[:, k]) for s in tau])
-            tf = self.t[k] + h * tau
-            self._fine[k] = (tf, self.sim.outputs_in(tf, Qf, np.tile(self.U[:, k:k + 1], (1, n)), [mode] * n))
+        for mode in sorted({self.modes[k] for k in ks}):
+            group = [k for k in ks if self.modes[k] == mode]
+            h = self.t[[k + 1 for k in group]] - self.t[group]
+            P = np.vstack([self.t[group], h, self.U[:, group]])
+            Xf = self.sim.refiner(mode, len(group))(x0=self.Q[group].T, p=P)["xf"].full()  # 6 x (n * len(group))
+            for j, k in enumerate(group):
+                Qf = Xf[:, j * n:(j + 1) * n].T
+                if mode[1] == "stuck":  # as ``_at``: the log held where it is
+                    Qf[:, 2], Qf[:, 5] = self.Q[k, 2], 0.0
+                tf = self.t[k] + h[j] * tau
+                self._fine[k] = (tf, self.sim.outputs_in(tf, Qf, np.tile(self.U[:, k:k + 1], (1, n)), [mode] * n))
 
     def peaks(self, names, sign: int = 1, candidates: int = 3, within: float = 0.02) -> dict:
         out = super().peaks(names, sign, candidates, within)
