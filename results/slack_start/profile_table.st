@@ -5,7 +5,7 @@
    Generated; do not edit by hand. *)
 VAR_GLOBAL CONSTANT
     (* drum torque setpoint [N*m] *)
-    SOFTSTART_TORQUE : ARRAY[0..10] OF POINT := [(X := 0, Y := 0), (X := 41, Y := 43), (X := 136, Y := 2), (X := 340, Y := 15), (X := 398, Y := 237), (X := 456, Y := 340), (X := 673, Y := 994), (X := 701, Y := 1055), (X := 1324, Y := 1011), (X := 1396, Y := 991), (X := 1500, Y := 909)];
+    SOFTSTART_TORQUE : ARRAY[0..10] OF POINT := [(X := 0, Y := 0), (X := 51, Y := 44), (X := 141, Y := 2), (X := 321, Y := 4), (X := 388, Y := 255), (X := 680, Y := 751), (X := 725, Y := 797), (X := 883, Y := 1075), (X := 1228, Y := 1085), (X := 1377, Y := 1026), (X := 1500, Y := 909)];
     (* rise of the setpoint after the last point [N*m/s] *)
     SOFTSTART_RATE_AFTER : INT := 4000;
 END_VAR

@@ -82,6 +82,14 @@ def phases_of(p: Parameters) -> tuple:
     return tuple(out)
 
 
+def epigraph_guess(z: float) -> float:
+    """The min-max level's first guess from a simulated start's overload ``z``, rounded up to 3 decimals. Where
+    the optimum is not unique (a start whose peak is the breakaway floor, issue 30), Ipopt's path from a guess
+    that differs in its 10th digit ended at another optimum of the same level: a refinement of the simulated
+    peaks that moved them by 1e-10 moved the slack start's drive overload by 1.4 %."""
+    return math.ceil(z * 1e3) / 1e3
+
+
 def breakaway_force(p: Parameters) -> float:
     """The rope's pull along the ground that breaks the log away, F_static + m*g*sin(lambda) [N]."""
     return p.F_static + p.m * p.g * math.sin(p.lam)
@@ -289,7 +297,7 @@ class PhasedTranscription:
                 np.concatenate(lb), np.concatenate(ub))
 
     def bounds(self):
-        p, st, D, ss = self.p, self.st, self.D, self.ss
+        p, st, D = self.p, self.st, self.D
         lbX = np.full((self.n_nodes, NX), -np.inf)
         ubX = np.full((self.n_nodes, NX), np.inf)
         lbX[:, 6] = st.torque_min
@@ -336,7 +344,7 @@ class PhasedTranscription:
         ss = self.ss
         X[-1, 3], X[-1, 5], X[-1, 6] = ss["drum_speed_rad_s"], ss["log_speed_m_s"], ss["drive_torque_Nm"]
         U = np.diff(X[:, 6]) / np.diff(t)
-        z = max(1.0, max(tr.overload(n) for n in LOADS if self.st.weights.get(n, 0) > 0))
+        z = epigraph_guess(max(1.0, max(tr.overload(n) for n in LOADS if self.st.weights.get(n, 0) > 0)))
         r = self.st.torque_rate_max
         return np.concatenate([(X / self.D).ravel(), np.clip(U, -r, r) / self.rate_scale, durations / T,
                                np.zeros(2 * len(TERMINAL)), [z]])

@@ -41,7 +41,7 @@ from ..parameters import Parameters
 from ..settings import StartSettings
 from ..simulation import Trajectory
 from .blocks import Block, structured_nlp
-from .phases import MIN_SHARE, MODE, guard_terms, phase_loads, phases_of, surface
+from .phases import MIN_SHARE, MODE, epigraph_guess, guard_terms, phase_loads, phases_of, surface
 from .solution import SharedCommand, Solution
 from .solver import ipopt
 from .transcription import (
@@ -451,7 +451,7 @@ class RobustPhasedTranscription:
         cmd = law.command(self.ps[0], t)
         r = self.st.torque_rate_max
         U = np.clip(np.diff(cmd) / np.diff(t), -r, r) / self.rate_scale
-        return np.concatenate(xs + [U, durations / T, taus, [z]])
+        return np.concatenate(xs + [U, durations / T, taus, [epigraph_guess(z)]])
 
     def solve(self, x0, build_seconds: float = 0.0) -> RobustPhasedStart:
         lbx, ubx = self.bounds_x()
