@@ -33,9 +33,9 @@ from test_replay import _check, _exports
 import softstart
 from softstart.cli import main
 
-#: the crane of the default suite: crane 0, whose start exists at its drawn T (1.75 s; crane 6, 2.06 s, is the
-#: other of the first ten that does; each takes 7 s of the 2-minute budget); the slow test runs 30
-DEFAULT = (0,)
+#: the cranes of the default suite: six whose start exists at their drawn T and that solve in seconds (5 to
+#: 12 s each through ``check_crane``, beside another crane); the slow test runs the other 24 of the 30
+DEFAULT = (0, 6, 21, 25, 27, 29)
 CAMPAIGN = 30
 SHORTEST = re.compile(r"the shortest feasible start is ([0-9.e+-]+) s, and a start of T_s = ([0-9.e+-]+) s solves"
                       r"(?: \(with start.M at least ([0-9]+) there\))?")
