@@ -94,7 +94,7 @@ settings.load_profile("repeatable")
 # The files that take longest go first: ``--dist loadfile`` hands files to the workers in collection order, so a
 # long file collected last leaves one core idle at the end (test_robust's 23 s did). The order changes which
 # worker runs a file and when, never what a test does.
-FIRST = ("test_robust", "test_fit", "test_feedback", "test_optimisation", "test_cli", "test_slack_campaign",
+FIRST = ("test_slack_campaign", "test_robust", "test_fit", "test_feedback", "test_optimisation", "test_cli",
          "test_cranes", "test_laws", "test_report", "test_feedback_slack", "test_pareto", "test_interrupts")
 
 
