@@ -128,6 +128,41 @@ def test_the_shortest_search_tries_the_same_starts_whatever_the_files_T_and_step
     assert [c[-2] for c in calls["first"]] == [starts._long_take_up(first, T) for T in Ts]
 
 
+def test_an_exit_3_names_the_first_T_above_the_shortest_at_which_a_start_converged(tmp_path, monkeypatch):
+    """The exit-3 message names the shortest start and the first of RUN_MARGINS times it (rounded up to its
+    printed digits) at which the min-max start converged from the shortest start, on the RK4 steps a file of
+    that T needs; where none converged, it says so. The solves are stand-ins that fail at the first margin."""
+    from types import SimpleNamespace
+
+    from softstart import ocp, starts
+    problem = softstart.Problem.from_yaml(problem_file(10, tmp_path, slack="start", laws=["abrupt"]))
+    shortest = SimpleNamespace(T=4.0273, phases=("take_up", "tensioning", "acceleration"))
+    monkeypatch.setattr(starts, "shortest_phased_start", lambda problem, st: shortest)
+    tried = []
+
+    def solve(self, x0):
+        tried.append((self.T, self.st.M))
+        if len(tried) == 1 or outcome == "none":
+            raise ocp.SolverFailed("no", "Maximum_Iterations_Exceeded")
+    def init(self, p, st, T, phases):
+        self.T, self.st = T, st
+    monkeypatch.setattr(ocp.PhasedTranscription, "__init__", init)
+    monkeypatch.setattr(ocp.PhasedTranscription, "warm_from", lambda self, sol: None)
+    monkeypatch.setattr(ocp.PhasedTranscription, "solve", solve)
+    for outcome in ("second", "none"):
+        tried.clear()
+        err = str(starts._too_short_phased(problem, problem.start, failed=False))
+        Ts = [starts._up(m * shortest.T) for m in starts.RUN_MARGINS]
+        assert [T for T, _ in tried] == (Ts[:2] if outcome == "second" else Ts)
+        assert all(M == max(problem.start.M, starts._steps_needed(problem, problem.start, T)) for T, M in tried)
+        assert "the shortest feasible start is 4.028 s" in err
+        if outcome == "second":
+            m = SHORTEST.search(err)
+            assert m and float(m.group(2)) == Ts[1] == 4.149, err
+        else:
+            assert not SHORTEST.search(err) and f"no min-max start up to {Ts[-1]:g} s converged" in err, err
+
+
 @pytest.mark.parametrize("i", DEFAULT)
 def test_drawn_slack_cranes(i, tmp_path):
     check_crane(i, tmp_path)
