@@ -556,14 +556,14 @@ def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailur
         return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}, and no start was found up to "
                           f"{searched:.3g} s; try a higher start.torque_rate_max_Nm_s or a stronger motor")
     if shortest > st.T:
-        T_run, M_run = _a_start_that_solves(problem, st)
-        steps = f" (with start.M at least {M_run} there)" if M_run > st.M else ""
-        if T_run is None:
+        run = _a_start_that_solves(problem, st)
+        if run is None:
             return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}; the shortest feasible start is "
                               f"{_up(shortest):g} s, but no min-max start up to {_up(RUN_MARGINS[-1] * shortest):g} "
                               "s converged from it; try a longer start (start.T_s)")
+        steps = f" (with start.M at least {run.M} there)" if run.M > st.M else ""
         return Infeasible(f"{problem.source}: start.T_s: infeasible: {where}; the shortest feasible start is "
-                          f"{_up(shortest):g} s, and a start of T_s = {T_run:g} s solves{steps}")
+                          f"{_up(shortest):g} s, and a start of T_s = {run.T:g} s solves{steps}")
     return NumericalFailure(f"{problem.source}: start: Ipopt failed on the multi-phase start at T_s = {st.T:g} s, "
                             f"though a start exists from {_up(shortest):g} s; try more intervals (start.N) or "
                             "another T_s")
@@ -576,21 +576,20 @@ def _too_short_phased(problem, st, failed: bool) -> Infeasible | NumericalFailur
 RUN_MARGINS = (1.01, 1.03, 1.1)
 
 
-def _a_start_that_solves(problem, st) -> tuple[float | None, int]:
-    """(T [s], start.M) of a min-max start that converged from the shortest start, as a run of that T gets it
-    (``_from_shortest``: start.M raised where the check on load asks it); (None, M) if none did."""
+def _a_start_that_solves(problem, st) -> StartSettings | None:
+    """The settings (T [s], start.M) of the first min-max start of RUN_MARGINS that converged from the shortest
+    start, solved as a run of that T solves it last (``_from_shortest``, start.M raised where the check on load
+    asks it); None if none did."""
     shortest = shortest_phased_start(problem, replace(st, objective="minmax"))
     for margin in RUN_MARGINS:
         T = _up(margin * shortest.T)
-        M = max(st.M, _steps_needed(problem, st, T))
-        run = replace(st, T=T, M=M)
+        run = replace(st, T=T, M=max(st.M, _steps_needed(problem, st, T)))
         try:
-            tx = ocp.PhasedTranscription(problem.params, run, T, shortest.phases)
-            tx.solve(tx.warm_from(shortest))
-            return T, M
+            _from_shortest(problem, run, ocp.PhasedTranscription(problem.params, run, T, shortest.phases), T)
+            return run
         except (ocp.StartInfeasible, ocp.SolverFailed):
             continue
-    return None, max(st.M, _steps_needed(problem, st, _up(RUN_MARGINS[-1] * shortest.T)))
+    return None
 
 
 def _steps_needed(problem, st, T: float) -> int:
