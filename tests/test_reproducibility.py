@@ -100,6 +100,35 @@ def test_another_cpu_regenerates_within_the_contract(tmp_path):
     assert_reproduces(out, PAPER, skip=("pareto",))
 
 
+def test_ipopts_linear_algebra_runs_one_thread_whatever_the_environment_asks():
+    """softstart pins the OpenBLAS that CasADi bundles to one thread before any solver loads it, whatever the
+    user's environment sets: with the machine's core count, a slack start's path, and its profile, moved."""
+    code = "import os, softstart; print(os.environ['OPENBLAS_NUM_THREADS'])"
+    for asked in ({}, {"OPENBLAS_NUM_THREADS": "4"}, {"OMP_NUM_THREADS": "4"}):
+        env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+        r = subprocess.run([sys.executable, "-c", code], env=dict(env, **asked), capture_output=True, text=True)
+        assert r.returncode == 0 and r.stdout.strip() == "1", (asked, r.stdout, r.stderr)
+
+
+@pytest.mark.slow
+def test_a_slack_start_is_the_same_on_one_core_and_on_two(tmp_path):
+    """Drawn slack crane 21 (its start took 152 Ipopt iterations with OpenBLAS on the 2 cores, 169 on 1, and
+    its drive overload moved from 1.1774 to 1.1642) gives the same bytes with OMP_NUM_THREADS at 1 and at 2."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from cranes import problem_file
+    path = problem_file(21, tmp_path, slack="start", laws=["abrupt"])
+    outs = []
+    for n in ("1", "2"):
+        env = dict(os.environ, OMP_NUM_THREADS=n, SOFTSTART_WORKERS="1")
+        env.pop("OPENBLAS_NUM_THREADS", None)
+        out = tmp_path / f"threads_{n}"
+        r = subprocess.run([sys.executable, "-m", "softstart.cli", "run", str(path), "--out", str(out)],
+                           env=env, capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        outs.append((out / "profile.csv").read_bytes())
+    assert outs[0] == outs[1]
+
+
 @pytest.mark.parametrize("column, old, new, ok", [
     ("rope_overload", 1.2, 1.2 * (1 + 9e-7), True), ("rope_overload", 1.2, 1.2 * (1 + 2e-6), False),
     ("peak_time_s", 0.608, 0.6097, True), ("peak_time_s", 0.608, 0.614, False),     # absolute 5 ms
