@@ -49,7 +49,7 @@ start:
     drive_torque_Nm: 0.0
   torque_min_Nm: 0.0
   torque_rate_max_Nm_s: 4.0e+3  # twice the paper's rate: from a slack rope the tension must rise from 0, not from
-                              # holding, past the breakaway level; at 2000 N*m/s that rate binds (bench_slack.py)
+                              # holding, past the breakaway level; slack_paper_rate.yaml runs the paper's 2000
   settle_window_s: 3.0
   export_period_s: 0.01
   breakpoints: 8

@@ -252,6 +252,32 @@ def test_committed_slack_front_sits_on_the_breakaway_bound():
         assert pt["valve_ramp_overload"]["rope_tension_N"] > 1.2 * pt["overload"]["rope_tension_N"]
 
 
+def test_committed_paper_rate_front_is_verified_and_reaches_the_breakaway_floor():
+    """results/slack_paper_rate/pareto (the slack start at the paper's 2000 N*m/s, from just above its shortest
+    start to 3 s): every point verified and none infeasible; the rope never below its bound, falling with T, and
+    once within 0.5 % of the bound (the tension at breakaway) it stays there; the valve ramp far above."""
+    s = json.loads((ROOT / "results" / "slack_paper_rate" / "pareto" / "pareto.json").read_text())["pareto"]
+    assert s["all_verified_within_tolerance"] and not s["infeasible_start_times_s"] and len(s["points"]) == 20
+    problem = yaml.safe_load((ROOT / "problems" / "slack_paper_rate.yaml").read_text())
+    assert problem["start"]["torque_rate_max_Nm_s"] == 2000.0  # the paper's
+    ropes = [pt["overload"]["rope_tension_N"] for pt in s["points"]]
+    ratios = [pt["overload"]["rope_tension_N"] / pt["lower_bound"]["rope_tension_N"] for pt in s["points"]]
+    assert all(r >= 1 - 1e-6 for r in ratios)
+    assert all(b <= a * (1 + 1e-4) for a, b in zip(ropes, ropes[1:])), ropes
+    on = next(i for i, r in enumerate(ratios) if r < 1.005)
+    assert 0 < on < len(ratios) - 1 and all(r < 1.005 for r in ratios[on:]), ratios
+    for pt in s["points"]:
+        assert pt["valve_ramp_overload"]["rope_tension_N"] > 1.2 * pt["overload"]["rope_tension_N"]
+
+
+@pytest.mark.slow  # 20 multi-phase solves at the paper's rate (2 to 4 minutes)
+def test_committed_paper_rate_front_regenerates(tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    out = tmp_path / "pareto"
+    assert main(["pareto", "problems/slack_paper_rate.yaml", "--out", str(out)]) == 0
+    assert_reproduces(out, ROOT / "results" / "slack_paper_rate" / "pareto")
+
+
 def check_slack_crane(i: int, folder: Path) -> dict:
     """Crane ``i`` from a slack rope: its verified multi-phase start, replayed through the independent model,
     above the acceleration phase's bound and below the abrupt start; and the valve ramp of the same T compared."""

@@ -147,6 +147,20 @@ def test_stops_at_every_moment(tmp_path, args, sig, shares):
         job.check_stopped(sig)
 
 
+@pytest.fixture
+def python_handles_sigint():
+    """The process as an interactive Python starts it: Python's own SIGINT handler, which ``import softstart``
+    replaces with its own (``interrupts.install``). A shell's background job starts with SIGINT ignored (as
+    ``pytest ... &`` did here: these tests then saw no interrupt at all), and the API leaves that alone."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    interrupts.install()
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
+@pytest.mark.usefixtures("python_handles_sigint")
 def test_api_interrupt_is_keyboardinterrupt(monkeypatch):
     """Ctrl-C inside Ipopt (the robust start's solve) raises KeyboardInterrupt, not a NumericalFailure; CasADi
     alone reports it as the status NonIpopt_Exception_Thrown."""
@@ -184,6 +198,7 @@ class _InterruptedInside:
         return self.solver.stats()
 
 
+@pytest.mark.usefixtures("python_handles_sigint")
 def test_api_interrupt_inside_the_fit_is_keyboardinterrupt():
     """Ctrl-C inside the fit's Ipopt raises KeyboardInterrupt: the fit does not take the solve's status
     (NonIpopt_Exception_Thrown) for an outcome and go on to its next solve."""

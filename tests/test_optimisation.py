@@ -149,7 +149,7 @@ def test_summary_optimal_contract(run_out):
 # repeats slack_start's path with fewer phases (issue 16's suite budget), and slack_start's (7.6 s) gave its
 # place to a drawn slack crane run through the CLI and replayed (tests/test_slack_campaign.py, issue 30): slow;
 # the others regenerate by default
-SLOW_RUNS = ("paper_shortest", "paper_unilateral", "slack_start")
+SLOW_RUNS = ("paper_shortest", "paper_unilateral", "slack_start", "slack_paper_rate")
 
 
 @pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.stem in SLOW_RUNS else p

@@ -103,11 +103,11 @@ def test_another_cpu_regenerates_within_the_contract(tmp_path):
 def test_ipopts_linear_algebra_runs_one_thread_whatever_the_environment_asks():
     """softstart pins the OpenBLAS that CasADi bundles to one thread before any solver loads it, whatever the
     user's environment sets: with the machine's core count, a slack start's path, and its profile, moved."""
-    code = "import os, softstart; print(os.environ['OPENBLAS_NUM_THREADS'])"
+    code = "import os, softstart; print(os.environ['OPENBLAS_NUM_THREADS'], os.environ['OMP_NUM_THREADS'])"
     for asked in ({}, {"OPENBLAS_NUM_THREADS": "4"}, {"OMP_NUM_THREADS": "4"}):
         env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
         r = subprocess.run([sys.executable, "-c", code], env=dict(env, **asked), capture_output=True, text=True)
-        assert r.returncode == 0 and r.stdout.strip() == "1", (asked, r.stdout, r.stderr)
+        assert r.returncode == 0 and r.stdout.split() == ["1", "1"], (asked, r.stdout, r.stderr)
 
 
 @pytest.mark.slow
