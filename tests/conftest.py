@@ -91,11 +91,15 @@ settings.register_profile("repeatable", derandomize=True, database=None)
 settings.register_profile("explore", derandomize=False, database=None)
 settings.load_profile("repeatable")
 
-# The files that take longest go first: ``--dist loadfile`` hands files to the workers in collection order, so a
-# long file collected last leaves one core idle at the end (test_robust's 23 s did). The order changes which
-# worker runs a file and when, never what a test does.
-FIRST = ("test_slack_campaign", "test_robust", "test_fit", "test_feedback", "test_optimisation", "test_cli",
-         "test_cranes", "test_laws", "test_report", "test_feedback_slack", "test_pareto", "test_interrupts")
+# The files that take longest go first: ``--dist loadfile`` hands files to the workers in the queue's order, so a
+# long file handed out last leaves one core idle at the end. xdist orders its queue by the number of tests in a
+# file unless told not to (``--no-loadscope-reorder``, in pyproject.toml's addopts): the campaign's 8 tests, a
+# minute of work, came near the end, after files of many quick tests. The order is the files' test time in a
+# ``--durations=0`` run (heaviest first); it changes which worker runs a file and when, never what a test does.
+FIRST = ("test_slack_campaign", "test_optimisation", "test_feedback", "test_laws", "test_cli", "test_interrupts",
+         "test_pareto", "test_cranes", "test_feedback_slack", "test_robust", "test_hybrid", "test_fit", "test_replay",
+         "test_fit_hybrid", "test_logger_records", "test_every_model", "test_bad_input", "test_fit_inputs",
+         "test_report", "test_drive_model", "test_api")
 
 
 def pytest_collection_modifyitems(items):
