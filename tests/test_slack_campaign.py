@@ -168,13 +168,8 @@ def test_drawn_slack_cranes(i, tmp_path):
     check_crane(i, tmp_path)
 
 
-#: cranes the campaign is known to fail on, and why
-KNOWN = {8: "the search's shortest start (16.5 s) is a local one: a run 2 % below it, at 16.17 s, gives exit 0"}
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("i", [pytest.param(i, marks=pytest.mark.xfail(strict=True, reason=KNOWN[i])) if i in KNOWN
-                               else i for i in range(CAMPAIGN) if i not in DEFAULT])
+@pytest.mark.parametrize("i", [i for i in range(CAMPAIGN) if i not in DEFAULT])
 def test_the_slack_crane_campaign(i, tmp_path):
     check_crane(i, tmp_path)
 
