@@ -19,8 +19,8 @@ import os
 
 # Ipopt's linear solver (MUMPS) calls the OpenBLAS that CasADi bundles, built with OpenMP, which runs as many
 # threads as the machine has cores, and its sums then round in another order: the multi-phase start's path moved
-# with the core count (a drawn slack crane took 152 Ipopt iterations on 2 threads and 169 on 1) and, its optimum
-# being flat, so could its profile. One thread gives every machine the same path, at no cost in time (about 40 ms
+# with the core count (a drawn slack crane took 152 Ipopt iterations on 2 threads and 169 on 1, to another local
+# optimum and another profile). One thread gives every machine the same path, at no cost in time (about 40 ms
 # an iteration either way, its matrices being small), and no oversubscription beside worker processes. CasADi
 # loads the libraries with its first solver, after these lines.
 os.environ["OPENBLAS_NUM_THREADS"] = "1"
