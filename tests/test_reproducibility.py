@@ -114,7 +114,6 @@ def test_ipopts_linear_algebra_runs_one_thread_whatever_the_environment_asks():
 def test_a_slack_start_is_the_same_on_one_core_and_on_two(tmp_path):
     """Drawn slack crane 21 (its start took 152 Ipopt iterations with OpenBLAS on the 2 cores, 169 on 1, and
     its drive overload moved from 1.1774 to 1.1642) gives the same bytes with OMP_NUM_THREADS at 1 and at 2."""
-    sys.path.insert(0, str(ROOT / "tests"))
     from cranes import problem_file
     path = problem_file(21, tmp_path, slack="start", laws=["abrupt"])
     outs = []
