@@ -81,6 +81,29 @@ def test_a_miss_runs_in_the_virtual_machine_and_is_queued_for_softstart_compile(
     assert np.array_equal(np.array(again[0](x)), np.array(f(x)))
 
 
+def test_blocks_outside_the_cache_are_neither_hashed_nor_queued(tmp_path, monkeypatch):
+    """``structured_nlp(compile_blocks=None)`` (the robust multi-phase NLP's blocks, its own alone) runs them in
+    the virtual machine without touching the cache: nothing queued, and the NLP computes what it computes
+    through the cache."""
+    from softstart.ocp.blocks import Block, structured_nlp
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("SOFTSTART_CACHE", str(cache))
+    v, p = ca.SX.sym("v", 2), ca.SX.sym("p", 1)
+    phi = ca.Function("softstart_test_own", [v, p], [ca.vertcat(v[0] * v[1], ca.sin(v[0]) + p)])
+    blocks = [Block(phi, np.array([[0, 1], [1, 2]]))]
+    f = ca.Function("f", [ca.SX.sym("w", 3), ca.SX.sym("p", 1)], [0])
+    w = [0.3, -1.2, 2.0]
+    outs = []
+    for mode in (None, False):
+        _, d = structured_nlp(3, ca.MX.sym("p", 1), blocks, f, compile_blocks=mode)
+        outs.append([np.array(x) for x in d["jac_g"](w, 0.5)] + [np.array(d["hess_lag"](w, 0.5, 1.0, [1, 2, 3, 4]))])
+        if mode is None:
+            assert not cache.exists()
+    if C.enabled():  # with a compiler, the cached way queued phi, its Jacobian and its Hessian
+        assert len(C.queued(cache)) == 3
+    assert all(np.array_equal(a, b) for a, b in zip(*outs))
+
+
 @needs_gcc
 def test_a_failed_build_is_not_queued_again(tmp_path, monkeypatch):
     cache = tmp_path / "cache"

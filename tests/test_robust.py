@@ -295,6 +295,39 @@ def test_the_grid_finds_the_nine_scenarios_profile_wanting(problem, result):
     assert worse[0] == g["worst_point"]
 
 
+def test_on_the_model_options_the_grids_worst_points_join_from_the_last_robust_start(monkeypatch):
+    """On the model options the grid's worst points join the scenarios too (the grid was a check only there),
+    and the next round's robust start starts from the last one with the grid's worst point, the first of the
+    points added (``earlier``). The solves and the grid are stand-ins: the committed results/slack_robust has
+    the real rounds (test_replay.py)."""
+    from types import SimpleNamespace
+
+    import softstart.studies.robust as study
+    problem = softstart.Problem.from_yaml(ROOT / "problems" / "slack_robust.yaml")
+    assert problem.params.hybrid
+    calls, sols = [], []
+    law = SimpleNamespace(increment_of=lambda p: None)
+    nominal = SimpleNamespace(solution=SimpleNamespace(profile=lambda: law))
+
+    def robust_start(problem, T, compiled, nominal_, rates, earlier=None):
+        calls.append((len(problem.scenarios), earlier))
+        sols.append(SimpleNamespace(T=1.5, structure=SimpleNamespace(N=30), starts=[SimpleNamespace(rate=np.zeros(30))]))
+        return nominal, sols[-1], [], [], True
+
+    worst = [{"log.m_kg": 833.3, "log.f0": 0.5}, {"log.m_kg": 1066.7, "log.f0": 0.5}]
+
+    def grid_check(problem, sol, nominal_, trs):
+        return {"points": 49, "excess_percent": 50.0 if len(calls) == 1 else 0.0}, worst if len(calls) == 1 else []
+
+    monkeypatch.setattr(study, "robust_start", robust_start)
+    monkeypatch.setattr(study, "grid_check", grid_check)
+    monkeypatch.setattr(study, "play_scenarios", lambda problem, law, T: [])
+    r = study.robust(problem)
+    assert calls == [(9, None), (11, (sols[0], 9))]
+    assert r.grid["added_scenarios"] == worst and "check_only" not in r.grid
+    assert [dict(sc.values) for sc in r.problem.scenarios[9:]] == worst
+
+
 @pytest.mark.slow  # a robust start and its grid rounds on each drawn crane
 @pytest.mark.parametrize("i", [0, 1])
 def test_the_grid_check_on_drawn_cranes(i, tmp_path):

@@ -699,17 +699,23 @@ class _Scenarios:
                 for k, (s, tr) in enumerate(zip(self.sol.starts, self.sol.verify()))]
 
 
-def _robust_phased(problem, nominal, ps, weights, T):
+def _robust_phased(problem, nominal, ps, weights, T, earlier=None):
     """``solve(st, previous)`` of the robust multi-phase start, for ``verified``: scenario generation from the
     nominal scenario and the one that takes the most pull to break away, whose optimal start, as an increment, is
     the first guess (it breaks every log away before T, so its simulation on every scenario orders all their
-    switching events). A refinement starts from the previous robust profile and its scenarios."""
-    k = max(range(len(ps)), key=lambda i: (ocp.phases.breakaway_force(ps[i]), -i))
-    first = nominal if k == 0 else optimise(replace(minmax(problem), params=ps[k]), T)
-    law = first.solution.profile().increment_of(ps[k])
+    switching events). A refinement starts from the previous robust profile and its scenarios. ``earlier``:
+    (an earlier robust start over the first of these scenarios, the scenario to add to its NLP): generation
+    starts from that start's profile and scenarios with the one added (the grid check's worst point)."""
+    if earlier is not None:
+        law, first_chosen = earlier[0].profile(), sorted(set(earlier[0].chosen) | {earlier[1]})
+    else:
+        k = max(range(len(ps)), key=lambda i: (ocp.phases.breakaway_force(ps[i]), -i))
+        first = nominal if k == 0 else optimise(replace(minmax(problem), params=ps[k]), T)
+        law, first_chosen = first.solution.profile().increment_of(ps[k]), [0, k]
 
     def solve(st, previous):
-        start, chosen = (law, [0, k]) if previous is None else (previous.sol.profile(), list(previous.sol.chosen))
+        start, chosen = (law, first_chosen) if previous is None else (previous.sol.profile(),
+                                                                      list(previous.sol.chosen))
         return _Scenarios(ocp.robust_phases.generated_scenarios(
             ps, weights, st, T, start, lambda lw: play_scenarios(problem, lw, T), chosen, VERIFY_TOL))
     return solve
@@ -734,11 +740,13 @@ def play_each(problem, law, T: float, systems: list) -> list[Trajectory]:
     return out
 
 
-def robust_start(problem, T: float | None = None, compiled: bool = True, nominal=None, rates=None):
+def robust_start(problem, T: float | None = None, compiled: bool = True, nominal=None, rates=None, earlier=None):
     """The nominal optimal start, then the robust start of the problem's scenarios at T [s] (else ``start.T_s``),
     verified on every scenario: (nominal ``VerifiedStart``, ``ocp.RobustStart``, trajectories, refinement notes,
     within tolerance); failures as one-line errors. ``nominal``: the nominal start, if already solved;
-    ``rates``: the first guess of the shared torque rates on the paper's model [N*m/s] (default the nominal's)."""
+    ``rates``: the first guess of the shared torque rates on the paper's model [N*m/s] (default the nominal's);
+    ``earlier``: on the model options, (an earlier robust start over the first scenarios, the index of the
+    scenario to add to its NLP), whose RK4 steps it starts from."""
     if not problem.scenarios:
         raise ProblemError(problem.source, "scenarios", "a scenarios section for the robust start (values per "
                            "key path, nominal first, or a list of cases)")
@@ -749,7 +757,9 @@ def robust_start(problem, T: float | None = None, compiled: bool = True, nominal
     ps = [sc.params for sc in problem.scenarios]
     weights = [sc.weight for sc in problem.scenarios]
     if problem.params.hybrid:
-        solve = _robust_phased(problem, nominal, ps, weights, T)
+        solve = _robust_phased(problem, nominal, ps, weights, T, earlier)
+        if earlier is not None:
+            st = replace(st, M=earlier[0].structure.M)
     else:
         rates = nominal.solution.rate[:st.N] if rates is None else rates
 

@@ -68,13 +68,14 @@ def scatter(rows, cols, shape):
 
 
 def structured_nlp(nw: int, p: ca.MX, blocks: list[Block], f_fun: ca.Function, name: str = "nlp",
-                   compile_blocks: bool = False, p_rows: int | None = None):
+                   compile_blocks: bool | None = False, p_rows: int | None = None):
     """NLP dict and the ``jac_g``/``hess_lag`` functions for ``nlpsol`` options.
 
     ``f_fun(w, p) -> f`` is the (cheap, SX) objective on the whole decision vector;
     ``compile_blocks``: the blocks and their derivatives as compiled C, built now where the disk cache lacks them;
-    otherwise compiled C where the cache holds them and the virtual machine where not, built in the background
-    for the next process (``compiled.compiled_all``): the same numbers either way;
+    False: compiled C where the cache holds them and the virtual machine where not, queued for ``softstart
+    compile`` (``compiled.compiled_all``); None: the virtual machine, the cache neither read nor written (blocks
+    that no other NLP shares, whose hashing alone costs more than they run). The same numbers every way;
     ``p_rows``: rows of the parameter matrix that blocks with ``p_cols`` read.
     """
     P_mat = ca.reshape(p, p_rows, p.numel() // p_rows) if p_rows else None
@@ -88,7 +89,7 @@ def structured_nlp(nw: int, p: ca.MX, blocks: list[Block], f_fun: ca.Function, n
     for b in blocks:
         interrupts.check()  # building derivatives hashes SX a million times, and SX.__hash__ has a bare except
         local += _local_derivatives(b.phi)
-    fast = compiled_all(local, now=compile_blocks)
+    fast = local if compile_blocks is None else compiled_all(local, now=compile_blocks)
     for i, b in enumerate(blocks):
         phi, jac, hess = fast[3 * i:3 * i + 3]
         idx = b.var_index

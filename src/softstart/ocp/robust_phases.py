@@ -333,7 +333,10 @@ class RobustPhasedTranscription:
         lbg.append([0.0]), ubg.append([0.0])
         w, pp = ca.SX.sym("w", self.nw), ca.SX.sym("p", 1)
         f_fun = ca.Function("f", [w, pp], [w[-1] + REG * ca.sumsqr(w[self.i_U:self.i_T]) / n_int])
-        nlp, derivs = structured_nlp(self.nw, ca.MX.sym("p", 1), blocks, f_fun, "softstart_robust_phases")
+        # the virtual machine, no compile cache: the blocks are this NLP's own (each scenario's constants, its
+        # segments' intervals), and hashing them for the cache took a sixth of a robust start (issue 30)
+        nlp, derivs = structured_nlp(self.nw, ca.MX.sym("p", 1), blocks, f_fun, "softstart_robust_phases",
+                                     compile_blocks=None)
         self.lbg = np.concatenate([np.asarray(a, float) for a in lbg])
         self.ubg = np.concatenate([np.asarray(a, float) for a in ubg])
         self.solver = interrupts.interruptible(ca.nlpsol, "softstart_robust_phases", "ipopt", nlp,

@@ -8,11 +8,13 @@ of each and the robust profile's penalty on the nominal problem.
 The profile is then checked between its scenarios: on a grid of ``GRID``
 values per varied key over the scenarios' box, played by ``simulation.Batch``
 on the paper's model and by the hybrid simulator, one point at a time, on the
-model options. On the paper's model, while the worst weighted overload on the
-grid exceeds the scenarios' by more than ``GRID_TOL``, the worst grid points
-(up to ``GRID_ADD``) join the scenarios (weight 1) and the robust start is
-solved again, at most ``GRID_ROUNDS`` times; on the model options the grid is
-a check only, since the robust multi-phase start takes minutes a solve.
+model options. While the worst weighted overload on the grid exceeds the
+scenarios' by more than ``GRID_TOL``, the worst grid points (up to
+``GRID_ADD``) join the scenarios (weight 1) and the robust start is solved
+again, at most ``GRID_ROUNDS`` times. On the model options the next round's
+scenario generation starts from the last robust start, its scenarios and the
+worst grid point (``starts.robust_start``'s ``earlier``), and adds the other
+grid points as they exceed its objective.
 ``robust.md`` reports the grid beside the scenarios.
 """
 
@@ -187,9 +189,7 @@ class RobustResult(Results):
                       + ", ".join(f"{g['worst_overload']['optimal'][n]:.4f}" for n in three)
                       + f" for the nominal optimal one; the worst weighted on the grid is {g['worst_weighted']:.4f}, "
                       f"{g['excess_percent']:+.2f} % against the scenarios' (tolerance {100 * GRID_TOL:g} %). "
-                      + ("A check only: on the model options grid points do not join the scenarios (the robust "
-                         "multi-phase start takes minutes a solve)." if g.get("check_only") else
-                         f"{added} grid point{'s' if added > 1 else ''} joined the scenarios (the last {added} "
+                      + (f"{added} grid point{'s' if added > 1 else ''} joined the scenarios (the last {added} "
                          "below)." if added else "No grid point had to join the scenarios.")
                       + (f" {g['note']}." if g.get("note") else "")]
         lines += ["", "## Every scenario", "",
@@ -294,16 +294,18 @@ def _grid_overloads(problem, law, ps, cases, T: float) -> dict:
 
 def robust(problem, T: float | None = None, compiled: bool = True, check_grid: bool = True) -> RobustResult:
     """The verified robust start of the problem's scenarios (at ``T`` [s], else ``start.T_s``), checked on the
-    box grid between them (on the paper's model the worst grid points join the scenarios; ``check_grid=False``:
-    the scenarios' start alone)."""
-    added, nominal, rates, grid = [], None, None, {}
-    for round_ in range(GRID_ROUNDS + 1):  # each round from the last's nominal start and shared rates
+    box grid between them, whose worst points join the scenarios (``check_grid=False``: the scenarios' start
+    alone)."""
+    added, nominal, rates, earlier, grid = [], None, None, None, {}
+    for round_ in range(GRID_ROUNDS + 1):  # each round from the last's nominal start and robust start
         try:
-            nominal, sol, trs, notes, within = robust_start(problem, T, compiled, nominal, rates)
+            nominal, sol, trs, notes, within = robust_start(problem, T, compiled, nominal, rates, earlier)
         except NumericalFailure:
             if round_ == 0:
                 raise
-            try:  # from the nominal start's rates, as the first round
+            try:  # on the paper's model: from the nominal start's rates, as the first round
+                if problem.params.hybrid:
+                    raise
                 nominal, sol, trs, notes, within = robust_start(problem, T, compiled, nominal)
             except NumericalFailure:  # the last round that converged stands, and says why
                 problem, added = last
@@ -314,9 +316,6 @@ def robust(problem, T: float | None = None, compiled: bool = True, check_grid: b
         if not check_grid:
             break
         grid, worst = grid_check(problem, sol, nominal, trs)
-        if problem.params.hybrid:  # a check only: the robust multi-phase start takes minutes a solve
-            grid["check_only"] = True
-            break
         if not worst or round_ == GRID_ROUNDS:
             break
         base = problem.with_overrides({"scenarios": None})
@@ -324,6 +323,7 @@ def robust(problem, T: float | None = None, compiled: bool = True, check_grid: b
         new = tuple(Scenario(values=tuple((k, case[k]) for k in keys), weight=1.0, problem=base.with_overrides(case))
                     for case in worst)
         last = (problem, list(added))
+        earlier = (sol, len(problem.scenarios))  # the model options: the worst grid point joins the NLP first
         problem = replace(problem, scenarios=problem.scenarios + new)
         added += worst
         rates = sol.starts[0].rate[:sol.structure.N]
