@@ -175,7 +175,8 @@ def test_sweep_over_a_slack_problem(tmp_path):
 @pytest.mark.slow  # scenario generation solves the robust multi-phase NLP on one, then two scenarios, then refines
 def test_robust_slack_start_replays(tmp_path):
     """The robust start over a light and a heavy log from a slack rope: the profile, played on each log through
-    ``replay.py``, gives the overloads the result reports, and beats the nominal optimal profile's worst case."""
+    ``replay.py``, gives the overloads the result reports, and beats the nominal optimal profile's worst case,
+    on the two logs and on the 7 masses between them that the grid check plays (its worst join the logs)."""
     data = yaml.safe_load(SLACK.read_text(encoding="utf-8"))
     data["start"]["N"] = 30
     data.pop("pareto", None)  # its T_max_s of 3 s would need more RK4 steps at N = 30
@@ -192,6 +193,10 @@ def test_robust_slack_start_replays(tmp_path):
             assert got[n] == pytest.approx(over[n][k], rel=REL), (k, n)
     worst = result.summary()["worst_weighted_overload"]
     assert worst["robust"] < worst["optimal"]
+    g = result.grid
+    assert g["shape"] == [7] and g["excess_percent"] <= 0.5 and "note" not in g, g
+    for n in ("rope_tension_N", "boom_force_N"):
+        assert g["worst_overload"]["robust"][n] < g["worst_overload"]["optimal"][n], (n, g)
 
 
 def _slack_file(tmp_path):

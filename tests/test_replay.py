@@ -113,14 +113,19 @@ def test_the_grid_check_replays_at_its_worst_point(name):
     assert abs(weighted / g["worst_weighted"] - 1.0) < 0.005, (name, weighted, g["worst_weighted"])
 
 
-def test_the_robust_profile_beats_the_nominal_one_on_the_grid():
-    """On the paper's model, the robust profile's worst rope and boom overloads on the 7 x 7 grid lie below the
-    nominal optimal profile's (issue 30). (On the model options the rope's does not: see
-    results/slack_robust/robust/robust.md, whose grid points do not join its scenarios.)"""
-    g = json.loads((ROOT / "results" / "paper_robust" / "robust" / "summary.json").read_text())["robust"]["grid"]
-    assert g["shape"] == [7, 7]
+@pytest.mark.parametrize("name", ["paper_robust", "slack_robust"])
+def test_the_robust_profile_beats_the_nominal_one_on_the_grid(name):
+    """On both models, the robust profile's worst rope and boom overloads on the 7 x 7 grid lie below the nominal
+    optimal profile's (issue 30), and the grid's worst weighted overload lies within the check's 0.5 % of the
+    scenarios' (the grid points it needed joined them)."""
+    s = json.loads((ROOT / "results" / name / "robust" / "summary.json").read_text())["robust"]
+    g = s["grid"]
+    assert g["shape"] == [7, 7] and "note" not in g
     for load in ("rope_tension_N", "boom_force_N"):
         assert g["worst_overload"]["robust"][load] < g["worst_overload"]["optimal"][load], load
+    assert g["excess_percent"] <= 0.5
+    scenarios = [sc["values"] for sc in s["scenarios"]]
+    assert all(added in scenarios for added in g["added_scenarios"])
 
 
 def test_the_robust_profile_beats_the_nominal_profile_on_the_worst_scenario():
