@@ -199,6 +199,31 @@ def test_robust_slack_start_replays(tmp_path):
         assert g["worst_overload"]["robust"][n] < g["worst_overload"]["optimal"][n], (n, g)
 
 
+@pytest.mark.slow  # a robust multi-phase start and its grid rounds on a drawn crane: minutes
+def test_robust_slack_start_on_a_drawn_crane_holds_between_its_logs(tmp_path):
+    """Drawn slack crane 0 of the campaign (``cranes.draw_slack_start``) with its log and one of 0.6 times its
+    mass: after the grid rounds, the grid's worst lies within 0.5 % of the logs', the robust profile's worst
+    rope and boom on the grid lie below the nominal optimal profile's, and the profile played at the grid's worst
+    point through ``replay.py`` gives the overloads the grid claims."""
+    path = problem_file(0, tmp_path, slack="start", laws=["abrupt"])
+    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    m = data["log"]["m_kg"]
+    data["start"]["N"] = 30
+    data["scenarios"] = {"values": {"log.m_kg": [m, 0.6 * m]}}
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    problem = softstart.Problem.from_yaml(path)
+    result = softstart.robust(problem)
+    g = result.grid
+    assert g["shape"] == [7] and g["excess_percent"] <= 0.5 and "note" not in g, g
+    for n in ("rope_tension_N", "boom_force_N"):
+        assert g["worst_overload"]["robust"][n] < g["worst_overload"]["optimal"][n], (n, g)
+    law = result.solution.profile()
+    t_end = float(result.trajectories[0].t[-1])
+    got = replayed(crane(path, g["worst_point"]), law, t_end, law.rate_after)
+    weighted = max(problem.start.weights.get(n, 0.0) * got[n] for n in result.solution.structure.weighted)
+    assert weighted == pytest.approx(g["worst_weighted"], rel=REL)
+
+
 def _slack_file(tmp_path):
     data = yaml.safe_load(SLACK.read_text(encoding="utf-8"))
     data["start"]["caps"] = CAPS
