@@ -20,6 +20,7 @@ grid points as they exceed its objective.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -303,16 +304,17 @@ def robust(problem, T: float | None = None, compiled: bool = True, check_grid: b
         except NumericalFailure:
             if round_ == 0:
                 raise
-            try:  # on the paper's model: from the nominal start's rates, as the first round
-                if problem.params.hybrid:
-                    raise
-                nominal, sol, trs, notes, within = robust_start(problem, T, compiled, nominal)
-            except NumericalFailure:  # the last round that converged stands, and says why
+            again = None
+            if not problem.params.hybrid:  # the paper's model: once more from the nominal start's rates
+                with contextlib.suppress(NumericalFailure):
+                    again = robust_start(problem, T, compiled, nominal)
+            if again is None:  # the last round that converged stands, and says why
                 problem, added = last
                 grid = dict(grid, added_scenarios=added,
                             note=f"Ipopt failed on the robust start with {len(problem.scenarios) + len(worst)} "
                                  "scenarios: the last start that converged stands")
                 break
+            nominal, sol, trs, notes, within = again
         if not check_grid:
             break
         grid, worst = grid_check(problem, sol, nominal, trs)
